@@ -1,5 +1,11 @@
-//! `cargo xtask`: reproduction runs, benchmark reports and simulator pictures.
+//! `cargo xtask`: reproduction runs, benchmark reports, simulator pictures and the planner CLI.
+//!
+//! Each subcommand lives in its own module; `main` only parses arguments and dispatches.
+
 use clap::{Parser, Subcommand};
+
+mod bench_report;
+mod reproduce;
 
 #[derive(Parser)]
 #[command(name = "xtask", about = "Strong Priors reproduction and tooling")]
@@ -10,14 +16,24 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
-    /// List the chapters that `reproduce` knows.
+    /// Reproduce a thesis chapter: `cargo xtask reproduce ch2 --profile smoke`.
+    Reproduce(reproduce::ReproduceArgs),
+    /// List the chapters and experiments that `reproduce` knows.
     List,
+    /// Run the criterion benches and write `docs/performance.md`.
+    BenchReport(bench_report::BenchReportArgs),
 }
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.cmd {
-        Cmd::List => println!("ch2"),
+        Cmd::Reproduce(args) => reproduce::run(&args),
+        Cmd::BenchReport(args) => bench_report::run(&args),
+        Cmd::List => {
+            for (chapter, what) in reproduce::CHAPTERS {
+                println!("{chapter:6} {what}");
+            }
+            Ok(())
+        }
     }
-    Ok(())
 }

@@ -5,24 +5,64 @@
 //!
 //! - [`kernel`]: covariance functions (SE-ARD, Matérn 3/2 and 5/2, Laplace, additive) with
 //!   gradients in `x` and in their log-hyperparameters.
-//! - [`surrogate`]: the [`Surrogate`] trait that acquisitions consume.
+//! - [`cholesky`], [`exact`]: jittered Cholesky with O(n²) append, and the exact GP
+//!   ([`ExactGp`]: posterior, batched prediction, marginal likelihood and its gradient).
+//! - [`feature_gp`], [`rff`]: Bayesian linear regression over any feature map ([`FeatureGp`]),
+//!   random Fourier features (plain and additive) and RFF posterior function samples.
+//! - [`surrogate`]: the [`Surrogate`] trait that acquisitions consume (and
+//!   [`AdditiveSurrogate`] for per-group component posteriors).
+//! - [`additive`], [`structure`]: the additive GP with component posteriors ([`AdditiveGp`]) and
+//!   learning its decomposition (collapsed Gibbs, the ML-II alternation, random search).
 //! - [`stats`]: normal pdf/cdf/quantile, stable `log Ψ` and inverse Mills ratio.
 //!
 //! Inputs are `f64`, points are rows of a faer matrix or `&[f64]` slices, and every failure is
 //! a [`GpError`] that names the offending value.
 
+pub mod additive;
+pub mod cholesky;
 pub mod error;
+pub mod exact;
+pub mod feature_gp;
 pub mod kernel;
+pub mod optim;
+pub mod rff;
 pub mod stats;
+pub mod structure;
 pub mod surrogate;
 
+pub use additive::AdditiveGp;
+pub use cholesky::{cholesky_append, cholesky_with_jitter, JitterPolicy};
 pub use error::{GpError, Result};
-pub use kernel::{Kernel, SeArd};
-pub use surrogate::{Surrogate, VarianceMode};
+pub use exact::{lml_and_grad_at, ExactGp, ExactGpState, FitOptions, OutputScaling};
+pub use feature_gp::{FeatureGp, FeatureMap};
+pub use kernel::{Additive, AnyKernel, Kernel, Laplace, Matern32Ard, Matern52Ard, SeArd};
+pub use rff::{
+    sample_posterior_rff, RandomFourierFeatures, RffForm, RffPosterior, RffSample, SpectralDensity,
+    SpectralKernel,
+};
+pub use structure::{
+    fit_structure, learn_structure_and_hypers, learn_structure_gibbs, learn_structure_random,
+    GibbsOptions, NewGroupWeight, StructureBounds, StructureHypers,
+};
+pub use surrogate::{AdditiveSurrogate, Surrogate, VarianceMode};
 
 /// The names most users need: `use gp_core::prelude::*;`.
 pub mod prelude {
+    pub use crate::cholesky::JitterPolicy;
     pub use crate::error::{GpError, Result};
-    pub use crate::kernel::{Kernel, SeArd};
-    pub use crate::surrogate::{Surrogate, VarianceMode};
+    pub use crate::exact::{lml_and_grad_at, ExactGp, FitOptions};
+    pub use crate::feature_gp::{FeatureGp, FeatureMap};
+    pub use crate::kernel::{
+        Additive, AnyKernel, Kernel, Laplace, Matern32Ard, Matern52Ard, SeArd,
+    };
+    pub use crate::rff::{
+        sample_posterior_rff, RandomFourierFeatures, RffForm, RffPosterior, RffSample,
+        SpectralDensity, SpectralKernel,
+    };
+    pub use crate::additive::AdditiveGp;
+    pub use crate::structure::{
+        fit_structure, learn_structure_and_hypers, learn_structure_gibbs, learn_structure_random,
+        GibbsOptions, NewGroupWeight, StructureBounds, StructureHypers,
+    };
+    pub use crate::surrogate::{AdditiveSurrogate, Surrogate, VarianceMode};
 }

@@ -6,10 +6,20 @@
 //!
 //! Batched entry points ([`Kernel::cross`], [`Kernel::gram`], [`Kernel::gram_grad_contract`])
 //! take point sets as faer matrices with one point per row. Their default implementations loop
-//! over pairs; kernels override them where a matrix-multiply formulation is faster (SE-ARD).
+//! over pairs; kernels override them where a matrix-multiply formulation is faster (SE-ARD and
+//! Matérn: GEMM distance form and an O(n² d) gradient contraction; additive: per component).
 
+mod additive;
+mod any;
+mod laplace;
+mod matern;
+mod radial;
 mod se_ard;
 
+pub use additive::Additive;
+pub use any::AnyKernel;
+pub use laplace::Laplace;
+pub use matern::{Matern32Ard, Matern52Ard};
 pub use se_ard::SeArd;
 
 use crate::error::Result;

@@ -1,17 +1,19 @@
 //! Squared-exponential kernel with automatic relevance determination (thesis ch. 6 §1.1).
 
+use super::radial::{radial_cross, radial_grad_contract, se_profile, ArdSpec};
 use super::Kernel;
 use crate::error::{GpError, Result};
-use faer::linalg::matmul::matmul;
-use faer::prelude::ReborrowMut;
-use faer::{Accum, Mat, MatMut, MatRef};
+use faer::{MatMut, MatRef};
 use serde::{Deserialize, Serialize};
 
 /// `k(x, x') = s² · exp(−½ Σ_j (x_j − x'_j)² / ℓ_j²)` (thesis ch. 6 §1.1).
 ///
 /// Log-parameters, in order: `[log s², log ℓ_1, …, log ℓ_d]`. Default bounds (unit-cube
 /// inputs): `s² ∈ [1e-4, 1e4]`, `ℓ_j ∈ [1e-3, 1e2]`.
+///
+/// Deserialisation validates like [`SeArd::new`] and `bounds` may be omitted (defaults).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "ArdSpec")]
 pub struct SeArd {
     /// Signal variance `s²`.
     pub signal_var: f64,
@@ -45,6 +47,15 @@ impl SeArd {
         })
     }
 
+    /// `new` followed by `with_bounds` when `bounds` is given (the deserialisation path).
+    fn from_spec(spec: ArdSpec) -> Result<Self> {
+        let k = Self::new(spec.signal_var, spec.lengthscales)?;
+        match spec.bounds {
+            Some(b) => k.with_bounds(b),
+            None => Ok(k),
+        }
+    }
+
     /// An isotropic kernel: the same lengthscale in all `d` dimensions.
     pub fn isotropic(signal_var: f64, lengthscale: f64, d: usize) -> Result<Self> {
         Self::new(signal_var, vec![lengthscale; d])
@@ -52,13 +63,7 @@ impl SeArd {
 
     /// Replaces the log-parameter bounds (same order as the parameters).
     pub fn with_bounds(mut self, bounds: Vec<(f64, f64)>) -> Result<Self> {
-        if bounds.len() != self.n_params() {
-            return Err(GpError::DimensionMismatch {
-                what: "SeArd bounds",
-                expected: self.n_params(),
-                got: bounds.len(),
-            });
-        }
+        check_bounds("SeArd bounds", &self.param_names(), &bounds)?;
         self.bounds = bounds;
         Ok(self)
     }
@@ -90,6 +95,30 @@ pub(crate) fn check_positive(name: &str, v: f64) -> Result<()> {
 
 pub(crate) fn check_positive_indexed(name: &str, j: usize, v: f64) -> Result<()> {
     check_positive(&format!("{name}[{j}]"), v)
+}
+
+/// Checks a log-parameter box: one `(lo, hi)` per parameter, both finite, `lo ≤ hi`.
+pub(crate) fn check_bounds(
+    what: &'static str,
+    names: &[String],
+    bounds: &[(f64, f64)],
+) -> Result<()> {
+    if bounds.len() != names.len() {
+        return Err(GpError::DimensionMismatch {
+            what,
+            expected: names.len(),
+            got: bounds.len(),
+        });
+    }
+    for (name, &(lo, hi)) in names.iter().zip(bounds) {
+        if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+            return Err(GpError::InvalidArgument {
+                what,
+                reason: format!("bounds of {name} are ({lo}, {hi}); need finite lo <= hi"),
+            });
+        }
+    }
+    Ok(())
 }
 
 pub(crate) fn check_log_params(names: Vec<String>, p: &[f64]) -> Result<()> {
@@ -174,34 +203,26 @@ impl Kernel for SeArd {
         k
     }
 
+    /// O(n² d) with one exponential per pair `i ≥ k` and no per-pair calls (ch. 6 §1.3; the
+    /// ML-II hot path). For `d ≥ 16` it is the matrix form: with `M = ½(W + Wᵀ) ⊙ K`,
+    /// `Σ_ik M_ik (x_ij − x_kj)²/ℓ_j² = (2 Σ_i x_ij² (M1)_i − 2 x_jᵀ M x_j)/ℓ_j²` on centred
+    /// inputs, with two GEMMs; below that a fused pairwise loop, which is as fast there.
+    fn gram_grad_contract(&self, x: MatRef<'_, f64>, w: MatRef<'_, f64>) -> Vec<f64> {
+        radial_grad_contract(x, w, &self.lengthscales, self.signal_var, se_profile)
+    }
+
     /// Matrix-multiply form: `‖a/ℓ − b/ℓ‖² = ‖a/ℓ‖² + ‖b/ℓ‖² − 2 (a/ℓ)(b/ℓ)ᵀ`, so the cost is
-    /// one GEMM of `m×d` by `d×n` plus an elementwise exponential.
-    fn cross(&self, a: MatRef<'_, f64>, b: MatRef<'_, f64>, mut out: MatMut<'_, f64>) {
-        let d = self.dim();
-        let scale = |x: MatRef<'_, f64>| {
-            Mat::from_fn(x.nrows(), d, |i, j| x[(i, j)] / self.lengthscales[j])
-        };
-        let (sa, sb) = (scale(a), scale(b));
-        let norms = |s: &Mat<f64>| -> Vec<f64> {
-            (0..s.nrows())
-                .map(|i| (0..d).map(|j| s[(i, j)] * s[(i, j)]).sum())
-                .collect()
-        };
-        let (na, nb) = (norms(&sa), norms(&sb));
-        matmul(
-            out.rb_mut(),
-            Accum::Replace,
-            sa.as_ref(),
-            sb.as_ref().transpose(),
-            -2.0,
-            faer::get_global_parallelism(),
-        );
-        let s2 = self.signal_var;
-        for j in 0..out.ncols() {
-            for (i, &na_i) in na.iter().enumerate() {
-                let v: f64 = out[(i, j)];
-                out[(i, j)] = s2 * (-0.5 * (v + na_i + nb[j]).max(0.0)).exp();
-            }
-        }
+    /// one GEMM of `m×d` by `d×n` plus an elementwise exponential. The points are first
+    /// centred on their common mean (differences are unchanged, and the cancellation error of
+    /// the expansion shrinks from `ε‖a/ℓ‖²` to `ε‖(a − c)/ℓ‖²`).
+    fn cross(&self, a: MatRef<'_, f64>, b: MatRef<'_, f64>, out: MatMut<'_, f64>) {
+        radial_cross(a, b, &self.lengthscales, self.signal_var, se_profile, out);
+    }
+}
+
+impl TryFrom<ArdSpec> for SeArd {
+    type Error = GpError;
+    fn try_from(spec: ArdSpec) -> Result<Self> {
+        Self::from_spec(spec)
     }
 }

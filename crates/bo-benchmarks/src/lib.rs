@@ -1,0 +1,25 @@
+//! # bo-benchmarks
+//!
+//! Benchmark objectives for the BO, EBO and BOIDP code, all maximised and all implementing
+//! [`bo_acquisition::Objective`]:
+//!
+//! * [`rover`]: the rover trajectory task, 60-D (ch. 8 §5.4), with its obstacle list as data
+//!   ([`rover_obstacles`]);
+//! * [`push`]: thin adapters that make kitchen-sim's pushing tasks (push-3D, push-4D,
+//!   push-14D) `Objective`s.
+
+pub mod push;
+pub mod rover;
+pub mod rover_obstacles;
+
+pub use push::{push14, push3, push3_random_goal, push4, push4_random_goal, PushObjective};
+pub use rover::{EndpointMode, Rover60};
+
+/// The names most users need: `use bo_benchmarks::prelude::*;`.
+pub mod prelude {
+    pub use crate::push::{
+        push14, push3, push3_random_goal, push4, push4_random_goal, PushObjective,
+    };
+    pub use crate::rover::{EndpointMode, Rover60};
+    pub use bo_acquisition::objective::{EvalError, Objective};
+}

@@ -1,0 +1,173 @@
+//! `cargo xtask reproduce <chapter> [--profile smoke|quick|full]`: the shared plumbing
+//! (profiles, seeds, results folders, reports, progress bars) and one module per chapter.
+
+use anyhow::{bail, Context};
+use clap::{Args, ValueEnum};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+pub mod ch2;
+
+/// Every chapter `reproduce` knows, with a one-line description.
+pub const CHAPTERS: &[(&str, &str)] = &[("ch2", "GP prior and posterior (thesis Fig. 2-1)")];
+
+/// How much compute a reproduction spends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Profile {
+    /// Seconds to a few minutes; what CI runs.
+    Smoke,
+    /// Minutes: faithful but smaller.
+    Quick,
+    /// The thesis' budgets.
+    Full,
+}
+
+/// Arguments of `cargo xtask reproduce`.
+#[derive(Debug, Clone, Args)]
+pub struct ReproduceArgs {
+    /// Chapter to reproduce (`ch2`, ..., or `all`).
+    pub chapter: String,
+    /// Compute profile.
+    #[arg(long, value_enum, default_value_t = Profile::Quick)]
+    pub profile: Profile,
+    /// Experiment within the chapter (default: all of them).
+    #[arg(long)]
+    pub exp: Option<String>,
+    /// Master seed; every random choice of the run derives from it.
+    #[arg(long, default_value_t = 20200)]
+    pub seed: u64,
+    /// Folder under which `<chapter>/<experiment>/` is written.
+    #[arg(long, default_value = "results")]
+    pub out: PathBuf,
+    /// Hide progress bars (they are also hidden when stderr is not a terminal).
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Runs the chapter(s) named in `args`.
+pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
+    let chapters: Vec<&str> = if args.chapter == "all" {
+        CHAPTERS.iter().map(|(c, _)| *c).collect()
+    } else {
+        vec![args.chapter.as_str()]
+    };
+    let mut failed = Vec::new();
+    for chapter in chapters {
+        let outcome = match chapter {
+            "ch2" => ch2::run(args)?,
+            other => bail!("unknown chapter {other:?}; `cargo xtask list` shows the known ones"),
+        };
+        if !outcome.all_pass() {
+            failed.push(chapter.to_string());
+        }
+    }
+    if failed.is_empty() {
+        Ok(())
+    } else {
+        bail!("claims FAILED in {}: see their report.md", failed.join(", "))
+    }
+}
+
+/// One claim of a chapter checked against our numbers.
+#[derive(Debug, Clone, Serialize)]
+pub struct Claim {
+    /// What is claimed (from the spec).
+    pub claim: String,
+    /// The thesis' value, or the reference value we compare to.
+    pub reference: String,
+    /// Our value.
+    pub ours: String,
+    /// The rule that decides PASS/FAIL.
+    pub rule: String,
+    /// Whether the rule holds.
+    pub pass: bool,
+}
+
+/// What a chapter run produced.
+#[derive(Debug, Default)]
+pub struct Outcome {
+    /// Every checked claim.
+    pub claims: Vec<Claim>,
+}
+
+impl Outcome {
+    /// True when every claim passed.
+    pub fn all_pass(&self) -> bool {
+        self.claims.iter().all(|c| c.pass)
+    }
+}
+
+/// `results/<chapter>/<experiment>/`, created.
+pub fn experiment_dir(args: &ReproduceArgs, chapter: &str, experiment: &str) -> anyhow::Result<PathBuf> {
+    let dir = args.out.join(chapter).join(experiment);
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    Ok(dir)
+}
+
+/// Derives the seed of a sub-task from the master seed (SplitMix64 of `master ⊕ tag`), so that
+/// every (experiment, repeat, method) stream is fixed by the one master seed.
+pub fn sub_seed(master: u64, tag: &str, index: u64) -> u64 {
+    let mut h: u64 = master ^ 0x9E37_79B9_7F4A_7C15;
+    for b in tag.bytes().chain(index.to_le_bytes()) {
+        h ^= b as u64;
+        h = h.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = h;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        h = z ^ (z >> 31);
+    }
+    h
+}
+
+/// A progress bar that stays silent when asked or when stderr is not a terminal.
+pub fn progress(args: &ReproduceArgs, len: u64, what: &str) -> indicatif::ProgressBar {
+    use std::io::IsTerminal;
+    if args.quiet || !std::io::stderr().is_terminal() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(len);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{msg:>12} [{bar:40}] {pos}/{len} {elapsed_precise}")
+            .expect("static template")
+            .progress_chars("=> "),
+    );
+    bar.set_message(what.to_string());
+    bar
+}
+
+/// Writes `report.md`: a header with the run's settings, free text, and the claims table.
+pub fn write_report(
+    dir: &Path,
+    title: &str,
+    args: &ReproduceArgs,
+    body: &str,
+    claims: &[Claim],
+    seconds: f64,
+) -> anyhow::Result<()> {
+    let mut md = format!(
+        "# {title}\n\nProfile `{:?}`, master seed `{}`, wall time {seconds:.2} s. \
+         Regenerate with `cargo xtask reproduce {} --profile {} --seed {}`.\n\n{body}\n\n",
+        args.profile,
+        args.seed,
+        args.chapter,
+        format!("{:?}", args.profile).to_lowercase(),
+        args.seed
+    );
+    md.push_str("| claim | reference | ours | rule | result |\n|---|---|---|---|---|\n");
+    for c in claims {
+        md.push_str(&format!(
+            "| {} | {} | {} | {} | {} |\n",
+            c.claim,
+            c.reference,
+            c.ours,
+            c.rule,
+            if c.pass { "PASS" } else { "FAIL" }
+        ));
+    }
+    let path = dir.join("report.md");
+    std::fs::write(&path, md).with_context(|| format!("writing {}", path.display()))?;
+    let json = serde_json::to_string_pretty(claims)?;
+    std::fs::write(dir.join("claims.json"), json)?;
+    Ok(())
+}
