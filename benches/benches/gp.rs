@@ -15,7 +15,11 @@ use strong_priors_benches::uniform_points;
 
 fn targets(x: &Mat<f64>) -> Vec<f64> {
     (0..x.nrows())
-        .map(|i| (0..x.ncols()).map(|j| (3.0 * x[(i, j)] + j as f64).sin()).sum::<f64>())
+        .map(|i| {
+            (0..x.ncols())
+                .map(|j| (3.0 * x[(i, j)] + j as f64).sin())
+                .sum::<f64>()
+        })
         .collect()
 }
 
@@ -32,7 +36,14 @@ fn bench_matmul(c: &mut Criterion) {
         let mut out = Mat::zeros(n, n);
         g.bench_with_input(BenchmarkId::new("gemm_f64", n), &n, |bch, _| {
             bch.iter(|| {
-                matmul(out.as_mut(), Accum::Replace, a.as_ref(), b.as_ref(), 1.0, faer::get_global_parallelism());
+                matmul(
+                    out.as_mut(),
+                    Accum::Replace,
+                    a.as_ref(),
+                    b.as_ref(),
+                    1.0,
+                    faer::get_global_parallelism(),
+                );
                 black_box(out[(0, 0)])
             })
         });
@@ -57,7 +68,9 @@ fn bench_kernel(c: &mut Criterion) {
     let x = vec![0.3; d];
     let y = vec![0.6; d];
     let mut grad = vec![0.0; d];
-    g.bench_function("se_ard_eval_grad_a_d10", |bch| bch.iter(|| black_box(k.eval_grad_a(black_box(&x), &y, &mut grad))));
+    g.bench_function("se_ard_eval_grad_a_d10", |bch| {
+        bch.iter(|| black_box(k.eval_grad_a(black_box(&x), &y, &mut grad)))
+    });
     g.finish();
 }
 
@@ -71,7 +84,12 @@ fn bench_cholesky(c: &mut Criterion) {
             gram[(i, i)] += 1e-2;
         }
         g.bench_with_input(BenchmarkId::new("llt", n), &n, |bch, _| {
-            bch.iter(|| black_box(gp_core::cholesky::cholesky_with_jitter(gram.clone(), Default::default()).expect("PD")))
+            bch.iter(|| {
+                black_box(
+                    gp_core::cholesky::cholesky_with_jitter(gram.clone(), Default::default())
+                        .expect("PD"),
+                )
+            })
         });
     }
     g.finish();
@@ -85,24 +103,41 @@ fn bench_fit_predict(c: &mut Criterion) {
     for n in [1000usize, 2000, 4000] {
         let x = uniform_points(n, d, 7);
         let y = targets(&x);
-        g.bench_with_input(BenchmarkId::new("fit+predict_many_m10000_d10", n), &n, |bch, _| {
-            bch.iter(|| {
-                let gp = ExactGp::fit(kernel(d), x.as_ref(), &y, 1e-2, FitOptions::default()).expect("fit");
-                black_box(gp.predict_many(cand.as_ref()).expect("predict"))
-            })
-        });
+        g.bench_with_input(
+            BenchmarkId::new("fit+predict_many_m10000_d10", n),
+            &n,
+            |bch, _| {
+                bch.iter(|| {
+                    let gp = ExactGp::fit(kernel(d), x.as_ref(), &y, 1e-2, FitOptions::default())
+                        .expect("fit");
+                    black_box(gp.predict_many(cand.as_ref()).expect("predict"))
+                })
+            },
+        );
         let gp = ExactGp::fit(kernel(d), x.as_ref(), &y, 1e-2, FitOptions::default()).expect("fit");
         g.bench_with_input(BenchmarkId::new("fit_only_d10", n), &n, |bch, _| {
-            bch.iter(|| black_box(ExactGp::fit(kernel(d), x.as_ref(), &y, 1e-2, FitOptions::default()).expect("fit")))
+            bch.iter(|| {
+                black_box(
+                    ExactGp::fit(kernel(d), x.as_ref(), &y, 1e-2, FitOptions::default())
+                        .expect("fit"),
+                )
+            })
         });
-        g.bench_with_input(BenchmarkId::new("predict_many_only_m10000_d10", n), &n, |bch, _| {
-            bch.iter(|| black_box(gp.predict_many(cand.as_ref()).expect("predict")))
-        });
+        g.bench_with_input(
+            BenchmarkId::new("predict_many_only_m10000_d10", n),
+            &n,
+            |bch, _| bch.iter(|| black_box(gp.predict_many(cand.as_ref()).expect("predict"))),
+        );
         if n == 1000 {
             let q = vec![0.4; d];
             let (mut dm, mut dv) = (vec![0.0; d], vec![0.0; d]);
             g.bench_function("predict_grad_single_n1000", |bch| {
-                bch.iter(|| black_box(gp.predict_grad(black_box(&q), &mut dm, &mut dv).expect("grad")))
+                bch.iter(|| {
+                    black_box(
+                        gp.predict_grad(black_box(&q), &mut dm, &mut dv)
+                            .expect("grad"),
+                    )
+                })
             });
         }
     }
@@ -117,13 +152,31 @@ fn bench_append(c: &mut Criterion) {
     let x = uniform_points(n + 1, d, 8);
     let y = targets(&x);
     let x_old = x.as_ref().subrows(0, n).to_owned();
-    let gp = ExactGp::fit(kernel(d), x_old.as_ref(), &y[..n], 1e-2, FitOptions::default()).expect("fit");
+    let gp = ExactGp::fit(
+        kernel(d),
+        x_old.as_ref(),
+        &y[..n],
+        1e-2,
+        FitOptions::default(),
+    )
+    .expect("fit");
     let new_x: Vec<f64> = (0..d).map(|j| x[(n, j)]).collect();
     g.bench_function("rank1_append_n2000", |bch| {
-        bch.iter_batched(|| gp.clone(), |mut gp| { gp.append(&new_x, y[n]).expect("append"); black_box(gp) }, criterion::BatchSize::LargeInput)
+        bch.iter_batched(
+            || gp.clone(),
+            |mut gp| {
+                gp.append(&new_x, y[n]).expect("append");
+                black_box(gp)
+            },
+            criterion::BatchSize::LargeInput,
+        )
     });
     g.bench_function("fresh_fit_n2001", |bch| {
-        bch.iter(|| black_box(ExactGp::fit(kernel(d), x.as_ref(), &y, 1e-2, FitOptions::default()).expect("fit")))
+        bch.iter(|| {
+            black_box(
+                ExactGp::fit(kernel(d), x.as_ref(), &y, 1e-2, FitOptions::default()).expect("fit"),
+            )
+        })
     });
     g.finish();
 }
@@ -135,13 +188,36 @@ fn bench_ml2(c: &mut Criterion) {
     for n in [200usize, 500] {
         let x = uniform_points(n, d, 9);
         let y = targets(&x);
-        let opts = Ml2Options { restarts: 5, ..Default::default() };
+        let opts = Ml2Options {
+            restarts: 5,
+            ..Default::default()
+        };
         g.bench_with_input(BenchmarkId::new("fit_ml2_d6_5restarts", n), &n, |bch, _| {
-            bch.iter(|| black_box(fit_ml2(kernel(d), x.as_ref(), &y, 1e-2, FitOptions::default(), &opts).expect("ml2")))
+            bch.iter(|| {
+                black_box(
+                    fit_ml2(
+                        kernel(d),
+                        x.as_ref(),
+                        &y,
+                        1e-2,
+                        FitOptions::default(),
+                        &opts,
+                    )
+                    .expect("ml2"),
+                )
+            })
         });
     }
     g.finish();
 }
 
-criterion_group!(benches, bench_matmul, bench_kernel, bench_cholesky, bench_fit_predict, bench_append, bench_ml2);
+criterion_group!(
+    benches,
+    bench_matmul,
+    bench_kernel,
+    bench_cholesky,
+    bench_fit_predict,
+    bench_append,
+    bench_ml2
+);
 criterion_main!(benches);

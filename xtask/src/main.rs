@@ -6,6 +6,8 @@ use clap::{Parser, Subcommand};
 
 mod bench_report;
 mod reproduce;
+mod sim;
+mod sim_kitchen2d;
 
 #[derive(Parser)]
 #[command(name = "xtask", about = "Strong Priors reproduction and tooling")]
@@ -20,6 +22,8 @@ enum Cmd {
     Reproduce(reproduce::ReproduceArgs),
     /// List the chapters and experiments that `reproduce` knows.
     List,
+    /// Render a pushing rollout: `cargo xtask sim push14 --random --seed 1 --out push.gif`.
+    Sim(sim::SimArgs),
     /// Run the criterion benches and write `docs/performance.md`.
     BenchReport(bench_report::BenchReportArgs),
 }
@@ -28,6 +32,7 @@ fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.cmd {
         Cmd::Reproduce(args) => reproduce::run(&args),
+        Cmd::Sim(args) => sim::run(&args),
         Cmd::BenchReport(args) => bench_report::run(&args),
         Cmd::List => {
             for (chapter, what) in reproduce::CHAPTERS {

@@ -1,12 +1,34 @@
 //! # bo-acquisition
 //!
-//! Bayesian optimisation on top of `gp-core`. For now this crate holds the [`Objective`]
-//! trait — the interface every benchmark, simulator task and user experiment implements —
-//! and the unit-cube mapping that the BO loop applies to every box (thesis ch. 6 §0).
+//! Bayesian optimisation on top of `gp-core` (thesis ch. 6):
+//!
+//! - [`objective`]: the [`Objective`] trait every benchmark, simulator task and user experiment
+//!   implements, and the unit-cube mapping the BO loop applies to every box (§0);
+//! - [`acquisition`]: PI, EI, GP-UCB, EST and MES with analytic gradients, averaged over
+//!   hyperparameter samples (§2.1–2.5);
+//! - [`max_value`]: samplers of `y*` — exact mean-field inverse CDF, Gumbel (MES-G), random
+//!   features (MES-R) (§2.6);
+//! - [`additive`]: Add-GP-UCB, Add-EST, Add-MES-G and Add-MES-R per group (§5.1–5.2);
+//! - [`optimize`]: random candidates then bounded L-BFGS (§6.2);
+//! - [`bo_loop`]: the ask/tell optimiser with hyperparameter regimes, JSONL log and resumable
+//!   serialisable state (§6.1), and the [`run`] driver.
+//!
+//! PES and ES (§2.7, feature `entropy-baselines`) are not implemented yet.
 
+pub mod acquisition;
+pub mod additive;
+pub mod bo_loop;
+pub mod error;
+pub mod max_value;
 pub mod objective;
+pub mod optimize;
 
+pub use acquisition::{Acquisition, Ensemble, Marginalised, Score};
+pub use bo_loop::{run, BoConfig, BoOptimizer, BoState, HyperRegime, Method, ProblemSpec};
+pub use error::AcqError;
+pub use max_value::{ExactCdfSampler, GumbelSampler, MaxValueSampler, MeanFieldCdf, RffMaxSampler};
 pub use objective::{check_input, from_unit, to_unit, EvalError, Objective};
+pub use optimize::{maximize, AcqOptimizerConfig, Maximum};
 
 /// The names most users need: `use bo_acquisition::prelude::*;`.
 pub mod prelude {

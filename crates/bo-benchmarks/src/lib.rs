@@ -6,11 +6,14 @@
 //! * [`rover`]: the rover trajectory task, 60-D (ch. 8 §5.4), with its obstacle list as data
 //!   ([`rover_obstacles`]);
 //! * [`push`]: thin adapters that make kitchen-sim's pushing tasks (push-3D, push-4D,
-//!   push-14D) `Objective`s.
+//!   push-14D) `Objective`s;
+//! * [`synthetic`]: the ch. 6 §7 test functions (Branin, Hartmann 3/6, Eggholder, Shekel,
+//!   Michalewicz) and seeded GP / additive-GP prior draws with exact maxima.
 
 pub mod push;
 pub mod rover;
 pub mod rover_obstacles;
+pub mod synthetic;
 
 pub use push::{push14, push3, push3_random_goal, push4, push4_random_goal, PushObjective};
 pub use rover::{EndpointMode, Rover60};
@@ -21,5 +24,6 @@ pub mod prelude {
         push14, push3, push3_random_goal, push4, push4_random_goal, PushObjective,
     };
     pub use crate::rover::{EndpointMode, Rover60};
+    pub use crate::synthetic::prelude::*;
     pub use bo_acquisition::objective::{EvalError, Objective};
 }

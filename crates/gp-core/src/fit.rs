@@ -40,7 +40,7 @@ pub struct Ml2Options {
 }
 
 impl Default for Ml2Options {
-    /// 5 random restarts, 100 iterations each, `σ² ∈ [1e-6, 10]` [A], free noise, seed 0.
+    /// 5 random restarts, 100 iterations each, `σ² ∈ [1e-6, 10]` \[A\], free noise, seed 0.
     fn default() -> Self {
         Self {
             restarts: 5,
@@ -206,12 +206,11 @@ pub fn fit_ml2<K: Kernel + Clone>(
         })
         .collect();
     let last_eval_error = runs.iter().rev().find_map(|(_, e)| e.clone());
-    let best = best_of(runs.into_iter().map(|(r, _)| r)).map_err(|e| {
-        match (&e, last_eval_error) {
+    let best =
+        best_of(runs.into_iter().map(|(r, _)| r)).map_err(|e| match (&e, last_eval_error) {
             (GpError::Numerical { .. }, Some(eval_err)) => eval_err,
             _ => e,
-        }
-    })?;
+        })?;
     tracing::debug!(lml = -best.f, params = ?best.x, "fit_ml2: best start");
     let mut k = kernel.clone();
     k.set_log_params(&best.x[..np])?;
@@ -259,13 +258,13 @@ pub struct HyperPrior {
     pub initial_lengthscale: f64,
     /// Support of the flat prior on `log σ²` (model units).
     pub log_noise_bounds: (f64, f64),
-    /// Initial slice width in log space for every coordinate [A].
+    /// Initial slice width in log space for every coordinate \[A\].
     pub slice_width: f64,
 }
 
 impl Default for HyperPrior {
     /// The ch. 6 §1.4 numbers: Gamma(2.5, 5), start at ℓ = 0.3; `σ² ∈ [1e-6, 10]` and slice
-    /// width 1 (one e-fold) are our choices [A].
+    /// width 1 (one e-fold) are our choices \[A\].
     fn default() -> Self {
         Self {
             lengthscale_shape: 2.5,

@@ -86,8 +86,7 @@ fn validate_bounds(bounds: &[(f64, f64)], n: usize) -> Result<()> {
         });
     }
     for (i, &(lo, hi)) in bounds.iter().enumerate() {
-        if lo.is_nan() || hi.is_nan() || lo > hi || lo == f64::INFINITY || hi == f64::NEG_INFINITY
-        {
+        if lo.is_nan() || hi.is_nan() || lo > hi || lo == f64::INFINITY || hi == f64::NEG_INFINITY {
             return Err(GpError::InvalidArgument {
                 what: "bounds",
                 reason: format!("bound {i} is ({lo}, {hi}); need lo ≤ hi, no NaN"),
@@ -278,14 +277,20 @@ pub fn minimize_bounded(
             value: x0[i],
         });
     }
-    let mut x: Vec<f64> = x0.iter().zip(bounds).map(|(&v, &b)| project(v, b)).collect();
+    let mut x: Vec<f64> = x0
+        .iter()
+        .zip(bounds)
+        .map(|(&v, &b)| project(v, b))
+        .collect();
     let mut g = vec![0.0; n];
     let mut fx = f(&x, &mut g);
     let mut evals = 1;
     if !fx.is_finite() || g.iter().any(|v| !v.is_finite()) {
         return Err(GpError::Numerical {
             what: "minimize_bounded",
-            reason: format!("objective value {fx} or its gradient is not finite at the start point {x:?}"),
+            reason: format!(
+                "objective value {fx} or its gradient is not finite at the start point {x:?}"
+            ),
         });
     }
 
@@ -321,14 +326,15 @@ pub fn minimize_bounded(
         };
         fix_outward(&mut d);
         let mut gd: f64 = g.iter().zip(&d).map(|(a, b)| a * b).sum();
-        if !(gd < 0.0) {
+        // (NaN counts as "not a descent direction".)
+        if gd.is_nan() || gd >= 0.0 {
             for i in 0..n {
                 d[i] = if free[i] { -g[i] } else { 0.0 };
             }
             fix_outward(&mut d);
             gd = g.iter().zip(&d).map(|(a, b)| a * b).sum();
             have_curvature = false;
-            if !(gd < 0.0) {
+            if gd >= 0.0 {
                 // No free variable has a usable gradient: a KKT point to working precision.
                 converged = true;
                 break;

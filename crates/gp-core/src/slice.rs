@@ -53,7 +53,10 @@ pub fn slice_sample<R: Rng + ?Sized>(
     rng: &mut R,
 ) -> Result<Vec<Vec<f64>>> {
     let d = x0.len();
-    for (what, len) in [("slice_sample bounds", bounds.len()), ("slice_sample widths", widths.len())] {
+    for (what, len) in [
+        ("slice_sample bounds", bounds.len()),
+        ("slice_sample widths", widths.len()),
+    ] {
         if len != d {
             return Err(GpError::DimensionMismatch {
                 what,
@@ -168,7 +171,10 @@ fn update_coordinate<R: Rng + ?Sized>(
             break;
         }
     }
-    tracing::debug!(coordinate = j, "slice_sample: interval collapsed, state kept");
+    tracing::debug!(
+        coordinate = j,
+        "slice_sample: interval collapsed, state kept"
+    );
     x[j] = x_j;
     Ok(lp)
 }

@@ -63,6 +63,7 @@ pub fn inv_mills(u: f64) -> f64 {
 ///
 /// Acklam's rational approximation followed by one Halley step on `Ψ(x) − p`, which brings the
 /// relative error to about machine precision.
+#[allow(clippy::excessive_precision)] // Acklam's published coefficients, kept verbatim
 pub fn norm_quantile(p: f64) -> f64 {
     if !(0.0..=1.0).contains(&p) || p.is_nan() {
         return f64::NAN;
@@ -140,6 +141,7 @@ mod tests {
     }
 
     #[test]
+    #[allow(clippy::excessive_precision)] // mpmath reference values, kept verbatim
     fn log_cdf_is_continuous_across_the_tail_switch() {
         // Reference values from mpmath at 50 digits: log Ψ(−30 ∓ 1e-9).
         let a = log_norm_cdf(TAIL - 1e-9);

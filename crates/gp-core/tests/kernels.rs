@@ -382,7 +382,7 @@ fn additive_decomposes_into_components() {
     // Component gradients are zero outside the group and sum to the full gradient.
     let mut full = vec![0.0; 4];
     add.eval_grad_a(&a, &b, &mut full);
-    let mut sum = vec![0.0; 4];
+    let mut sum = [0.0; 4];
     for m in 0..3 {
         let mut g = vec![f64::NAN; 4];
         let v = add.eval_component_grad_a(m, &a, &b, &mut g);
@@ -594,4 +594,20 @@ fn any_kernel_dispatches_like_the_inner_kernel() {
         any.gram_grad_contract(x.as_ref(), w.as_ref()),
         typed.gram_grad_contract(x.as_ref(), w.as_ref())
     );
+}
+
+#[test]
+fn empty_point_sets_are_handled() {
+    for k in all_kernels() {
+        let d = k.dim();
+        let (empty, some) = (Mat::<f64>::zeros(0, d), random_points(3, d, 99));
+        let mut out = Mat::zeros(0, 3);
+        k.cross(empty.as_ref(), some.as_ref(), out.as_mut());
+        let mut out = Mat::zeros(3, 0);
+        k.cross(some.as_ref(), empty.as_ref(), out.as_mut());
+        assert_eq!(k.gram(empty.as_ref()).nrows(), 0);
+        let w = Mat::<f64>::zeros(0, 0);
+        let c = k.gram_grad_contract(empty.as_ref(), w.as_ref());
+        assert_eq!(c, vec![0.0; k.n_params()], "{k:?}");
+    }
 }

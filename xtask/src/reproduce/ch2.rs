@@ -1,7 +1,9 @@
 //! Chapter 2, Fig. 2-1: a 1-D GP prior with sample paths, and the posterior after a few noisy
 //! observations (thesis eq. 2.1–2.2), plus numeric checks of the posterior at the data.
 
-use super::{experiment_dir, progress, sub_seed, write_report, Claim, Outcome, Profile, ReproduceArgs};
+use super::{
+    experiment_dir, progress, sub_seed, write_report, Claim, Outcome, Profile, ReproduceArgs,
+};
 use anyhow::Context;
 use faer::Mat;
 use gp_core::prelude::*;
@@ -30,7 +32,15 @@ fn setup(profile: Profile) -> Setup {
         Profile::Quick => (250, 20_000),
         Profile::Full => (500, 100_000),
     };
-    Setup { grid, n_obs: 6, n_paths: 5, mc_draws, signal_var: 1.0, lengthscale: 0.1, noise_var: 0.01 }
+    Setup {
+        grid,
+        n_obs: 6,
+        n_paths: 5,
+        mc_draws,
+        signal_var: 1.0,
+        lengthscale: 0.1,
+        noise_var: 0.01,
+    }
 }
 
 /// Runs the Fig. 2-1 reproduction.
@@ -51,19 +61,27 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Outcome> {
     let truth = &prior_paths[s.n_paths];
     let mut rng = ChaCha8Rng::seed_from_u64(sub_seed(args.seed, "ch2/data", 0));
     // Stratified: one uniformly random grid input in each of n_obs equal slices of [0, 1].
-    let idx: Vec<usize> =
-        (0..s.n_obs).map(|i| rng.random_range(i * s.grid / s.n_obs..(i + 1) * s.grid / s.n_obs)).collect();
+    let idx: Vec<usize> = (0..s.n_obs)
+        .map(|i| rng.random_range(i * s.grid / s.n_obs..(i + 1) * s.grid / s.n_obs))
+        .collect();
     let x_obs = Mat::from_fn(s.n_obs, 1, |i, _| grid[(idx[i], 0)]);
     let y_obs: Vec<f64> = idx
         .iter()
         .map(|&i| truth[i] + s.noise_var.sqrt() * rng.sample::<f64, _>(StandardNormal))
         .collect();
-    let gp = ExactGp::fit(kernel.clone(), x_obs.as_ref(), &y_obs, s.noise_var, Default::default())?;
+    let gp = ExactGp::fit(
+        kernel.clone(),
+        x_obs.as_ref(),
+        &y_obs,
+        s.noise_var,
+        Default::default(),
+    )?;
     let (post_mean, post_var) = gp.predict_many(grid.as_ref())?;
     let mut rng = ChaCha8Rng::seed_from_u64(sub_seed(args.seed, "ch2/posterior", 0));
     let post_draws = gp.sample_posterior(grid.as_ref(), s.n_paths, &mut rng)?;
-    let post_paths: Vec<Vec<f64>> =
-        (0..s.n_paths).map(|c| (0..s.grid).map(|i| post_draws[(i, c)]).collect()).collect();
+    let post_paths: Vec<Vec<f64>> = (0..s.n_paths)
+        .map(|c| (0..s.grid).map(|i| post_draws[(i, c)]).collect())
+        .collect();
     bar.inc(1);
 
     // Check 1: the posterior at the data against the closed form, eq. 2.1–2.2, solved
@@ -76,8 +94,10 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Outcome> {
         let (m, v) = gp.predict(&[x_obs[(i, 0)]])?;
         max_mean_err = max_mean_err.max((m - cf_mean[i]).abs());
         max_var_err = max_var_err.max((v - cf_var[i]).abs());
-        rows.push(serde_json::json!({"x": x_obs[(i, 0)], "y": y_obs[i], "mean": m, "var": v,
-            "closed_form_mean": cf_mean[i], "closed_form_var": cf_var[i]}));
+        rows.push(
+            serde_json::json!({"x": x_obs[(i, 0)], "y": y_obs[i], "mean": m, "var": v,
+            "closed_form_mean": cf_mean[i], "closed_form_var": cf_var[i]}),
+        );
     }
     bar.inc(1);
 
@@ -95,7 +115,17 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Outcome> {
     // (one observation alone gives s²σ²/(s² + σ²) < σ²; more data only shrinks it).
     let max_var_at_data = cf_var.iter().cloned().fold(f64::MIN, f64::max);
 
-    plot(&dir.join("fig2-1.png"), &s, grid.as_ref(), &prior_paths[..s.n_paths], &post_mean, &post_var, &post_paths, &x_obs, &y_obs)?;
+    plot(
+        &dir.join("fig2-1.png"),
+        &s,
+        grid.as_ref(),
+        &prior_paths[..s.n_paths],
+        &post_mean,
+        &post_var,
+        &post_paths,
+        &x_obs,
+        &y_obs,
+    )?;
     bar.inc(1);
     bar.finish_and_clear();
 
@@ -122,14 +152,18 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Outcome> {
             pass: max_var_err <= 1e-9,
         },
         Claim {
-            claim: format!("mean of {} joint posterior draws at the data matches μ", s.mc_draws),
+            claim: format!(
+                "mean of {} joint posterior draws at the data matches μ",
+                s.mc_draws
+            ),
             reference: "z = 0".into(),
             ours: format!("max |z| = {worst_z:.2}"),
             rule: "max |z| ≤ 4 (6 points)".into(),
             pass: worst_z <= 4.0,
         },
         Claim {
-            claim: "latent posterior variance at an observed input is below the noise variance".into(),
+            claim: "latent posterior variance at an observed input is below the noise variance"
+                .into(),
             reference: format!("σ² = {}", s.noise_var),
             ours: format!("max σ²_t(x_i) = {max_var_at_data:.4}"),
             rule: "< σ²".into(),
@@ -144,10 +178,22 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Outcome> {
          no numbers for this figure, so the checks below compare against the closed form.",
         s.signal_var, s.lengthscale, s.noise_var, s.n_obs, s.n_paths
     );
-    write_report(&dir, "Chapter 2 — GP prior and posterior (Fig. 2-1)", args, &body, &claims, start.elapsed().as_secs_f64())?;
+    write_report(
+        &dir,
+        "Chapter 2 — GP prior and posterior (Fig. 2-1)",
+        args,
+        &body,
+        &claims,
+        start.elapsed().as_secs_f64(),
+    )?;
     println!("ch2 fig2-1: wrote {}", dir.display());
     for c in &claims {
-        println!("  [{}] {} — {}", if c.pass { "PASS" } else { "FAIL" }, c.claim, c.ours);
+        println!(
+            "  [{}] {} — {}",
+            if c.pass { "PASS" } else { "FAIL" },
+            c.claim,
+            c.ours
+        );
     }
     Ok(Outcome { claims })
 }
@@ -157,34 +203,58 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Outcome> {
 /// The prior Gram of a fine grid under a smooth kernel is numerically singular, and a
 /// jittered Cholesky would add visible white noise to the paths; a symmetric eigendecomposition
 /// with negative round-off eigenvalues clamped to zero samples the exact Gaussian instead.
-fn sample_prior(kernel: &SeArd, x: faer::MatRef<'_, f64>, n: usize, rng: &mut ChaCha8Rng) -> anyhow::Result<Vec<Vec<f64>>> {
+fn sample_prior(
+    kernel: &SeArd,
+    x: faer::MatRef<'_, f64>,
+    n: usize,
+    rng: &mut ChaCha8Rng,
+) -> anyhow::Result<Vec<Vec<f64>>> {
     let k = kernel.gram(x);
     let eig = k
         .self_adjoint_eigen(faer::Side::Lower)
         .map_err(|e| anyhow::anyhow!("eigendecomposition of the prior Gram failed: {e:?}"))?;
     let (u, s) = (eig.U(), eig.S());
     let m = x.nrows();
-    let root: Vec<f64> = (0..m).map(|j| s.column_vector()[j].max(0.0).sqrt()).collect();
+    let root: Vec<f64> = (0..m)
+        .map(|j| s.column_vector()[j].max(0.0).sqrt())
+        .collect();
     let mut out = Vec::with_capacity(n);
     for _ in 0..n {
-        let z: Vec<f64> = (0..m).map(|j| root[j] * rng.sample::<f64, _>(StandardNormal)).collect();
-        out.push((0..m).map(|i| (0..m).map(|j| u[(i, j)] * z[j]).sum()).collect());
+        let z: Vec<f64> = (0..m)
+            .map(|j| root[j] * rng.sample::<f64, _>(StandardNormal))
+            .collect();
+        out.push(
+            (0..m)
+                .map(|i| (0..m).map(|j| u[(i, j)] * z[j]).sum())
+                .collect(),
+        );
     }
     Ok(out)
 }
 
 /// Eq. 2.1–2.2 at the training inputs, by LU with partial pivoting of `K + σ²I`.
-fn closed_form_at_data(kernel: &SeArd, x: faer::MatRef<'_, f64>, y: &[f64], noise_var: f64) -> (Vec<f64>, Vec<f64>) {
+fn closed_form_at_data(
+    kernel: &SeArd,
+    x: faer::MatRef<'_, f64>,
+    y: &[f64],
+    noise_var: f64,
+) -> (Vec<f64>, Vec<f64>) {
     use faer::linalg::solvers::Solve;
     let n = x.nrows();
     let k = kernel.gram(x);
-    let ky = Mat::from_fn(n, n, |i, j| k[(i, j)] + if i == j { noise_var } else { 0.0 });
+    let ky = Mat::from_fn(n, n, |i, j| {
+        k[(i, j)] + if i == j { noise_var } else { 0.0 }
+    });
     let lu = ky.partial_piv_lu();
     let yv = Mat::from_fn(n, 1, |i, _| y[i]);
     let alpha = lu.solve(&yv);
     let kinv_k = lu.solve(&k);
-    let mean = (0..n).map(|i| (0..n).map(|j| k[(i, j)] * alpha[(j, 0)]).sum()).collect();
-    let var = (0..n).map(|i| k[(i, i)] - (0..n).map(|j| k[(i, j)] * kinv_k[(j, i)]).sum::<f64>()).collect();
+    let mean = (0..n)
+        .map(|i| (0..n).map(|j| k[(i, j)] * alpha[(j, 0)]).sum())
+        .collect();
+    let var = (0..n)
+        .map(|i| k[(i, i)] - (0..n).map(|j| k[(i, j)] * kinv_k[(j, i)]).sum::<f64>())
+        .collect();
     (mean, var)
 }
 
@@ -206,10 +276,22 @@ fn plot(
     let xs: Vec<f64> = (0..grid.nrows()).map(|i| grid[(i, 0)]).collect();
     let prior_mean = vec![0.0; xs.len()];
     let prior_var = vec![s.signal_var; xs.len()];
-    let palette = [RGBColor(31, 119, 180), RGBColor(255, 127, 14), RGBColor(44, 160, 44), RGBColor(148, 103, 189), RGBColor(140, 86, 75)];
+    let palette = [
+        RGBColor(31, 119, 180),
+        RGBColor(255, 127, 14),
+        RGBColor(44, 160, 44),
+        RGBColor(148, 103, 189),
+        RGBColor(140, 86, 75),
+    ];
     for (panel, (title, mean, var, paths, obs)) in panels.iter().zip([
         ("GP prior", &prior_mean, &prior_var, prior_paths, false),
-        ("GP posterior", &post_mean.to_vec(), &post_var.to_vec(), post_paths, true),
+        (
+            "GP posterior",
+            &post_mean.to_vec(),
+            &post_var.to_vec(),
+            post_paths,
+            true,
+        ),
     ]) {
         let mut chart = ChartBuilder::on(panel)
             .caption(title, ("sans-serif", 28))
@@ -222,19 +304,37 @@ fn plot(
             .iter()
             .zip(mean.iter().zip(var.iter()))
             .map(|(&x, (&m, &v))| (x, m + 2.0 * v.max(0.0).sqrt()))
-            .chain(xs.iter().zip(mean.iter().zip(var.iter())).rev().map(|(&x, (&m, &v))| (x, m - 2.0 * v.max(0.0).sqrt())))
+            .chain(
+                xs.iter()
+                    .zip(mean.iter().zip(var.iter()))
+                    .rev()
+                    .map(|(&x, (&m, &v))| (x, m - 2.0 * v.max(0.0).sqrt())),
+            )
             .collect();
-        chart.draw_series(std::iter::once(Polygon::new(band, RGBColor(200, 200, 200).mix(0.5))))?;
+        chart.draw_series(std::iter::once(Polygon::new(
+            band,
+            RGBColor(200, 200, 200).mix(0.5),
+        )))?;
         for (p, path) in paths.iter().enumerate() {
             let c = palette[p % palette.len()];
-            chart.draw_series(LineSeries::new(xs.iter().cloned().zip(path.iter().cloned()), c.stroke_width(2)))?;
+            chart.draw_series(LineSeries::new(
+                xs.iter().cloned().zip(path.iter().cloned()),
+                c.stroke_width(2),
+            ))?;
         }
-        chart.draw_series(LineSeries::new(xs.iter().cloned().zip(mean.iter().cloned()), BLACK.stroke_width(3)))?;
+        chart.draw_series(LineSeries::new(
+            xs.iter().cloned().zip(mean.iter().cloned()),
+            BLACK.stroke_width(3),
+        ))?;
         if obs {
-            chart.draw_series((0..y_obs.len()).map(|i| Circle::new((x_obs[(i, 0)], y_obs[i]), 7, RED.stroke_width(3))))?;
+            chart.draw_series(
+                (0..y_obs.len())
+                    .map(|i| Circle::new((x_obs[(i, 0)], y_obs[i]), 7, RED.stroke_width(3))),
+            )?;
         }
     }
-    root.present().with_context(|| format!("writing {}", path.display()))?;
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }
 
@@ -259,7 +359,11 @@ mod tests {
         assert!(outcome.all_pass(), "{:?}", outcome.claims);
         let dir = out.join("ch2").join("fig2-1");
         let png = std::fs::metadata(dir.join("fig2-1.png")).expect("figure written");
-        assert!(png.len() > 10_000, "figure suspiciously small: {} bytes", png.len());
+        assert!(
+            png.len() > 10_000,
+            "figure suspiciously small: {} bytes",
+            png.len()
+        );
         let report = std::fs::read_to_string(dir.join("report.md")).expect("report written");
         assert!(report.contains("| PASS |") && !report.contains("| FAIL |"));
         assert!(report.contains("master seed `7`"));

@@ -65,7 +65,10 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
     if failed.is_empty() {
         Ok(())
     } else {
-        bail!("claims FAILED in {}: see their report.md", failed.join(", "))
+        bail!(
+            "claims FAILED in {}: see their report.md",
+            failed.join(", ")
+        )
     }
 }
 
@@ -99,7 +102,11 @@ impl Outcome {
 }
 
 /// `results/<chapter>/<experiment>/`, created.
-pub fn experiment_dir(args: &ReproduceArgs, chapter: &str, experiment: &str) -> anyhow::Result<PathBuf> {
+pub fn experiment_dir(
+    args: &ReproduceArgs,
+    chapter: &str,
+    experiment: &str,
+) -> anyhow::Result<PathBuf> {
     let dir = args.out.join(chapter).join(experiment);
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     Ok(dir)
@@ -128,9 +135,11 @@ pub fn progress(args: &ReproduceArgs, len: u64, what: &str) -> indicatif::Progre
     }
     let bar = indicatif::ProgressBar::new(len);
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{msg:>12} [{bar:40}] {pos}/{len} {elapsed_precise}")
-            .expect("static template")
-            .progress_chars("=> "),
+        indicatif::ProgressStyle::with_template(
+            "{msg:>12} [{bar:40}] {pos}/{len} {elapsed_precise}",
+        )
+        .expect("static template")
+        .progress_chars("=> "),
     );
     bar.set_message(what.to_string());
     bar

@@ -1,5 +1,8 @@
 //! ML-II and H-slice tests on data drawn from GPs with known hyperparameters.
 
+// Index loops mirror the formulas (H x, KKT per coordinate) more plainly than iterators.
+#![allow(clippy::needless_range_loop)]
+
 use super::*;
 use crate::cholesky::{cholesky_with_jitter, JitterPolicy};
 use crate::kernel::SeArd;
@@ -97,7 +100,10 @@ fn ml2_recovers_lengthscales_of_a_gp_draw() {
 
     // Stationary point (interior: no bound is active here).
     let g = gp.lml_grad();
-    assert!(g.iter().all(|v| v.abs() < 1e-3), "gradient at the optimum {g:?}");
+    assert!(
+        g.iter().all(|v| v.abs() < 1e-3),
+        "gradient at the optimum {g:?}"
+    );
 
     // log ℓ̂ within 4 asymptotic standard errors of the truth (two-sided p ≈ 6e-5 each).
     let se = mle_standard_errors(&gp);
@@ -119,8 +125,14 @@ fn ml2_recovers_lengthscales_of_a_gp_draw() {
     for k in -10..=10 {
         let mut eta = est.clone();
         eta[1] += 0.1 * k as f64;
-        let lml = gp.refit_with_log_params(&eta).unwrap().log_marginal_likelihood();
-        assert!(lml <= gp.log_marginal_likelihood() + 1e-6, "offset {k}: {lml}");
+        let lml = gp
+            .refit_with_log_params(&eta)
+            .unwrap()
+            .log_marginal_likelihood();
+        assert!(
+            lml <= gp.log_marginal_likelihood() + 1e-6,
+            "offset {k}: {lml}"
+        );
     }
 }
 
@@ -142,8 +154,15 @@ fn ml2_is_never_worse_than_its_first_start() {
                 seed,
                 ..Ml2Options::default()
             };
-            let gp = fit_ml2(start.clone(), x.as_ref(), &y, n0, FitOptions::default(), &opts)
-                .unwrap();
+            let gp = fit_ml2(
+                start.clone(),
+                x.as_ref(),
+                &y,
+                n0,
+                FitOptions::default(),
+                &opts,
+            )
+            .unwrap();
             assert!(
                 gp.log_marginal_likelihood() >= before,
                 "seed {seed}, restarts {restarts}: {} < {before}",
@@ -167,8 +186,24 @@ fn ml2_is_reproducible_and_standardized_mode_works() {
         ..Ml2Options::default()
     };
     let start = SeArd::isotropic(1.0, 0.5, 2).unwrap();
-    let a = fit_ml2(start.clone(), x.as_ref(), &y, 0.1, FitOptions::default(), &opts).unwrap();
-    let b = fit_ml2(start.clone(), x.as_ref(), &y, 0.1, FitOptions::default(), &opts).unwrap();
+    let a = fit_ml2(
+        start.clone(),
+        x.as_ref(),
+        &y,
+        0.1,
+        FitOptions::default(),
+        &opts,
+    )
+    .unwrap();
+    let b = fit_ml2(
+        start.clone(),
+        x.as_ref(),
+        &y,
+        0.1,
+        FitOptions::default(),
+        &opts,
+    )
+    .unwrap();
     assert_eq!(a.log_params(), b.log_params());
     // Standardising an affine image of y gives the same model-unit hyperparameters as fitting
     // the standardised data directly.
@@ -178,7 +213,12 @@ fn ml2_is_reproducible_and_standardized_mode_works() {
     let y_std: Vec<f64> = y_shifted.iter().map(|&v| sc.to_model(v)).collect();
     let d = fit_ml2(start, x.as_ref(), &y_std, 0.1, FitOptions::default(), &opts).unwrap();
     for (u, v) in c.log_params().iter().zip(d.log_params()) {
-        assert!((u - v).abs() < 1e-6, "{:?} vs {:?}", c.log_params(), d.log_params());
+        assert!(
+            (u - v).abs() < 1e-6,
+            "{:?} vs {:?}",
+            c.log_params(),
+            d.log_params()
+        );
     }
 }
 
@@ -195,7 +235,15 @@ fn fixed_noise_is_kept() {
         .unwrap()
         .log_marginal_likelihood();
     // init_noise_var is ignored when the noise is fixed.
-    let gp = fit_ml2(start.clone(), x.as_ref(), &y, 0.5, FitOptions::default(), &opts).unwrap();
+    let gp = fit_ml2(
+        start.clone(),
+        x.as_ref(),
+        &y,
+        0.5,
+        FitOptions::default(),
+        &opts,
+    )
+    .unwrap();
     assert_eq!(gp.model_noise_var(), 0.037);
     assert!(gp.log_marginal_likelihood() > before);
     assert_ne!(gp.kernel().log_params(), start.log_params());
@@ -253,13 +301,22 @@ fn gamma_log_density_in_log_space_is_normalisable_with_the_jacobian() {
         .sum::<f64>()
         * h;
     let exact = 0.75 * std::f64::consts::PI.sqrt() / 5f64.powf(2.5);
-    assert!((integral / exact - 1.0).abs() < 1e-8, "{integral} vs {exact}");
+    assert!(
+        (integral / exact - 1.0).abs() < 1e-8,
+        "{integral} vs {exact}"
+    );
 }
 
 #[test]
 fn parameter_roles_from_names() {
-    assert_eq!(HyperPrior::role("log_lengthscale[3]"), ParamRole::LogLengthscale);
-    assert_eq!(HyperPrior::role("group[1].log_lengthscale[0]"), ParamRole::LogLengthscale);
+    assert_eq!(
+        HyperPrior::role("log_lengthscale[3]"),
+        ParamRole::LogLengthscale
+    );
+    assert_eq!(
+        HyperPrior::role("group[1].log_lengthscale[0]"),
+        ParamRole::LogLengthscale
+    );
     assert_eq!(HyperPrior::role("log_rate[2]"), ParamRole::LogRate);
     assert_eq!(HyperPrior::role("log_signal_var"), ParamRole::Flat);
     assert_eq!(HyperPrior::role("group[0].log_signal_var"), ParamRole::Flat);
@@ -271,8 +328,16 @@ fn hslice_returns_e_models_inside_bounds_reproducibly() {
     let k = SeArd::isotropic(1.0, 0.5, 2).unwrap();
     let prior = HyperPrior::default();
     let run = |seed| {
-        sample_hyperparameters(k.clone(), x.as_ref(), &y, 0.05, &prior, HSLICE_DEFAULT_SAMPLES, seed)
-            .unwrap()
+        sample_hyperparameters(
+            k.clone(),
+            x.as_ref(),
+            &y,
+            0.05,
+            &prior,
+            HSLICE_DEFAULT_SAMPLES,
+            seed,
+        )
+        .unwrap()
     };
     let a = run(17);
     assert_eq!(a.len(), 10);
@@ -302,15 +367,17 @@ fn hslice_reproduces_the_lengthscale_prior_when_the_data_are_silent() {
     let x = Mat::from_fn(1, 1, |_, _| 0.3);
     let k = SeArd::isotropic(1.0, 0.5, 1).unwrap();
     let n = 1500;
-    let s = sample_hyperparameters(k, x.as_ref(), &[0.7], 0.1, &HyperPrior::default(), n, 2)
-        .unwrap();
+    let s =
+        sample_hyperparameters(k, x.as_ref(), &[0.7], 0.1, &HyperPrior::default(), n, 2).unwrap();
     let log_l: Vec<f64> = s.iter().map(|g| g.kernel().lengthscales[0].ln()).collect();
     let l: Vec<f64> = log_l.iter().map(|v| v.exp()).collect();
     let sq: Vec<f64> = l.iter().map(|v| (v - 0.5) * (v - 0.5)).collect();
     let batch = |v: &[f64]| {
         let nb = 30;
         let b = v.len() / nb;
-        let m: Vec<f64> = (0..nb).map(|k| v[k * b..(k + 1) * b].iter().sum::<f64>() / b as f64).collect();
+        let m: Vec<f64> = (0..nb)
+            .map(|k| v[k * b..(k + 1) * b].iter().sum::<f64>() / b as f64)
+            .collect();
         let mean = m.iter().sum::<f64>() / nb as f64;
         let var = m.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (nb - 1) as f64;
         (mean, (var / nb as f64).sqrt())
@@ -322,7 +389,10 @@ fn hslice_reproduces_the_lengthscale_prior_when_the_data_are_silent() {
         ("E[log l]", &log_l, psi_2_5 - 5f64.ln()),
     ] {
         let (m, se) = batch(v);
-        assert!((m - exact).abs() < 4.5 * se, "{what}: {m} vs {exact} (s.e. {se})");
+        assert!(
+            (m - exact).abs() < 4.5 * se,
+            "{what}: {m} vs {exact} (s.e. {se})"
+        );
     }
 }
 
@@ -333,12 +403,19 @@ fn hslice_reproduces_the_lengthscale_prior_when_the_data_are_silent() {
 fn hslice_samples_concentrate_near_the_ml2_estimate() {
     let (x, y) = gp_draw(&truth(), 100, 0.01, 6);
     let start = SeArd::isotropic(1.0, 0.3, 2).unwrap();
-    let ml2 = fit_ml2(start.clone(), x.as_ref(), &y, 0.05, FitOptions::default(), &Ml2Options::default())
-        .unwrap();
+    let ml2 = fit_ml2(
+        start.clone(),
+        x.as_ref(),
+        &y,
+        0.05,
+        FitOptions::default(),
+        &Ml2Options::default(),
+    )
+    .unwrap();
     let se = mle_standard_errors(&ml2);
     let eta_hat = ml2.log_params();
-    let s = sample_hyperparameters(start, x.as_ref(), &y, 0.05, &HyperPrior::default(), 10, 3)
-        .unwrap();
+    let s =
+        sample_hyperparameters(start, x.as_ref(), &y, 0.05, &HyperPrior::default(), 10, 3).unwrap();
     for gp in &s {
         let eta = gp.log_params();
         for j in 1..3 {

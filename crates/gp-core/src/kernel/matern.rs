@@ -12,7 +12,6 @@
 
 use super::radial::{
     matern32_profile, matern52_profile, radial_cross, radial_grad_contract, scaled_sqdist, ArdSpec,
-    Profile,
 };
 use super::se_ard::{check_bounds, check_log_params, check_positive, check_positive_indexed};
 use super::Kernel;

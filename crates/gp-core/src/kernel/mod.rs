@@ -22,6 +22,10 @@ pub use laplace::Laplace;
 pub use matern::{Matern32Ard, Matern52Ard};
 pub use se_ard::SeArd;
 
+/// See [`radial::clear_avx_upper_state`]: call it before scalar hot loops that follow faer
+/// calls (the batched defaults below do).
+pub(crate) use radial::clear_avx_upper_state;
+
 use crate::error::Result;
 use faer::{Mat, MatMut, MatRef};
 
@@ -62,6 +66,7 @@ pub trait Kernel: Send + Sync + std::fmt::Debug {
 
     /// Fills `out[i, j] = k(a_i, b_j)` for the rows of `a` (m×d) and `b` (n×d).
     fn cross(&self, a: MatRef<'_, f64>, b: MatRef<'_, f64>, mut out: MatMut<'_, f64>) {
+        clear_avx_upper_state();
         let (ra, rb) = (rows_of(a), rows_of(b));
         let d = a.ncols();
         for j in 0..b.nrows() {
@@ -76,6 +81,7 @@ pub trait Kernel: Send + Sync + std::fmt::Debug {
     fn gram(&self, x: MatRef<'_, f64>) -> Mat<f64> {
         let n = x.nrows();
         let d = x.ncols();
+        clear_avx_upper_state();
         let rx = rows_of(x);
         let mut k = Mat::zeros(n, n);
         for j in 0..n {
@@ -98,6 +104,7 @@ pub trait Kernel: Send + Sync + std::fmt::Debug {
         let n = x.nrows();
         let d = x.ncols();
         let p = self.n_params();
+        clear_avx_upper_state();
         let rx = rows_of(x);
         let mut acc = vec![0.0; p];
         let mut g = vec![0.0; p];

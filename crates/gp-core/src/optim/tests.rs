@@ -1,5 +1,8 @@
 //! Tests of the projected L-BFGS against closed-form minimisers and KKT conditions.
 
+// Index loops mirror the formulas (H x, KKT per coordinate) more plainly than iterators.
+#![allow(clippy::needless_range_loop)]
+
 use super::*;
 
 const FREE: (f64, f64) = (f64::NEG_INFINITY, f64::INFINITY);
@@ -157,7 +160,10 @@ fn beale_from_standard_start() {
     let b = [(-4.5, 4.5); 2];
     let r = minimize_bounded(&mut beale, &[1.0, 1.0], &b, &tight()).unwrap();
     assert!(r.converged);
-    assert!((r.x[0] - 3.0).abs() < 1e-6 && (r.x[1] - 0.5).abs() < 1e-6, "{r:?}");
+    assert!(
+        (r.x[0] - 3.0).abs() < 1e-6 && (r.x[1] - 0.5).abs() < 1e-6,
+        "{r:?}"
+    );
 }
 
 /// Box QP `½ xᵀHx − bᵀx` in 20-D, checked against an independent solver: cyclic coordinate
@@ -174,7 +180,9 @@ fn bounded_quadratic_20d_matches_coordinate_descent() {
     let h: Vec<Vec<f64>> = (0..n)
         .map(|i| {
             (0..n)
-                .map(|j| (0..n).map(|k| a[k][i] * a[k][j]).sum::<f64>() + if i == j { 0.5 } else { 0.0 })
+                .map(|j| {
+                    (0..n).map(|k| a[k][i] * a[k][j]).sum::<f64>() + if i == j { 0.5 } else { 0.0 }
+                })
                 .collect()
         })
         .collect();
@@ -200,9 +208,17 @@ fn bounded_quadratic_20d_matches_coordinate_descent() {
         }
     }
     let n_active = xc.iter().filter(|v| v.abs() == 0.5).count();
-    assert!(n_active >= 3, "test should exercise active bounds, got {n_active}");
+    assert!(
+        n_active >= 3,
+        "test should exercise active bounds, got {n_active}"
+    );
     for i in 0..n {
-        assert!((r.x[i] - xc[i]).abs() < 1e-7, "coordinate {i}: {} vs {}", r.x[i], xc[i]);
+        assert!(
+            (r.x[i] - xc[i]).abs() < 1e-7,
+            "coordinate {i}: {} vs {}",
+            r.x[i],
+            xc[i]
+        );
     }
     // Line searches compare values of size O(1), so the gradient can only be driven down to
     // about sqrt(ε · λ_max) ≈ 1e-7 before the decrease drowns in rounding.
@@ -234,7 +250,10 @@ fn non_finite_region_is_backed_out_of() {
     for v in &r.x {
         assert!((v - 1.0).abs() < 1e-7, "{r:?}");
     }
-    assert!(nan_trials > 0, "the test must actually visit the non-finite region");
+    assert!(
+        nan_trials > 0,
+        "the test must actually visit the non-finite region"
+    );
 }
 
 /// A finite value with an infinite gradient also marks a point as infeasible.
@@ -270,11 +289,25 @@ fn non_finite_start_is_an_error_and_multistart_skips_it() {
     let b = [(-1.0, 1.0)];
     let e = minimize_bounded(&mut f, &[0.9], &b, &LbfgsbOptions::default()).unwrap_err();
     assert!(matches!(e, GpError::Numerical { .. }), "{e}");
-    let r = multistart(&mut f, &[vec![0.9], vec![-0.8]], 0, &b, &LbfgsbOptions::default(), 1)
-        .unwrap();
+    let r = multistart(
+        &mut f,
+        &[vec![0.9], vec![-0.8]],
+        0,
+        &b,
+        &LbfgsbOptions::default(),
+        1,
+    )
+    .unwrap();
     assert!(r.x[0].abs() < 1e-6);
-    let e = multistart(&mut f, &[vec![0.9], vec![0.7]], 0, &b, &LbfgsbOptions::default(), 1)
-        .unwrap_err();
+    let e = multistart(
+        &mut f,
+        &[vec![0.9], vec![0.7]],
+        0,
+        &b,
+        &LbfgsbOptions::default(),
+        1,
+    )
+    .unwrap_err();
     assert!(matches!(e, GpError::Numerical { .. }));
 }
 
@@ -287,9 +320,15 @@ fn bad_inputs_are_errors() {
     assert!(matches!(e, GpError::InvalidArgument { .. }), "{e}");
     let e = minimize_bounded(&mut rosenbrock, &[f64::NAN, 0.0], &[FREE; 2], &o).unwrap_err();
     assert!(matches!(e, GpError::NonFinite { .. }));
-    let bad = LbfgsbOptions { memory: 0, ..o.clone() };
+    let bad = LbfgsbOptions {
+        memory: 0,
+        ..o.clone()
+    };
     assert!(minimize_bounded(&mut rosenbrock, &[0.0, 0.0], &[FREE; 2], &bad).is_err());
-    let bad = LbfgsbOptions { pgtol: f64::NAN, ..o.clone() };
+    let bad = LbfgsbOptions {
+        pgtol: f64::NAN,
+        ..o.clone()
+    };
     assert!(minimize_bounded(&mut rosenbrock, &[0.0, 0.0], &[FREE; 2], &bad).is_err());
     // Random starts in an unbounded box are impossible.
     assert!(multistart(&mut rosenbrock, &[], 3, &[FREE; 2], &o, 0).is_err());

@@ -9,6 +9,9 @@
 //!   means (30 batches), so autocorrelation is accounted for, and the bound is 4.5 standard
 //!   errors (two-sided t with 29 df: p ≈ 1e-4).
 
+// Index loops mirror the formulas (H x, KKT per coordinate) more plainly than iterators.
+#![allow(clippy::needless_range_loop)]
+
 use super::*;
 use crate::stats::{norm_cdf, norm_pdf, norm_quantile};
 use rand::SeedableRng;
@@ -82,7 +85,15 @@ fn gamma32(x: &[f64]) -> f64 {
 fn gamma_independent_chains_pass_ks() {
     let n = 2000;
     // Start far in the right tail (mean 1.5, sd 0.87): convergence is part of what is tested.
-    let draws = independent_draws(&mut gamma32, &[8.0], &[(0.0, f64::INFINITY)], &[1.0], n, 15, 3);
+    let draws = independent_draws(
+        &mut gamma32,
+        &[8.0],
+        &[(0.0, f64::INFINITY)],
+        &[1.0],
+        n,
+        15,
+        3,
+    );
     let cdf = |x: f64| 1.0 - (-2.0 * x).exp() * (1.0 + 2.0 * x + 2.0 * x * x);
     let d = ks_statistic(draws.iter().map(|v| v[0]).collect(), cdf);
     assert!(d < 1.949 / (n as f64).sqrt(), "KS statistic {d}");
@@ -91,7 +102,17 @@ fn gamma_independent_chains_pass_ks() {
 #[test]
 fn gamma_long_chain_moments() {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
-    let s = slice_sample(&mut gamma32, &[0.01], &[FREE], &[0.5], 6000, 50, 1, &mut rng).unwrap();
+    let s = slice_sample(
+        &mut gamma32,
+        &[0.01],
+        &[FREE],
+        &[0.5],
+        6000,
+        50,
+        1,
+        &mut rng,
+    )
+    .unwrap();
     let x: Vec<f64> = s.iter().map(|v| v[0]).collect();
     assert!(x.iter().all(|&v| v > 0.0));
     assert_close_se("mean", &x, 1.5);
@@ -138,8 +159,17 @@ fn correlated_gaussian_2d() {
         -(u * u - 2.0 * rho * u * v + v * v) / (2.0 * (1.0 - rho * rho))
     };
     let mut rng = ChaCha8Rng::seed_from_u64(21);
-    let s = slice_sample(&mut log_density, &[5.0, 5.0], &[FREE; 2], &[1.0, 2.0], 15_000, 100, 1, &mut rng)
-        .unwrap();
+    let s = slice_sample(
+        &mut log_density,
+        &[5.0, 5.0],
+        &[FREE; 2],
+        &[1.0, 2.0],
+        15_000,
+        100,
+        1,
+        &mut rng,
+    )
+    .unwrap();
     let col = |k: usize| s.iter().map(|v| v[k]).collect::<Vec<_>>();
     assert_close_se("mean 1", &col(0), m1);
     assert_close_se("mean 2", &col(1), m2);
@@ -174,15 +204,33 @@ fn schedule_and_reproducibility() {
         -0.5 * (x[0] * x[0] + x[1] * x[1])
     };
     let mut r1 = ChaCha8Rng::seed_from_u64(99);
-    let a = slice_sample(&mut log_density, &[0.0, 0.0], &[FREE; 2], &[1.0; 2], 10, 150, 3, &mut r1)
-        .unwrap();
+    let a = slice_sample(
+        &mut log_density,
+        &[0.0, 0.0],
+        &[FREE; 2],
+        &[1.0; 2],
+        10,
+        150,
+        3,
+        &mut r1,
+    )
+    .unwrap();
     assert_eq!(a.len(), 10);
     // 180 sweeps × 2 coordinates, each at least 3 evaluations (two interval ends + one draw).
     assert!(calls >= 180 * 2 * 3);
     let mut log_density = |x: &[f64]| -0.5 * (x[0] * x[0] + x[1] * x[1]);
     let mut r2 = ChaCha8Rng::seed_from_u64(99);
-    let b = slice_sample(&mut log_density, &[0.0, 0.0], &[FREE; 2], &[1.0; 2], 10, 150, 3, &mut r2)
-        .unwrap();
+    let b = slice_sample(
+        &mut log_density,
+        &[0.0, 0.0],
+        &[FREE; 2],
+        &[1.0; 2],
+        10,
+        150,
+        3,
+        &mut r2,
+    )
+    .unwrap();
     assert_eq!(a, b);
     // Consecutive kept states differ (the chain moves).
     assert!(a.windows(2).all(|w| w[0] != w[1]));
@@ -193,7 +241,17 @@ fn nan_density_is_outside_the_support() {
     // Exponential(1) written so that the negative half-line gives NaN (sqrt of a negative).
     let mut log_density = |x: &[f64]| -x[0] + 0.0 * x[0].sqrt();
     let mut rng = ChaCha8Rng::seed_from_u64(4);
-    let s = slice_sample(&mut log_density, &[1.0], &[FREE], &[2.0], 6000, 20, 1, &mut rng).unwrap();
+    let s = slice_sample(
+        &mut log_density,
+        &[1.0],
+        &[FREE],
+        &[2.0],
+        6000,
+        20,
+        1,
+        &mut rng,
+    )
+    .unwrap();
     let x: Vec<f64> = s.iter().map(|v| v[0]).collect();
     assert!(x.iter().all(|&v| v >= 0.0));
     assert_close_se("mean", &x, 1.0);
@@ -205,7 +263,16 @@ fn bad_inputs_are_errors() {
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let b = [(-1.0, 1.0)];
     assert!(matches!(
-        slice_sample(&mut ld, &[0.0], &[(-1.0, 1.0); 2], &[1.0], 1, 0, 1, &mut rng),
+        slice_sample(
+            &mut ld,
+            &[0.0],
+            &[(-1.0, 1.0); 2],
+            &[1.0],
+            1,
+            0,
+            1,
+            &mut rng
+        ),
         Err(GpError::DimensionMismatch { .. })
     ));
     assert!(slice_sample(&mut ld, &[0.0], &b, &[0.0], 1, 0, 1, &mut rng).is_err());

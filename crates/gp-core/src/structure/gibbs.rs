@@ -111,7 +111,7 @@ impl GibbsOptions {
         }
     }
 
-    fn validate(&self, d: usize, n_labels: usize) -> Result<()> {
+    pub(super) fn validate(&self, d: usize, n_labels: usize) -> Result<()> {
         let bad =
             |what: &'static str, reason: String| Err(GpError::InvalidArgument { what, reason });
         if !(self.alpha.is_finite() && self.alpha > 0.0) {
@@ -355,6 +355,14 @@ pub(super) fn draw_prior(
         let open = |m: usize| cap.is_none_or(|c| counts[m] < c);
         let total: f64 = (0..n_labels).filter(|&m| open(m)).map(|m| theta[m]).sum();
         let open_labels: Vec<usize> = (0..n_labels).filter(|&m| open(m)).collect();
+        if open_labels.is_empty() {
+            return Err(GpError::InvalidArgument {
+                what: "GibbsOptions::max_group_size",
+                reason: format!(
+                    "{d} dims cannot fit into {n_labels} labels of at most {cap:?} dims"
+                ),
+            });
+        }
         let m = if total > 0.0 && total.is_finite() {
             let mut u = rng.random::<f64>() * total;
             let mut pick = *open_labels.last().unwrap_or(&0);

@@ -298,6 +298,7 @@ pub fn learn_structure_and_hypers(
             reason: "need at least one round".into(),
         });
     }
+    opts.gibbs.validate(d, initial.n_labels())?;
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
     let mut z = match &opts.gibbs.initial_z {
         Some(z) => {

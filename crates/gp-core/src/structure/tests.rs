@@ -717,6 +717,15 @@ fn bad_input_is_an_error() {
     assert!(
         fit_group_hypers(xn.as_ref(), &y, &[0, 1, 1], &h, &GroupMl2Options::default()).is_err()
     );
+    let infeasible = AlternationOptions {
+        gibbs: GibbsOptions {
+            max_group_size: Some(2),
+            size_cap_from_sweep: 0,
+            ..GibbsOptions::default()
+        },
+        ..AlternationOptions::default()
+    };
+    assert!(learn_structure_and_hypers(x.as_ref(), &y, &one, &infeasible).is_err());
     assert!(learn_structure_and_hypers(
         x.as_ref(),
         &y,

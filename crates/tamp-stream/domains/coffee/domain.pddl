@@ -3,14 +3,19 @@
 ; Seven ordinary operators (move, push, pick, place, fill, dump, stir, plus move-holding and
 ; stack) and the two learned primitives (pour, scoop) whose parameters come from streams.
 ; move and move-holding clear CanMove and every other action sets it, so two moves never
-; follow each other. Every action costs 1.
+; follow each other. Every action costs 1. Gripper poses are either free poses (where the
+; empty gripper starts an action: q0, grasp approaches, pushes) or hold poses of an object and
+; grasp (where an action with that object held starts or ends); motions connect free poses,
+; motions holding ?o with ?g connect hold poses of (?o, ?g). This keeps the number of motion
+; stream instances linear in the number of poses per object instead of quadratic in all poses.
 (define (domain kitchen-coffee)
   (:requirements :strips :equality :negative-preconditions :derived-predicates
                  :existential-preconditions :action-costs)
   (:predicates
     ; types and static facts (from the problem and from streams)
     (gripper ?gr) (cup ?o) (spoon ?s) (stirrer ?s) (block ?b) (graspable ?o) (pourer ?o)
-    (pose ?o ?p) (gpose ?gr ?q) (grasp ?o ?g) (control ?c) (tablesupport ?p)
+    (pose ?o ?p) (freepose ?gr ?q) (holdpose ?gr ?q ?o ?g) (grasp ?o ?g) (control ?c)
+    (tablesupport ?p)
     (cangrasp ?gr ?q ?o ?p ?g ?c) (blocksupport ?o ?p ?b ?pb)
     (motion ?gr ?q ?q2 ?t) (motionh ?gr ?q ?o ?g ?q2 ?t)
     (belowfaucet ?gr ?q ?o ?g)

@@ -24,7 +24,8 @@ use std::time::{Duration, Instant};
 /// Options of [`solve_focused`] and [`solve_adaptive`].
 #[derive(Clone, Debug)]
 pub struct FocusedOptions {
-    /// Options of each search.
+    /// Options of each search (default: lazy greedy search with h_FF and helpful actions,
+    /// which suits the large branching factor of motion actions).
     pub search: SearchOptions,
     /// Seed for every stream instance's generator.
     pub seed: u64,
@@ -46,7 +47,10 @@ pub struct FocusedOptions {
 impl Default for FocusedOptions {
     fn default() -> Self {
         FocusedOptions {
-            search: SearchOptions::default(),
+            search: SearchOptions {
+                lazy: true,
+                ..SearchOptions::default()
+            },
             seed: 0,
             time_limit: Some(Duration::from_secs(60)),
             max_evaluations: 100_000,
@@ -201,9 +205,18 @@ fn run(p: &TampProblem, reg: &StreamRegistry, opts: &FocusedOptions, adaptive: b
         let evals_before = eng.evaluations;
         let opt = instantiate(&mut eng, level, opts.max_optimistic);
         let task = eng.ground_over(&opt.universe, &opt.init, opt.first_opt)?;
-        let t_s = Instant::now();
         let result = search(&task, &opts.search, deadline);
-        eprintln!("DBG it {} level {} opt {} fix {} facts {} actions {} axioms {} status {:?} exp {} search {:.2}s total {:.2}s evals {}", stats.iterations, level, opt.insts.len(), opt.fixpoint, task.facts.len(), task.actions.len(), task.axioms.rules.len(), match &result.status { SearchStatus::Solved{actions,..} => format!("solved {}", actions.len()), s => format!("{s:?}") }, result.stats.expanded, t_s.elapsed().as_secs_f64(), start.elapsed().as_secs_f64(), eng.evaluations);
+        tracing::debug!(
+            iteration = stats.iterations,
+            level,
+            optimistic = opt.insts.len(),
+            fixpoint = opt.fixpoint,
+            actions = task.actions.len(),
+            expanded = result.stats.expanded,
+            evaluations = eng.evaluations,
+            status = ?result.status,
+            "focused search"
+        );
         stats.searches += 1;
         stats.expanded += result.stats.expanded;
         stats.search_seconds += result.stats.seconds;

@@ -14,7 +14,8 @@ use std::time::{Duration, Instant};
 /// Options of [`solve_incremental`].
 #[derive(Clone, Debug)]
 pub struct IncrementalOptions {
-    /// Options of each search.
+    /// Options of each search (default: lazy greedy search with h_FF and helpful actions,
+    /// which suits the large branching factor of motion actions).
     pub search: SearchOptions,
     /// Seed for every stream instance's generator.
     pub seed: u64,
@@ -29,7 +30,10 @@ pub struct IncrementalOptions {
 impl Default for IncrementalOptions {
     fn default() -> Self {
         IncrementalOptions {
-            search: SearchOptions::default(),
+            search: SearchOptions {
+                lazy: true,
+                ..SearchOptions::default()
+            },
             seed: 0,
             time_limit: Some(Duration::from_secs(60)),
             max_evaluations: 100_000,

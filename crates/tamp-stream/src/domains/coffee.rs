@@ -96,7 +96,7 @@ impl Scene {
         for o in &self.objects {
             let _ = write!(s, " {} p-{}", o.name, o.name);
         }
-        s.push_str(")\n (:init (gripper gr) (gpose gr q0) (atpose gr q0) (empty gr) (canmove gr)");
+        s.push_str(")\n (:init (gripper gr) (freepose gr q0) (atpose gr q0) (empty gr) (canmove gr)");
         s.push_str(" (block block) (pose block p-block) (atpose block p-block) (pose block pgoal) (clear block)");
         s.push_str(" (cup cup) (cup sugar) (pourer cream) (spoon spoon) (stirrer stirrer)");
         s.push_str(" (hascream cream) (hassugar sugar)");

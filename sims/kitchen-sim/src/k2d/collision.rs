@@ -115,7 +115,10 @@ impl StaticCopy {
                 moving_parts.push(transform_part(p, &rel));
             }
         }
-        let moving_radius = moving_parts.iter().map(|p| p.max_radius()).fold(0.0, f64::max);
+        let moving_radius = moving_parts
+            .iter()
+            .map(|p| p.max_radius())
+            .fold(0.0, f64::max);
         Self {
             obstacles,
             moving,
@@ -148,9 +151,14 @@ impl StaticCopy {
                 continue;
             }
             for (local, shape) in &self.moving {
-                let d = query::distance(&(base * *local), shape.as_ref(), &ob.pose, ob.shape.as_ref())
-                    .map(|d| d.distance as f64)
-                    .unwrap_or(0.0);
+                let d = query::distance(
+                    &(base * *local),
+                    shape.as_ref(),
+                    &ob.pose,
+                    ob.shape.as_ref(),
+                )
+                .map(|d| d.distance as f64)
+                .unwrap_or(0.0);
                 if d < best {
                     best = d;
                     if best <= 0.0 {

@@ -200,7 +200,11 @@ pub fn linear_demo(waypoints: &[Pose], max_speed: f64, dt: f64) -> Result<Vec<Po
         let mut pose = *waypoints.last().unwrap_or(&waypoints[0]);
         for (i, &l) in lengths.iter().enumerate() {
             if arc <= acc + l || i == lengths.len() - 1 {
-                let t = if l > 0.0 { ((arc - acc) / l).clamp(0.0, 1.0) } else { 1.0 };
+                let t = if l > 0.0 {
+                    ((arc - acc) / l).clamp(0.0, 1.0)
+                } else {
+                    1.0
+                };
                 pose = waypoints[i].lerp(&waypoints[i + 1], t);
                 break;
             }

@@ -57,7 +57,8 @@ fn finger_center(side: usize, offset: f64) -> [f64; 2] {
 
 impl Gripper {
     pub(crate) fn new(phys: &mut PhysicsWorld, pose: Pose) -> Self {
-        let palm = phys.insert_body(RigidBodyBuilder::kinematic_position_based().pose(pose.to_rapier()));
+        let palm =
+            phys.insert_body(RigidBodyBuilder::kinematic_position_based().pose(pose.to_rapier()));
         let open = OPEN_WIDTH / 2.0;
         let mk = |side: usize| {
             let c = finger_center(side, open);
@@ -262,15 +263,6 @@ impl World {
         Ok(n)
     }
 
-    /// Closes the fingers instantly (no simulation) as far as they go.
-    pub(crate) fn close_instantly(&mut self) {
-        for side in 0..2 {
-            let want = self.gripper.offsets[side];
-            let free = self.finger_free_travel(side, want);
-            self.gripper.offsets[side] -= free;
-        }
-    }
-
     /// How far finger `side` can move inwards, up to `want`, before touching an object.
     fn finger_free_travel(&self, side: usize, want: f64) -> f64 {
         if want <= 0.0 {
@@ -317,9 +309,14 @@ impl World {
             let fpose = self.gripper.finger_pose(side, self.gripper.offsets[side]);
             let fshape = finger_shape();
             parts.iter().any(|(shape, local)| {
-                query::distance(&fpose, fshape.as_ref(), &(body_pose * *local), shape.as_ref())
-                    .map(|d| (d.distance as f64) < TOUCH_DISTANCE)
-                    .unwrap_or(false)
+                query::distance(
+                    &fpose,
+                    fshape.as_ref(),
+                    &(body_pose * *local),
+                    shape.as_ref(),
+                )
+                .map(|d| (d.distance as f64) < TOUCH_DISTANCE)
+                .unwrap_or(false)
             })
         };
         Ok(touches(0) && touches(1))
@@ -359,7 +356,7 @@ impl World {
 
     /// Sets up a grasp without simulating (reference code `set_grasped`): the gripper at
     /// `gripper_pose`, the object below it so that the grasp is at `ratio` of its height
-    /// (or along its handle), fingers closed onto it, joint made. Returns whether both
+    /// (or along its handle), fingers at the object's width, joint made. Returns whether both
     /// fingers touch (if not, nothing is held).
     pub fn teleport_grasped(
         &mut self,
@@ -383,9 +380,10 @@ impl World {
         let off = kind.grasp_offset(ratio);
         let obj_pose = gripper_pose.compose(&Pose::new(-off[0], -off[1], 0.0));
         self.set_object_pose(object, obj_pose)?;
-        self.gripper.offsets = [OPEN_WIDTH / 2.0; 2];
+        // Fingers straight at the closed width, as `set_grasped` does (closing from open could
+        // be blocked by a cup wall next to a spoon standing in the cup).
+        self.gripper.offsets = [kind.grasp_width() / 2.0 + CLOSE_GAP; 2];
         self.teleport_gripper(gripper_pose)?;
-        self.close_instantly();
         self.grasp(object)
     }
 }
@@ -398,7 +396,9 @@ pub fn linear_poses(start: Pose, target: Pose, max_speed: f64, dt: f64) -> Vec<P
         .max((target.y - start.y).abs())
         .max((target.angle - start.angle).abs());
     let n = (largest / (max_speed * dt)).ceil() as usize;
-    (1..=n).map(|k| start.lerp(&target, k as f64 / n as f64)).collect()
+    (1..=n)
+        .map(|k| start.lerp(&target, k as f64 / n as f64))
+        .collect()
 }
 
 fn check_pose(what: &'static str, p: &Pose) -> Result<(), K2dError> {

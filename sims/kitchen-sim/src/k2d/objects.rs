@@ -322,7 +322,10 @@ impl FaucetSpec {
 
     /// Where particles appear (below the nozzle).
     pub fn nozzle(&self) -> [f64; 2] {
-        [self.x - self.arm + self.thickness / 2.0, self.height - 3.0 * self.thickness]
+        [
+            self.x - self.arm + self.thickness / 2.0,
+            self.height - 3.0 * self.thickness,
+        ]
     }
 
     /// The sensor column below the nozzle: `(x_min, x_max, y_min, y_max)`.
@@ -455,7 +458,9 @@ mod tests {
     #[test]
     fn impossible_cups_are_rejected_by_value() {
         let e = CupSpec::new(0.0, 4.0).unwrap_err();
-        assert!(matches!(e, K2dError::InvalidParameter { what: "cup width", value, .. } if value == 0.0));
+        assert!(
+            matches!(e, K2dError::InvalidParameter { what: "cup width", value, .. } if value == 0.0)
+        );
         assert!(CupSpec::new(1.0, 4.0).is_err(), "walls meet");
         assert!(CupSpec::new(4.0, 0.5).is_err(), "no room above the bottom");
         assert!(CupSpec::new(f64::NAN, 4.0).is_err());

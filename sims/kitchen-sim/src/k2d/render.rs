@@ -111,7 +111,7 @@ pub struct RenderOptions {
     pub frame_width: u32,
     /// Frames in a PNG strip (taken evenly from the recording, always including the last).
     pub strip_frames: usize,
-    /// Lines of text drawn over the last frame (or every GIF frame).
+    /// Lines of text written in a band under the frames.
     pub caption: Vec<String>,
     /// View override `(x_min, x_max, y_min, y_max)`.
     pub view: Option<(f64, f64, f64, f64)>,
@@ -169,6 +169,17 @@ fn contained(scene: &SceneInfo, snap: &Snapshot, q: [f64; 2]) -> bool {
     })
 }
 
+/// Indices of the particles of `snap` that are in no cup and no spoon bowl (spilled or still
+/// falling): the ones drawn red.
+pub fn spilled_particles(scene: &SceneInfo, snap: &Snapshot) -> Vec<usize> {
+    snap.particles
+        .iter()
+        .enumerate()
+        .filter(|(_, q)| !contained(scene, snap, [q[0] as f64, q[1] as f64]))
+        .map(|(i, _)| i)
+        .collect()
+}
+
 struct Frame<'a, 'b> {
     view: (f64, f64, f64, f64),
     scale: f64,
@@ -204,9 +215,9 @@ fn draw_frame(
     scene: &SceneInfo,
     snap: &Snapshot,
     view: (f64, f64, f64, f64),
-    caption: &[String],
 ) -> Result<(), K2dError> {
-    area.fill(&WHITE).map_err(|e| K2dError::Render(e.to_string()))?;
+    area.fill(&WHITE)
+        .map_err(|e| K2dError::Render(e.to_string()))?;
     let (w, h) = area.dim_in_pixel();
     let scale = w as f64 / (view.1 - view.0);
     let f = Frame {
@@ -253,22 +264,56 @@ fn draw_frame(
         let _ = area.draw(&Circle::new(f.px(q), prad, color.filled()));
     }
     let time = format!("t = {:.1} s", snap.step as f64 * DT);
-    let mut lines = vec![time];
-    lines.extend(caption.iter().cloned());
+    draw_lines(area, &[time]);
+    Ok(())
+}
+
+/// Pixel height of one caption line.
+const LINE: u32 = 16;
+
+/// Draws text lines from the top-left corner. Text needs a system font; on a machine without
+/// one the picture is still written, without the words.
+fn draw_lines(area: &DrawingArea<BitMapBackend<'_>, Shift>, lines: &[String]) {
     for (k, line) in lines.iter().enumerate() {
-        // Text needs a system font; a machine without one still gets the picture.
         let _ = area.draw(&Text::new(
             line.clone(),
-            (6, 4 + 16 * k as i32),
-            ("sans-serif", 14).into_font().color(&BLACK),
+            (6, 3 + (LINE as i32) * k as i32),
+            ("sans-serif", 13).into_font().color(&BLACK),
         ));
     }
-    Ok(())
+}
+
+/// Splits off a white caption band under the frames and writes the caption there.
+fn with_caption<'a>(
+    root: DrawingArea<BitMapBackend<'a>, Shift>,
+    frame_height: u32,
+    caption: &[String],
+) -> Result<DrawingArea<BitMapBackend<'a>, Shift>, K2dError> {
+    root.fill(&WHITE)
+        .map_err(|e| K2dError::Render(e.to_string()))?;
+    if caption.is_empty() {
+        return Ok(root);
+    }
+    let (top, band) = root.split_vertically(frame_height);
+    draw_lines(&band, caption);
+    Ok(top)
+}
+
+fn band_height(caption: &[String]) -> u32 {
+    if caption.is_empty() {
+        0
+    } else {
+        LINE * caption.len() as u32 + 6
+    }
 }
 
 /// The view: the override, the scene's fixed view, or the box around every body and the
 /// gripper over all frames (particles left out: spilled ones may have fallen far).
-fn frame_view(scene: &SceneInfo, frames: &[Snapshot], opts: &RenderOptions) -> (f64, f64, f64, f64) {
+fn frame_view(
+    scene: &SceneInfo,
+    frames: &[Snapshot],
+    opts: &RenderOptions,
+) -> (f64, f64, f64, f64) {
     if let Some(v) = opts.view.or(scene.view) {
         return v;
     }
@@ -311,7 +356,7 @@ fn pick_frames(frames: &[Snapshot], n: usize) -> Vec<&Snapshot> {
         .collect()
 }
 
-/// Draws `opts.strip_frames` frames side by side into a PNG; the caption goes on the last.
+/// Draws `opts.strip_frames` frames side by side into a PNG, the caption underneath.
 pub fn render_png_strip(
     scene: &SceneInfo,
     frames: &[Snapshot],
@@ -324,20 +369,17 @@ pub fn render_png_strip(
     let view = frame_view(scene, frames, opts);
     let (fw, fh) = frame_size(view, opts.frame_width);
     let picked = pick_frames(frames, opts.strip_frames.max(1));
-    let root = BitMapBackend::new(path, (fw * picked.len() as u32, fh)).into_drawing_area();
-    let panels = root.split_evenly((1, picked.len()));
-    for (k, (panel, snap)) in panels.iter().zip(&picked).enumerate() {
-        let caption: &[String] = if k + 1 == picked.len() {
-            &opts.caption
-        } else {
-            &[]
-        };
-        draw_frame(panel, scene, snap, view, caption)?;
+    let band = band_height(&opts.caption);
+    let root = BitMapBackend::new(path, (fw * picked.len() as u32, fh + band)).into_drawing_area();
+    let top = with_caption(root.clone(), fh, &opts.caption)?;
+    let panels = top.split_evenly((1, picked.len()));
+    for (panel, snap) in panels.iter().zip(&picked) {
+        draw_frame(panel, scene, snap, view)?;
     }
     root.present().map_err(|e| K2dError::Render(e.to_string()))
 }
 
-/// Writes all frames as an animated GIF with the caption on every frame.
+/// Writes all frames as an animated GIF, the caption under every frame.
 pub fn render_gif(
     scene: &SceneInfo,
     frames: &[Snapshot],
@@ -348,13 +390,16 @@ pub fn render_gif(
         return Err(K2dError::Render("no frames were recorded".into()));
     }
     let view = frame_view(scene, frames, opts);
-    let size = frame_size(view, opts.frame_width);
-    let root = BitMapBackend::gif(path, size, opts.gif_delay_ms)
+    let (fw, fh) = frame_size(view, opts.frame_width);
+    let band = band_height(&opts.caption);
+    let root = BitMapBackend::gif(path, (fw, fh + band), opts.gif_delay_ms)
         .map_err(|e| K2dError::Render(e.to_string()))?
         .into_drawing_area();
     for snap in frames {
-        draw_frame(&root, scene, snap, view, &opts.caption)?;
-        root.present().map_err(|e| K2dError::Render(e.to_string()))?;
+        let top = with_caption(root.clone(), fh, &opts.caption)?;
+        draw_frame(&top, scene, snap, view)?;
+        root.present()
+            .map_err(|e| K2dError::Render(e.to_string()))?;
     }
     Ok(())
 }

@@ -276,7 +276,9 @@ impl ScoopTask {
         let delta = (off[0] * off[0] + off[1] * off[1]).sqrt();
         let params = scoop_params(x);
         let poses = Scoop::poses(TARGET_AT, &cup, &spoon, delta, &params);
-        let start = poses.map(|p| p.start).unwrap_or(Pose::new(5.0, 10.0 + delta, 0.0));
+        let start = poses
+            .map(|p| p.start)
+            .unwrap_or(Pose::new(5.0, 10.0 + delta, 0.0));
         let held = w.teleport_grasped(sid, x[6], start)?;
         Ok((w, held, poses))
     }
@@ -317,7 +319,10 @@ impl ScoreTask for ScoopTask {
         let (mut w, held, poses) = self.scene(x, seed)?;
         let Some(poses) = poses.filter(|_| held) else {
             w.record_now();
-            return Ok(finish(w, Outcome::illegal("grasp failed or no room to scoop", 0)));
+            return Ok(finish(
+                w,
+                Outcome::illegal("grasp failed or no room to scoop", 0),
+            ));
         };
         let checker = super::collision::StaticCopy::of_world(&w, &[]);
         use super::collision::CollisionChecker;

@@ -170,8 +170,8 @@ impl World {
         phys.gravity = Vector::new(0.0, settings.gravity as f32);
         phys.integration_parameters.dt = settings.dt as f32;
         phys.integration_parameters.num_solver_iterations = settings.solver_iterations;
-        phys.integration_parameters.num_internal_stabilization_iterations =
-            settings.stabilization_iterations;
+        phys.integration_parameters
+            .num_internal_stabilization_iterations = settings.stabilization_iterations;
 
         let (x0, x1) = WORLD_X;
         let (y0, y1) = WORLD_Y;
@@ -291,6 +291,16 @@ impl World {
         Ok(())
     }
 
+    /// Adds static geometry (world coordinates), e.g. the holders of spoon and stirrer.
+    pub fn add_static(&mut self, parts: Vec<Part>) {
+        let body = self.phys.insert_body(RigidBodyBuilder::fixed());
+        for p in parts {
+            self.phys
+                .insert_collider(collider_for(&p, 1.0, TABLE_FRICTION), Some(body));
+            self.env_parts.push(p);
+        }
+    }
+
     /// The faucet, if the scene has one.
     pub fn faucet(&self) -> Option<&Faucet> {
         self.faucet.as_ref()
@@ -310,7 +320,9 @@ impl World {
 
     /// The object with this id.
     pub fn object(&self, id: ObjectId) -> Result<&Object, K2dError> {
-        self.objects.get(id.0).ok_or(K2dError::UnknownObjectId(id.0))
+        self.objects
+            .get(id.0)
+            .ok_or(K2dError::UnknownObjectId(id.0))
     }
 
     /// The id of the object named `name`.
@@ -633,11 +645,12 @@ impl World {
         if let Some(f) = self.faucet.as_mut() {
             f.calls += 1;
         }
-        let jitter = Normal::new(0.0, spec.spread.max(0.0)).map_err(|_| K2dError::InvalidParameter {
-            what: "faucet spread",
-            value: spec.spread,
-            reason: "must be a valid standard deviation",
-        })?;
+        let jitter =
+            Normal::new(0.0, spec.spread.max(0.0)).map_err(|_| K2dError::InvalidParameter {
+                what: "faucet spread",
+                value: spec.spread,
+                reason: "must be a valid standard deviation",
+            })?;
         let nozzle = spec.nozzle();
         for _ in 0..count {
             let dx = jitter.sample(&mut self.rng);

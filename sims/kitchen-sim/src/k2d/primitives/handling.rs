@@ -38,7 +38,12 @@ impl Primitive for Move {
             return Ok(Outcome::illegal("no collision-free path", 0));
         };
         let err = world.gripper_pose().metric(&p.target);
-        Ok(Outcome::pass_fail(err < 0.1, err, steps, "did not reach the target"))
+        Ok(Outcome::pass_fail(
+            err < 0.1,
+            err,
+            steps,
+            "did not reach the target",
+        ))
     }
 }
 
@@ -89,7 +94,11 @@ impl Primitive for Pick {
         let mut steps = world.open_gripper(1.0)?;
         let off = kind.grasp_offset(p.grasp_ratio);
         let grasp = Pose::new(pose.x + off[0], pose.y + off[1], 0.0);
-        let above = Pose::new(grasp.x, pose.y + kind.height() + 0.5 + FINGER_HEIGHT / 2.0, 0.0);
+        let above = Pose::new(
+            grasp.x,
+            pose.y + kind.height() + 0.5 + FINGER_HEIGHT / 2.0,
+            0.0,
+        );
         let Some(s) = go_to(world, above, 0.0, &self.motion, &[])? else {
             return Ok(Outcome::illegal("no path above the object", steps));
         };
@@ -100,11 +109,14 @@ impl Primitive for Pick {
         steps += s;
         steps += world.close_gripper(1.0)?;
         let held = world.grasp(id)?;
-        steps += world.move_gripper_linear(
-            Pose::new(grasp.x, grasp.y + EPS, 0.0),
-            self.motion.speed,
-        )?;
-        Ok(Outcome::pass_fail(held, f64::from(u8::from(held)), steps, "fingers did not both touch"))
+        steps +=
+            world.move_gripper_linear(Pose::new(grasp.x, grasp.y + EPS, 0.0), self.motion.speed)?;
+        Ok(Outcome::pass_fail(
+            held,
+            f64::from(u8::from(held)),
+            steps,
+            "fingers did not both touch",
+        ))
     }
 }
 
@@ -155,7 +167,10 @@ impl Primitive for Place {
         let inv = held.relative.relative(&Pose::default());
         let gripper_goal = target_obj.compose(&inv);
         let Some(mut steps) = go_to(world, gripper_goal, 0.0, &self.motion, &[])? else {
-            return Ok(Outcome::illegal("no collision-free path to the placement", 0));
+            return Ok(Outcome::illegal(
+                "no collision-free path to the placement",
+                0,
+            ));
         };
         let object = held.object;
         steps += world.open_gripper(1.0)?;
@@ -171,7 +186,12 @@ impl Primitive for Place {
         let pose = world.object_pose(object)?;
         let err = (pose.x - p.x).abs();
         let ok = err < 0.2 && pose.angle.abs() < 0.1 && (pose.y - support_y).abs() < 0.2;
-        Ok(Outcome::pass_fail(ok, err, steps, "object did not come to rest at the target"))
+        Ok(Outcome::pass_fail(
+            ok,
+            err,
+            steps,
+            "object did not come to rest at the target",
+        ))
     }
 }
 
@@ -250,7 +270,11 @@ impl Primitive for Push {
             success: score > 0.0,
             measure: (fin.x - p.goal_x).abs(),
             steps,
-            reason: if score > 0.0 { None } else { Some("object far from the goal") },
+            reason: if score > 0.0 {
+                None
+            } else {
+                Some("object far from the goal")
+            },
         })
     }
 }
@@ -325,7 +349,10 @@ impl Primitive for Fill {
         world.run(n)?;
         world.run(100)?;
         steps += n + 100;
-        let caught = world.particles_in_cup(held.object)?.len().saturating_sub(before);
+        let caught = world
+            .particles_in_cup(held.object)?
+            .len()
+            .saturating_sub(before);
         let released = world.particles().len() - released_before;
         let fraction = if released > 0 {
             caught as f64 / released as f64
@@ -338,7 +365,11 @@ impl Primitive for Fill {
             success: caught > 0,
             measure: caught as f64,
             steps,
-            reason: if caught > 0 { None } else { Some("no liquid reached the cup") },
+            reason: if caught > 0 {
+                None
+            } else {
+                Some("no liquid reached the cup")
+            },
         })
     }
 }

@@ -173,7 +173,11 @@ impl Primitive for Pour {
             success: score > 0.0,
             measure: fraction,
             steps,
-            reason: if score > 0.0 { None } else { Some("less than 95% reached the target") },
+            reason: if score > 0.0 {
+                None
+            } else {
+                Some("less than 95% reached the target")
+            },
         })
     }
 }
@@ -321,7 +325,10 @@ impl Primitive for Scoop {
         let delta = (rel.x * rel.x + rel.y * rel.y).sqrt();
         let cpose = world.object_pose(cup)?;
         let Some(poses) = Scoop::poses(cpose, &cspec, &sspec, delta, p) else {
-            return Ok(Outcome::illegal("cup too small to scoop with this spoon", 0));
+            return Ok(Outcome::illegal(
+                "cup too small to scoop with this spoon",
+                0,
+            ));
         };
         let checker = StaticCopy::of_world(world, &[]);
         if !checker.pose_free(&poses.start) || !checker.pose_free(&poses.lift) {
@@ -332,12 +339,7 @@ impl Primitive for Scoop {
         };
         let initial = world.particles_in_cup(cup)?.len();
         let dt = world.settings().dt;
-        let waypoints = [
-            world.gripper_pose(),
-            poses.middle,
-            poses.end,
-            poses.lift,
-        ];
+        let waypoints = [world.gripper_pose(), poses.middle, poses.end, poses.lift];
         let demo = linear_demo(&waypoints, cfg.speed, dt)?;
         let dmp = Dmp::fit(&demo, dt, cfg.dmp)?;
         let track = dmp.rollout(dt, demo.len() + 2);
@@ -350,13 +352,10 @@ impl Primitive for Scoop {
         for _ in 0..cfg.balance_rounds {
             world.run(10)?;
             steps += 10;
-            let moving = world
-                .particles_in_spoon(spoon)?
-                .iter()
-                .any(|&i| {
-                    let v = world.particle_velocity(i);
-                    (v[0] * v[0] + v[1] * v[1]).sqrt() > 0.1
-                });
+            let moving = world.particles_in_spoon(spoon)?.iter().any(|&i| {
+                let v = world.particle_velocity(i);
+                (v[0] * v[0] + v[1] * v[1]).sqrt() > 0.1
+            });
             if !moving {
                 break;
             }
@@ -545,7 +544,11 @@ impl Primitive for Stir {
             success: kept >= 0.95,
             measure: kept,
             steps,
-            reason: if kept >= 0.95 { None } else { Some("stirring spilled liquid") },
+            reason: if kept >= 0.95 {
+                None
+            } else {
+                Some("stirring spilled liquid")
+            },
         })
     }
 }

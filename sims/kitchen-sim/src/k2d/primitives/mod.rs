@@ -123,8 +123,14 @@ pub fn go_to(
         return world.move_gripper_linear(goal, cfg.speed).map(Some);
     }
     let checker = StaticCopy::of_world(world, ignore).with_margin(cfg.margin);
-    let Some(path) = plan_motion(&checker, start, goal, motion_angle, &cfg.rrt, &mut world.rng)
-    else {
+    let Some(path) = plan_motion(
+        &checker,
+        start,
+        goal,
+        motion_angle,
+        &cfg.rrt,
+        &mut world.rng,
+    ) else {
         return Ok(None);
     };
     let mut steps = 0;
@@ -135,12 +141,7 @@ pub fn go_to(
 }
 
 /// Checks that `value` lies in `[lo, hi]` (and is finite).
-pub(crate) fn check_in(
-    what: &'static str,
-    value: f64,
-    lo: f64,
-    hi: f64,
-) -> Result<f64, K2dError> {
+pub(crate) fn check_in(what: &'static str, value: f64, lo: f64, hi: f64) -> Result<f64, K2dError> {
     if !value.is_finite() {
         return Err(K2dError::InvalidParameter {
             what,
@@ -149,7 +150,12 @@ pub(crate) fn check_in(
         });
     }
     if value < lo || value > hi {
-        return Err(K2dError::ParameterOutOfRange { what, value, lo, hi });
+        return Err(K2dError::ParameterOutOfRange {
+            what,
+            value,
+            lo,
+            hi,
+        });
     }
     Ok(value)
 }

@@ -1,0 +1,58 @@
+//! bo-acquisition benchmarks: one BO selection (acquisition preparation + optimisation,
+//! thesis ch. 6 §6.4) on a 6-D problem with 50 observations and 10 000 candidates, for MES-G
+//! with K = 100 (issue 3 target: ≤ 20 ms on the 2-core machine) and for EI (Table 6.1 ratio
+//! MES-G(100)/EI ≤ 2.5). The objective is a smooth 6-D test function on the unit cube
+//! (Hartmann-6-like scale), so the bench does not depend on bo-benchmarks.
+
+use bo_acquisition::{BoConfig, BoOptimizer, Method, ProblemSpec};
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use std::hint::black_box;
+use strong_priors_benches::uniform_points;
+
+fn objective(x: &[f64]) -> f64 {
+    x.iter()
+        .enumerate()
+        .map(|(j, &v)| (3.0 * v + j as f64).sin() * (-(v - 0.4).powi(2)).exp())
+        .sum()
+}
+
+/// An optimiser of `method` holding 50 observations of the 6-D objective.
+fn optimiser(method: Method) -> BoOptimizer {
+    let d = 6;
+    let spec = ProblemSpec {
+        name: "smooth-6d".into(),
+        bounds: vec![(0.0, 1.0); d],
+    };
+    let mut cfg = BoConfig::new(method, d);
+    cfg.n_init = 50;
+    cfg.noise_var = 1e-3;
+    let mut opt = BoOptimizer::new(spec, cfg).expect("valid config");
+    let x = uniform_points(50, d, 11);
+    for i in 0..50 {
+        let p: Vec<f64> = (0..d).map(|j| x[(i, j)]).collect();
+        opt.tell(&p, objective(&p)).expect("in-bounds point");
+    }
+    opt
+}
+
+fn bench_selection(c: &mut Criterion) {
+    let mut g = c.benchmark_group("bo_selection_6d_n50_m10000");
+    g.sample_size(10);
+    for (name, method) in [
+        ("mes_g_k100", Method::MesGumbel { k: 100 }),
+        ("mes_g_k1", Method::MesGumbel { k: 1 }),
+        ("ei", Method::Ei),
+    ] {
+        let opt = optimiser(method);
+        g.bench_with_input(BenchmarkId::new(name, 50), &50, |b, _| {
+            b.iter(|| {
+                let mut o = opt.clone();
+                black_box(o.ask().expect("selection"))
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench_selection);
+criterion_main!(benches);

@@ -1,0 +1,293 @@
+//! Acquisition functions with analytic `x`-gradients (thesis ch. 6 §2), marginalised over an
+//! ensemble of hyperparameter samples by averaging (§2.5, "marginalizing hyperparameters").
+//!
+//! Every acquisition here is a *score* `h(μ(x), σ(x))` of the posterior mean and standard
+//! deviation of each ensemble member, averaged over members:
+//! `α(x) = (1/|E|) Σ_η h_η(μ_η(x), σ_η(x))`. A [`Score`] supplies `h` and its partials in `μ`
+//! and `σ`; [`Marginalised`] turns it into an [`Acquisition`] with the chain rule
+//! `∂α = ∂h/∂μ · ∂μ + ∂h/∂σ · ∂σ²/(2σ)`. Larger is always better.
+//!
+//! The standard deviation is that of [`VarianceMode`]: noisy `v_f + σ²` by default ([C], P2).
+
+mod est;
+mod scores;
+
+pub use est::{est_equivalent_ucb_lambda, m_hat, MHatOptions};
+pub use scores::{
+    ei, est, mes, mes_g, mes_g_and_prime, mes_g_prime, pi, posterior_mean, ucb, ucb_lambda,
+    EiScore, MeanScore, MesScore, TargetScore, UcbParams, UcbScore,
+};
+
+use crate::error::{AcqError, Result};
+use faer::MatRef;
+use gp_core::{Surrogate, VarianceMode};
+use rayon::prelude::*;
+
+/// Candidates per parallel task in [`Marginalised`]'s batched scoring.
+const VALUE_CHUNK: usize = 512;
+
+/// Latent variances are floored here in [`VarianceMode::Latent`] so that `σ > 0` (units of
+/// `y²`); where the floor is active the variance gradient is zero.
+pub const LATENT_VAR_FLOOR: f64 = 1e-20;
+
+/// A smooth function of `x` to **maximise**: an acquisition, a posterior mean, a posterior
+/// function sample. What the acquisition optimiser ([`crate::optimize`]) consumes.
+pub trait Acquisition: Send + Sync {
+    /// Input dimension.
+    fn dim(&self) -> usize;
+
+    /// `α(x)`.
+    fn value(&self, x: &[f64]) -> Result<f64>;
+
+    /// `α(x)`, and `∇α(x)` into `grad` (length `dim()`).
+    fn value_grad(&self, x: &[f64], grad: &mut [f64]) -> Result<f64>;
+
+    /// `α` at every row of `xs` (m×d). Implementations batch the model queries.
+    fn values_many(&self, xs: MatRef<'_, f64>) -> Result<Vec<f64>> {
+        let mut x = vec![0.0; xs.ncols()];
+        (0..xs.nrows())
+            .map(|i| {
+                for (j, v) in x.iter_mut().enumerate() {
+                    *v = xs[(i, j)];
+                }
+                self.value(&x)
+            })
+            .collect()
+    }
+}
+
+/// The hyperparameter samples `E` an acquisition averages over (|E| = 1 unless H-slice,
+/// ch. 6 §1.4), and the variance mode in force.
+#[derive(Clone)]
+pub struct Ensemble<'a> {
+    members: Vec<&'a dyn Surrogate>,
+    mode: VarianceMode,
+}
+
+impl<'a> Ensemble<'a> {
+    /// An ensemble of one or more surrogates of the same input dimension.
+    pub fn new(members: Vec<&'a dyn Surrogate>, mode: VarianceMode) -> Result<Self> {
+        let first = members.first().ok_or_else(|| AcqError::InvalidArgument {
+            what: "Ensemble::members",
+            reason: "need at least one surrogate".into(),
+        })?;
+        let d = first.dim();
+        for m in &members {
+            if m.dim() != d {
+                return Err(AcqError::DimensionMismatch {
+                    what: "ensemble member input dimension",
+                    expected: d,
+                    got: m.dim(),
+                });
+            }
+        }
+        Ok(Self { members, mode })
+    }
+
+    /// An ensemble of one surrogate.
+    pub fn single(model: &'a dyn Surrogate, mode: VarianceMode) -> Self {
+        Self {
+            members: vec![model],
+            mode,
+        }
+    }
+
+    /// The members.
+    pub fn members(&self) -> &[&'a dyn Surrogate] {
+        &self.members
+    }
+
+    /// Number of members `|E|`.
+    pub fn len(&self) -> usize {
+        self.members.len()
+    }
+
+    /// Always `false` (an ensemble has at least one member).
+    pub fn is_empty(&self) -> bool {
+        self.members.is_empty()
+    }
+
+    /// Input dimension.
+    pub fn dim(&self) -> usize {
+        self.members[0].dim()
+    }
+
+    /// The variance mode.
+    pub fn mode(&self) -> VarianceMode {
+        self.mode
+    }
+
+    /// `(μ, σ)` of member `i` at `x`.
+    pub fn moments(&self, i: usize, x: &[f64]) -> Result<(f64, f64)> {
+        let m = self.members[i];
+        let (mean, latent) = m.predict(x)?;
+        Ok((mean, self.sd_of(latent, m.noise_var()).0))
+    }
+
+    /// `(μ, σ)` of member `i` at `x`, with `∂μ/∂x` into `dmean` and `∂σ/∂x` into `dsd`.
+    pub fn moments_grad(
+        &self,
+        i: usize,
+        x: &[f64],
+        dmean: &mut [f64],
+        dsd: &mut [f64],
+    ) -> Result<(f64, f64)> {
+        let m = self.members[i];
+        let (mean, latent) = m.predict_grad(x, dmean, dsd)?;
+        let (sd, active) = self.sd_of(latent, m.noise_var());
+        let scale = if active { 0.5 / sd } else { 0.0 };
+        for g in dsd.iter_mut() {
+            *g *= scale;
+        }
+        Ok((mean, sd))
+    }
+
+    /// `(μ, σ)` of member `i` at every row of `xs`.
+    pub fn moments_many(&self, i: usize, xs: MatRef<'_, f64>) -> Result<(Vec<f64>, Vec<f64>)> {
+        let m = self.members[i];
+        let (means, mut vars) = m.predict_many(xs)?;
+        let noise = m.noise_var();
+        for v in &mut vars {
+            *v = self.sd_of(*v, noise).0;
+        }
+        Ok((means, vars))
+    }
+
+    fn sd_of(&self, latent: f64, noise_var: f64) -> (f64, bool) {
+        sd_and_activity(self.mode, latent, noise_var)
+    }
+}
+
+/// The standard deviation `σ` that `mode` derives from a latent variance (floors included).
+pub fn sd_for(mode: VarianceMode, latent_var: f64, noise_var: f64) -> f64 {
+    sd_and_activity(mode, latent_var, noise_var).0
+}
+
+/// `σ`, and whether it varies with the latent variance there (`false` where a floor is active).
+pub(crate) fn sd_and_activity(mode: VarianceMode, latent: f64, noise_var: f64) -> (f64, bool) {
+    match mode {
+        VarianceMode::Noisy => {
+            let v = mode.apply(latent, noise_var);
+            (v.sqrt(), latent + noise_var > noise_var + 2.2e-16)
+        }
+        VarianceMode::Latent => (
+            latent.max(LATENT_VAR_FLOOR).sqrt(),
+            latent > LATENT_VAR_FLOOR,
+        ),
+    }
+}
+
+/// A per-member acquisition rule `h(μ, σ)` (larger = better) with its partials.
+pub trait Score: Send + Sync {
+    /// `(h, ∂h/∂μ, ∂h/∂σ)` at posterior mean `mean` and standard deviation `sd > 0`.
+    fn score(&self, mean: f64, sd: f64) -> (f64, f64, f64);
+
+    /// `h` alone (what batched candidate scoring needs); override when cheaper than `score`.
+    fn value(&self, mean: f64, sd: f64) -> f64 {
+        self.score(mean, sd).0
+    }
+}
+
+/// An acquisition `α(x) = (1/|E|) Σ_η h_η(μ_η(x), σ_η(x))`: one [`Score`] per ensemble member,
+/// averaged (ch. 6 §2.5; the average of [C], which has the argmax of the thesis' sum).
+pub struct Marginalised<'a, R: Score> {
+    ensemble: Ensemble<'a>,
+    rules: Vec<R>,
+}
+
+impl<'a, R: Score> Marginalised<'a, R> {
+    /// Pairs member `i` of `ensemble` with `rules[i]`.
+    pub fn new(ensemble: Ensemble<'a>, rules: Vec<R>) -> Result<Self> {
+        if rules.len() != ensemble.len() {
+            return Err(AcqError::DimensionMismatch {
+                what: "one score rule per ensemble member",
+                expected: ensemble.len(),
+                got: rules.len(),
+            });
+        }
+        Ok(Self { ensemble, rules })
+    }
+
+    /// The per-member rules (targets, samples, λ).
+    pub fn rules(&self) -> &[R] {
+        &self.rules
+    }
+
+    /// The ensemble.
+    pub fn ensemble(&self) -> &Ensemble<'a> {
+        &self.ensemble
+    }
+
+    fn check_len(&self, what: &'static str, len: usize) -> Result<()> {
+        if len == self.dim() {
+            Ok(())
+        } else {
+            Err(AcqError::DimensionMismatch {
+                what,
+                expected: self.dim(),
+                got: len,
+            })
+        }
+    }
+}
+
+impl<R: Score> Acquisition for Marginalised<'_, R> {
+    fn dim(&self) -> usize {
+        self.ensemble.dim()
+    }
+
+    fn value(&self, x: &[f64]) -> Result<f64> {
+        self.check_len("acquisition query point", x.len())?;
+        let mut total = 0.0;
+        for (i, rule) in self.rules.iter().enumerate() {
+            let (mean, sd) = self.ensemble.moments(i, x)?;
+            total += rule.score(mean, sd).0;
+        }
+        Ok(total / self.rules.len() as f64)
+    }
+
+    fn value_grad(&self, x: &[f64], grad: &mut [f64]) -> Result<f64> {
+        self.check_len("acquisition query point", x.len())?;
+        self.check_len("acquisition gradient buffer", grad.len())?;
+        let d = self.dim();
+        let (mut dmean, mut dsd) = (vec![0.0; d], vec![0.0; d]);
+        let w = 1.0 / self.rules.len() as f64;
+        grad.fill(0.0);
+        let mut total = 0.0;
+        for (i, rule) in self.rules.iter().enumerate() {
+            let (mean, sd) = self.ensemble.moments_grad(i, x, &mut dmean, &mut dsd)?;
+            let (h, h_mean, h_sd) = rule.score(mean, sd);
+            total += h;
+            for j in 0..d {
+                grad[j] += w * (h_mean * dmean[j] + h_sd * dsd[j]);
+            }
+        }
+        Ok(total * w)
+    }
+
+    fn values_many(&self, xs: MatRef<'_, f64>) -> Result<Vec<f64>> {
+        self.check_len("columns of acquisition query points", xs.ncols())?;
+        let mut out = vec![0.0; xs.nrows()];
+        let w = 1.0 / self.rules.len() as f64;
+        for (i, rule) in self.rules.iter().enumerate() {
+            let (means, sds) = self.ensemble.moments_many(i, xs)?;
+            // Each candidate's value is independent of the others, so the parallel split does
+            // not change any result.
+            out.par_chunks_mut(VALUE_CHUNK)
+                .zip(
+                    means
+                        .par_chunks(VALUE_CHUNK)
+                        .zip(sds.par_chunks(VALUE_CHUNK)),
+                )
+                .for_each(|(o, (ms, ss))| {
+                    for ((o, &m), &s) in o.iter_mut().zip(ms).zip(ss) {
+                        *o += w * rule.value(m, s);
+                    }
+                });
+        }
+        Ok(out)
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests;

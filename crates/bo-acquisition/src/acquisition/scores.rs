@@ -1,0 +1,274 @@
+//! The per-member rules of PI, EI, GP-UCB, EST and MES (thesis ch. 6 §2.1–2.5) and their
+//! constructors over an [`Ensemble`].
+
+use super::{Ensemble, Marginalised, Score};
+use crate::error::{ensure, ensure_finite, Result};
+use gp_core::stats::{norm_cdf, norm_pdf, norm_sf};
+use serde::{Deserialize, Serialize};
+
+/// Below this `γ` the MES entropy term uses its tail expansion (see [`mes_g`]).
+const MES_TAIL: f64 = -30.0;
+const HALF_LN_2PI: f64 = 0.918_938_533_204_672_8;
+
+/// `−γ_θ = (μ − θ)/σ`: PI with threshold `θ` (ch. 6 §2.1, in the better-conditioned `−γ` form
+/// of [C]) and EST with target `θ` (§2.4). Maximising it minimises `γ_θ(x) = (θ − μ)/σ`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TargetScore {
+    /// The target `θ`.
+    pub theta: f64,
+}
+
+impl Score for TargetScore {
+    fn score(&self, mean: f64, sd: f64) -> (f64, f64, f64) {
+        let gamma = (self.theta - mean) / sd;
+        (-gamma, 1.0 / sd, gamma / sd)
+    }
+}
+
+/// EI `σ[ψ(γ) − γQ(γ)] = E[(f − θ)^+]` (ch. 6 §2.2), with `∂/∂μ = Q(γ)` and `∂/∂σ = ψ(γ)`
+/// (the §2.2 gradient after the `ψ' = −γψ` cancellation).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EiScore {
+    /// The incumbent `θ = max_τ y_τ` (best noisy observation, [C] and P10).
+    pub theta: f64,
+}
+
+impl Score for EiScore {
+    fn score(&self, mean: f64, sd: f64) -> (f64, f64, f64) {
+        let gamma = (self.theta - mean) / sd;
+        let (pdf, q) = (norm_pdf(gamma), norm_sf(gamma));
+        let value = sd * (pdf - gamma * q);
+        (value.max(0.0), q, pdf)
+    }
+}
+
+/// The posterior mean `μ` alone: maximised for the recommendation `x̃_t = argmax μ_t`
+/// (ch. 6 §6.1), averaged over hyperparameter samples like every acquisition.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct MeanScore;
+
+impl Score for MeanScore {
+    fn score(&self, mean: f64, _sd: f64) -> (f64, f64, f64) {
+        (mean, 1.0, 0.0)
+    }
+}
+
+/// The ensemble-averaged posterior mean as an [`super::Acquisition`].
+pub fn posterior_mean(ensemble: Ensemble<'_>) -> Result<Marginalised<'_, MeanScore>> {
+    per_member(ensemble, |_, _| MeanScore)
+}
+
+/// GP-UCB `μ + λσ` (ch. 6 §2.3).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct UcbScore {
+    /// The exploration weight `λ_t`.
+    pub lambda: f64,
+}
+
+impl Score for UcbScore {
+    fn score(&self, mean: f64, sd: f64) -> (f64, f64, f64) {
+        (mean + self.lambda * sd, 1.0, self.lambda)
+    }
+}
+
+/// MES with `K` max-value samples (ch. 6 §2.5): `(1/K) Σ_{y*} g((y* − μ)/σ)`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MesScore {
+    /// The samples `Y*` of this member (K ≥ 1, finite).
+    pub samples: Vec<f64>,
+}
+
+impl Score for MesScore {
+    fn score(&self, mean: f64, sd: f64) -> (f64, f64, f64) {
+        let (mut value, mut dgamma_mean, mut dgamma_sd) = (0.0, 0.0, 0.0);
+        for &y_star in &self.samples {
+            let gamma = (y_star - mean) / sd;
+            let (g, gp) = mes_g_and_prime(gamma);
+            value += g;
+            // ∂γ/∂μ = −1/σ, ∂γ/∂σ = −γ/σ.
+            dgamma_mean -= gp / sd;
+            dgamma_sd -= gp * gamma / sd;
+        }
+        let k = self.samples.len() as f64;
+        (value / k, dgamma_mean / k, dgamma_sd / k)
+    }
+
+    fn value(&self, mean: f64, sd: f64) -> f64 {
+        let inv_sd = 1.0 / sd;
+        let total: f64 = self
+            .samples
+            .iter()
+            .map(|&y| mes_g((y - mean) * inv_sd))
+            .sum();
+        total / self.samples.len() as f64
+    }
+}
+
+/// The MES entropy reduction for one sample, `g(u) = u ψ(u)/(2Ψ(u)) − log Ψ(u)` (ch. 6 §2.5,
+/// the truncated-Gaussian entropy difference). Strictly decreasing; `g(u) → 0` as `u → ∞`
+/// and `g(u) = log(−u) + ½ log(2π/e) + 2/u² − 7.5/u⁴ + O(u⁻⁶)` as `u → −∞`.
+///
+/// For `u < −30` it is evaluated as `½ u²(S − 1)/S + log(−u) + ½ log 2π − log S` with the
+/// Mills series `S = 1 − u⁻² + 3u⁻⁴ − 15u⁻⁶ + 105u⁻⁸` (`Ψ(u) = ψ(u) S/(−u)`), which avoids
+/// the cancellation between the two ~`u²/2` terms of the direct form.
+pub fn mes_g(u: f64) -> f64 {
+    if u < MES_TAIL {
+        let z = 1.0 / (u * u);
+        let s_minus_1 = -z * (1.0 - z * (3.0 - z * (15.0 - z * 105.0)));
+        let s = 1.0 + s_minus_1;
+        // ½ u² (S − 1)/S, with u²(S − 1) = −1 + 3z − 15z² + 105z³.
+        let u2_sm1 = -1.0 + z * (3.0 - z * (15.0 - z * 105.0));
+        0.5 * u2_sm1 / s + (-u).ln() + HALF_LN_2PI - s.ln()
+    } else {
+        // One erfc per call: r = ψ/Ψ and log Ψ from the same Ψ (or from Q = 1 − Ψ above 5,
+        // where log Ψ = log1p(−Q) keeps g's tiny values accurate).
+        let (r, log_cdf) = mills_and_log_cdf(u);
+        0.5 * u * r - log_cdf
+    }
+}
+
+/// `(ψ(u)/Ψ(u), log Ψ(u))` for `u ≥ −30` from one `erfc` evaluation.
+#[inline]
+fn mills_and_log_cdf(u: f64) -> (f64, f64) {
+    let pdf = norm_pdf(u);
+    if u > 5.0 {
+        let q = norm_sf(u);
+        (pdf / (1.0 - q), (-q).ln_1p())
+    } else {
+        let cdf = norm_cdf(u);
+        (pdf / cdf, cdf.ln())
+    }
+}
+
+/// `(g(u), g'(u))` sharing one `erfc` evaluation (see [`mes_g`], [`mes_g_prime`]).
+pub fn mes_g_and_prime(u: f64) -> (f64, f64) {
+    if u < MES_TAIL {
+        (mes_g(u), mes_g_prime(u))
+    } else {
+        let (r, log_cdf) = mills_and_log_cdf(u);
+        (0.5 * u * r - log_cdf, -0.5 * r * (1.0 + u * u + u * r))
+    }
+}
+
+/// `g'(u) = −½ r(u)(1 + u² + u r(u))`, `r = ψ/Ψ` the inverse Mills ratio (ch. 6 §2.5).
+///
+/// For `u < −30`, `1 + u² + u r = (2z − 12z² + 90z³ + 105z⁴)/S` with `z = u⁻²` (the same Mills
+/// series as [`mes_g`]), free of cancellation; `r = −u/S` there.
+pub fn mes_g_prime(u: f64) -> f64 {
+    if u < MES_TAIL {
+        let z = 1.0 / (u * u);
+        let s = 1.0 - z * (1.0 - z * (3.0 - z * (15.0 - z * 105.0)));
+        let bracket = z * (2.0 - z * (12.0 - z * (90.0 + z * 105.0))) / s;
+        let r = -u / s;
+        -0.5 * r * bracket
+    } else {
+        let r = mills_and_log_cdf(u).0;
+        -0.5 * r * (1.0 + u * u + u * r)
+    }
+}
+
+/// The constants of the continuous-domain GP-UCB schedule (ch. 6 §2.3, Srinivas et al. Thm 2).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct UcbParams {
+    /// Failure probability `δ` (0.01).
+    pub delta: f64,
+    /// Lipschitz-tail constant `a` (1).
+    pub a: f64,
+    /// Lipschitz-tail constant `b` (1).
+    pub b: f64,
+    /// Domain width `r = max_j (hi_j − lo_j)` (1 on the unit cube, [R]).
+    pub r: f64,
+}
+
+impl Default for UcbParams {
+    /// `δ = 0.01`, `a = b = r = 1` (ch. 6 §2.3).
+    fn default() -> Self {
+        Self {
+            delta: 0.01,
+            a: 1.0,
+            b: 1.0,
+            r: 1.0,
+        }
+    }
+}
+
+/// `λ_t = sqrt(2 log(2π²t²/(3δ)) + 2d log(t² d b r sqrt(log(4da/δ))))` for iteration `t ≥ 1`
+/// in dimension `d ≥ 1` (ch. 6 §2.3, the [C] formula).
+pub fn ucb_lambda(t: usize, d: usize, p: &UcbParams) -> Result<f64> {
+    ensure(t >= 1 && d >= 1, "ucb_lambda t, d", || {
+        format!("need t ≥ 1 and d ≥ 1, got t = {t}, d = {d}")
+    })?;
+    ensure(
+        p.delta > 0.0 && p.delta < 1.0 && p.a > 0.0 && p.b > 0.0 && p.r > 0.0,
+        "UcbParams",
+        || format!("need 0 < δ < 1 and a, b, r > 0, got {p:?}"),
+    )?;
+    let (t, d) = (t as f64, d as f64);
+    let pi2 = std::f64::consts::PI * std::f64::consts::PI;
+    let inner = (4.0 * d * p.a / p.delta).ln().sqrt();
+    let sq = 2.0 * (2.0 * pi2 * t * t / (3.0 * p.delta)).ln()
+        + 2.0 * d * (t * t * d * p.b * p.r * inner).ln();
+    ensure_finite("ucb_lambda", sq.max(0.0).sqrt())
+}
+
+fn per_member<R: Score>(
+    ensemble: Ensemble<'_>,
+    rule: impl Fn(usize, f64) -> R,
+) -> Result<Marginalised<'_, R>> {
+    let rules = ensemble
+        .members()
+        .iter()
+        .enumerate()
+        .map(|(i, m)| rule(i, m.noise_var()))
+        .collect();
+    Marginalised::new(ensemble, rules)
+}
+
+/// PI with threshold `θ_η = y_max + σ_η` per member, `σ_η` that member's noise standard
+/// deviation (ch. 6 §2.1, P10).
+pub fn pi(ensemble: Ensemble<'_>, y_max: f64) -> Result<Marginalised<'_, TargetScore>> {
+    ensure_finite("PI incumbent y_max", y_max)?;
+    per_member(ensemble, |_, noise_var| TargetScore {
+        theta: y_max + noise_var.max(0.0).sqrt(),
+    })
+}
+
+/// EI with the noisy incumbent `θ = y_max = max_τ y_τ` (ch. 6 §2.2).
+pub fn ei(ensemble: Ensemble<'_>, y_max: f64) -> Result<Marginalised<'_, EiScore>> {
+    ensure_finite("EI incumbent y_max", y_max)?;
+    per_member(ensemble, |_, _| EiScore { theta: y_max })
+}
+
+/// GP-UCB with weight `lambda` (e.g. [`ucb_lambda`], or [`super::est_equivalent_ucb_lambda`]).
+pub fn ucb(ensemble: Ensemble<'_>, lambda: f64) -> Result<Marginalised<'_, UcbScore>> {
+    ensure_finite("UCB lambda", lambda)?;
+    per_member(ensemble, |_, _| UcbScore { lambda })
+}
+
+/// EST with one target per member (`f*`, a known upper bound, or [`super::m_hat`] computed
+/// under that member; ch. 6 §2.4): maximises the average of `−γ_{θ_η}^η(x)`.
+pub fn est<'a>(ensemble: Ensemble<'a>, thetas: &[f64]) -> Result<Marginalised<'a, TargetScore>> {
+    for &t in thetas {
+        ensure_finite("EST target", t)?;
+    }
+    let rules = thetas.iter().map(|&theta| TargetScore { theta }).collect();
+    Marginalised::new(ensemble, rules)
+}
+
+/// MES with `samples[η]` = the `K ≥ 1` max-value samples drawn under member `η` (ch. 6 §2.5).
+/// `K = 0` or a non-finite sample is an error.
+pub fn mes(ensemble: Ensemble<'_>, samples: Vec<Vec<f64>>) -> Result<Marginalised<'_, MesScore>> {
+    for s in &samples {
+        ensure(!s.is_empty(), "MES samples", || {
+            "K = 0: MES needs at least one max-value sample per ensemble member".into()
+        })?;
+        for &v in s {
+            ensure_finite("MES max-value sample", v)?;
+        }
+    }
+    let rules = samples
+        .into_iter()
+        .map(|samples| MesScore { samples })
+        .collect();
+    Marginalised::new(ensemble, rules)
+}

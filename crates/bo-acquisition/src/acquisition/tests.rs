@@ -1,0 +1,392 @@
+use super::*;
+use crate::max_value::MeanFieldCdf;
+use faer::Mat;
+use gp_core::stats::{log_norm_cdf, norm_cdf, norm_pdf, norm_sf};
+use gp_core::{ExactGp, FitOptions, SeArd};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// A GP on `n` random points of `[0,1]^d` with a smooth target, noise `noise_var`.
+pub(crate) fn random_gp(seed: u64, n: usize, d: usize, ls: f64, noise_var: f64) -> ExactGp<SeArd> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let x = Mat::from_fn(n, d, |_, _| rng.random::<f64>());
+    let y: Vec<f64> = (0..n)
+        .map(|i| {
+            let s: f64 = (0..d).map(|j| (3.0 * x[(i, j)] + j as f64).sin()).sum();
+            s + 0.1 * rng.random::<f64>()
+        })
+        .collect();
+    let kernel = SeArd::new(1.3, (0..d).map(|j| ls + 0.05 * j as f64).collect()).unwrap();
+    ExactGp::fit(kernel, x.as_ref(), &y, noise_var, FitOptions::default()).unwrap()
+}
+
+fn random_points(seed: u64, m: usize, d: usize) -> Mat<f64> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    Mat::from_fn(m, d, |_, _| rng.random::<f64>())
+}
+
+/// Central finite differences of `acq.value` against `acq.value_grad`.
+fn check_gradient(acq: &dyn Acquisition, x: &[f64], what: &str) {
+    let d = x.len();
+    let mut g = vec![0.0; d];
+    let v = acq.value_grad(x, &mut g).unwrap();
+    assert!(
+        (v - acq.value(x).unwrap()).abs() <= 1e-12 * (1.0 + v.abs()),
+        "{what}: value"
+    );
+    for j in 0..d {
+        let h = 1e-6;
+        let (mut xp, mut xm) = (x.to_vec(), x.to_vec());
+        xp[j] += h;
+        xm[j] -= h;
+        let fd = (acq.value(&xp).unwrap() - acq.value(&xm).unwrap()) / (2.0 * h);
+        let scale = 1e-3 + g[j].abs().max(fd.abs());
+        assert!(
+            (fd - g[j]).abs() <= 2e-5 * scale,
+            "{what}: ∂/∂x{j} analytic {} vs finite difference {fd} at {x:?}",
+            g[j]
+        );
+    }
+}
+
+#[test]
+fn gradients_match_finite_differences_for_every_acquisition() {
+    let gp_a = random_gp(1, 15, 3, 0.3, 1e-3);
+    let gp_b = random_gp(1, 15, 3, 0.5, 4e-2);
+    let y_max = gp_a.y().iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let pts = random_points(9, 6, 3);
+    for mode in [VarianceMode::Noisy, VarianceMode::Latent] {
+        let ens = || Ensemble::new(vec![&gp_a as &dyn Surrogate, &gp_b], mode).unwrap();
+        let acqs: Vec<(&str, Box<dyn Acquisition + '_>)> = vec![
+            ("PI", Box::new(pi(ens(), y_max).unwrap())),
+            ("EI", Box::new(ei(ens(), y_max).unwrap())),
+            (
+                "UCB",
+                Box::new(ucb(ens(), ucb_lambda(4, 3, &UcbParams::default()).unwrap()).unwrap()),
+            ),
+            (
+                "EST",
+                Box::new(est(ens(), &[y_max + 0.3, y_max + 0.5]).unwrap()),
+            ),
+            (
+                "MES",
+                Box::new(
+                    mes(
+                        ens(),
+                        vec![
+                            vec![y_max + 0.2, y_max + 1.0, y_max + 3.0],
+                            vec![y_max + 0.4],
+                        ],
+                    )
+                    .unwrap(),
+                ),
+            ),
+        ];
+        for (name, acq) in &acqs {
+            for i in 0..pts.nrows() {
+                let x: Vec<f64> = (0..3).map(|j| pts[(i, j)]).collect();
+                check_gradient(acq.as_ref(), &x, &format!("{name} {mode:?}"));
+            }
+        }
+    }
+}
+
+#[test]
+fn batched_values_match_pointwise_values() {
+    let gp = random_gp(2, 10, 2, 0.3, 1e-2);
+    let pts = random_points(3, 20, 2);
+    let acq = mes(
+        Ensemble::single(&gp, VarianceMode::Noisy),
+        vec![vec![2.5, 3.0]],
+    )
+    .unwrap();
+    let many = acq.values_many(pts.as_ref()).unwrap();
+    for (i, v) in many.iter().enumerate() {
+        let x = [pts[(i, 0)], pts[(i, 1)]];
+        assert!((v - acq.value(&x).unwrap()).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn mes_entropy_term_is_finite_decreasing_and_matches_its_tail_expansion() {
+    let mut prev = f64::INFINITY;
+    let mut u = -40.0;
+    while u <= 40.0 {
+        let g = mes_g(u);
+        assert!(g.is_finite() && g >= 0.0, "g({u}) = {g}");
+        // Strictly decreasing until g underflows into subnormals (u ≳ 37).
+        assert!(
+            g < prev || (g <= prev && g < 1e-300),
+            "g not decreasing at {u}"
+        );
+        assert!(mes_g_prime(u) <= 0.0 && mes_g_prime(u).is_finite());
+        prev = g;
+        u += 0.01;
+    }
+    // g(u) = log(−u) + ½ log(2π/e) + 2/u² − 7.5/u⁴ + O(u⁻⁶) (our own expansion of the
+    // truncated-Gaussian entropy difference).
+    let asym = |u: f64| {
+        (-u).ln() + 0.5 * (2.0 * std::f64::consts::PI / std::f64::consts::E).ln() + 2.0 / (u * u)
+            - 7.5 / u.powi(4)
+    };
+    for u in [-40.0, -100.0, -1e3, -1e6] {
+        assert!(
+            (mes_g(u) - asym(u)).abs() < 1e-7,
+            "g({u}) = {} vs {}",
+            mes_g(u),
+            asym(u)
+        );
+    }
+    // Continuous across the tail switch at −30, and g' = FD of g on both sides.
+    assert!((mes_g(-30.0 - 1e-9) - mes_g(-30.0 + 1e-9)).abs() < 1e-9);
+    // (The step grows with |u|: the direct form of g carries ~1e-13·u² absolute rounding from
+    // erfc's argument, which a tiny step would amplify.)
+    for u in [-45.0f64, -30.5, -29.5, -8.0, -1.0, 0.0, 2.0, 7.0] {
+        let h = 1e-4 * f64::max(1.0, u.abs());
+        let fd = (mes_g(u + h) - mes_g(u - h)) / (2.0 * h);
+        assert!(
+            (fd - mes_g_prime(u)).abs() < 1e-6 * (1.0 + fd.abs()),
+            "g'({u})"
+        );
+    }
+    // The direct form at moderate u: g(u) = u ψ/(2Ψ) − log Ψ.
+    for u in [-3.0, 0.0, 1.5] {
+        let direct = u * norm_pdf(u) / (2.0 * norm_cdf(u)) - norm_cdf(u).ln();
+        assert!((mes_g(u) - direct).abs() < 1e-14);
+    }
+    assert!(mes_g(-1e150).is_finite() && mes_g_prime(-1e150).is_finite());
+}
+
+#[test]
+fn mes_at_gamma_minus_40_is_finite_through_the_acquisition() {
+    // A sample 40 sds below the mean (γ = −40): finite value and gradient, equal to the tail
+    // expansion log 40 + ½ log(2π/e) + 2/40² − 7.5/40⁴.
+    let gp = random_gp(4, 8, 2, 0.3, 1e-2);
+    let x = [0.4, 0.6];
+    let (mu, var) = gp.predict(&x).unwrap();
+    let sd = (var + gp.noise_var()).sqrt();
+    let acq = mes(
+        Ensemble::single(&gp, VarianceMode::Noisy),
+        vec![vec![mu - 40.0 * sd]],
+    )
+    .unwrap();
+    let mut g = [0.0; 2];
+    let v = acq.value_grad(&x, &mut g).unwrap();
+    assert!(v.is_finite() && g.iter().all(|v| v.is_finite()));
+    let asym =
+        40f64.ln() + 0.5 * (2.0 * std::f64::consts::PI / std::f64::consts::E).ln() + 2.0 / 1600.0
+            - 7.5 / 1600.0 / 1600.0;
+    assert!((v - asym).abs() < 1e-7, "{v} vs {asym}");
+    check_gradient(&acq, &x, "MES at γ = −40");
+    // 40 sds above the mean: g(40) underflows to ~0, never NaN.
+    let acq = mes(
+        Ensemble::single(&gp, VarianceMode::Noisy),
+        vec![vec![mu + 40.0 * sd]],
+    )
+    .unwrap();
+    let v = acq.value_grad(&x, &mut g).unwrap();
+    assert!(v.abs() < 1e-300 && g.iter().all(|v| v.is_finite()));
+}
+
+#[test]
+fn ei_equals_the_expected_improvement_integral() {
+    // E[(f − θ)^+] for f ~ N(μ, σ²) by the trapezoid rule on a fine grid.
+    for (mu, sd, theta) in [(0.0, 1.0, 0.5), (1.0, 0.3, 0.2), (-1.0, 2.0, 1.5)] {
+        let n = 200_000;
+        let (lo, hi) = (theta, mu + 12.0 * sd);
+        let h = (hi - lo) / n as f64;
+        let f = |z: f64| (z - theta) * norm_pdf((z - mu) / sd) / sd;
+        let integral: f64 = (0..=n)
+            .map(|i| {
+                let w = if i == 0 || i == n { 0.5 } else { 1.0 };
+                w * f(lo + i as f64 * h)
+            })
+            .sum::<f64>()
+            * h;
+        let (v, dmu, dsd) = EiScore { theta }.score(mu, sd);
+        assert!((v - integral).abs() < 1e-8, "EI {v} vs {integral}");
+        let gamma = (theta - mu) / sd;
+        assert!((dmu - norm_sf(gamma)).abs() < 1e-15 && (dsd - norm_pdf(gamma)).abs() < 1e-15);
+    }
+}
+
+#[test]
+fn ucb_schedule_matches_the_formula() {
+    // Values from an independent evaluation of the §2.3 formula (Python, math module).
+    let p = UcbParams::default();
+    assert!((ucb_lambda(1, 2, &p).unwrap() - 4.421598656241662).abs() < 1e-12);
+    assert!((ucb_lambda(7, 3, &p).unwrap() - 7.522011323384121).abs() < 1e-12);
+    assert!(ucb_lambda(8, 3, &p).unwrap() > ucb_lambda(7, 3, &p).unwrap());
+    assert!(ucb_lambda(0, 3, &p).is_err());
+}
+
+/// The index that maximises `v` (first on ties).
+fn argmax(v: &[f64]) -> usize {
+    let mut best = 0;
+    for i in 1..v.len() {
+        if v[i] > v[best] {
+            best = i;
+        }
+    }
+    best
+}
+
+#[test]
+fn lemma_6_3_1_mes_est_ucb_pi_pick_the_same_candidate() {
+    for trial in 0..20u64 {
+        let gp = random_gp(
+            100 + trial,
+            6 + trial as usize % 5,
+            2,
+            0.2 + 0.02 * trial as f64,
+            1e-2,
+        );
+        let cands = random_points(200 + trial, 300, 2);
+        let mode = if trial % 2 == 0 {
+            VarianceMode::Noisy
+        } else {
+            VarianceMode::Latent
+        };
+        let cdf = MeanFieldCdf::from_model(&gp, mode, cands.as_ref()).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(trial);
+        let theta = cdf.max_mean() + rng.random::<f64>() * 2.0 * cdf.max_sd() + 0.01;
+        let (_, expected) = cdf.min_gamma(theta);
+        let ens = || Ensemble::single(&gp, mode);
+        let picks = [
+            argmax(
+                &mes(ens(), vec![vec![theta]])
+                    .unwrap()
+                    .values_many(cands.as_ref())
+                    .unwrap(),
+            ),
+            argmax(
+                &est(ens(), &[theta])
+                    .unwrap()
+                    .values_many(cands.as_ref())
+                    .unwrap(),
+            ),
+            argmax(
+                &ucb(ens(), est_equivalent_ucb_lambda(&cdf, theta))
+                    .unwrap()
+                    .values_many(cands.as_ref())
+                    .unwrap(),
+            ),
+        ];
+        // PI with threshold θ: 1 − Ψ(γ_θ), computed in its probability form.
+        let pi_prob: Vec<f64> = cdf
+            .means()
+            .iter()
+            .zip(cdf.sds())
+            .map(|(m, s)| norm_sf((theta - m) / s))
+            .collect();
+        // EST's argmax probability Q(γ(x)) Π_{x'≠x} Ψ(γ(x')), in log space.
+        let total: f64 = cdf.log_cdf(theta);
+        let est_prob: Vec<f64> = cdf
+            .means()
+            .iter()
+            .zip(cdf.sds())
+            .map(|(m, s)| {
+                let g = (theta - m) / s;
+                norm_sf(g).ln() - log_norm_cdf(g) + total
+            })
+            .collect();
+        for (k, p) in picks
+            .iter()
+            .chain(&[argmax(&pi_prob), argmax(&est_prob)])
+            .enumerate()
+        {
+            assert_eq!(
+                *p, expected,
+                "trial {trial}: method {k} picked {p}, argmin γ is {expected}"
+            );
+        }
+        // Corollary 6.3.2: any λ, target θ = max μ + λσ.
+        let lambda = rng.random::<f64>() * 3.0 - 0.5;
+        let theta_ucb = cdf.max_upper(lambda);
+        let ucb_pick = argmax(
+            &ucb(ens(), lambda)
+                .unwrap()
+                .values_many(cands.as_ref())
+                .unwrap(),
+        );
+        let mes_pick = argmax(
+            &mes(ens(), vec![vec![theta_ucb]])
+                .unwrap()
+                .values_many(cands.as_ref())
+                .unwrap(),
+        );
+        assert_eq!(
+            ucb_pick, mes_pick,
+            "trial {trial}: corollary with λ = {lambda}"
+        );
+    }
+}
+
+#[test]
+fn lemma_6_4_7_larger_targets_explore_more() {
+    for trial in 0..10u64 {
+        let gp = random_gp(300 + trial, 8, 2, 0.25, 1e-2);
+        let cands = random_points(400 + trial, 400, 2);
+        let cdf = MeanFieldCdf::from_model(&gp, VarianceMode::Noisy, cands.as_ref()).unwrap();
+        let t1 = cdf.max_mean() + 0.1;
+        let t2 = t1 + 0.5;
+        let (g1, i1) = cdf.min_gamma(t1);
+        let (g2, i2) = cdf.min_gamma(t2);
+        let (mu, sd) = (cdf.means(), cdf.sds());
+        assert!(
+            mu[i1] >= mu[i2] && sd[i1] <= sd[i2] && g1 < g2,
+            "trial {trial}"
+        );
+    }
+}
+
+#[test]
+fn m_hat_is_the_riemann_sum_of_the_max_expectation() {
+    // One candidate: m̂ = m0 + Σ h(1 − Ψ((m0 + kh − μ)/σ)), whose limit h → 0 is
+    // E[max(Y, m0)] = m0 + EI(m0); the left sum overshoots by h/2·(1 − F(m0)) + O(h²).
+    for (mu, sd, m0) in [(0.0, 1.0, -0.5), (2.0, 0.5, 1.0), (1.0, 0.2, 1.3)] {
+        let cdf = MeanFieldCdf::new(vec![mu], vec![sd]).unwrap();
+        let opts = MHatOptions::default();
+        let m = m_hat(&cdf, m0, &opts).unwrap();
+        let exact = m0 + EiScore { theta: m0 }.score(mu, sd).0;
+        let correction = 0.5 * opts.step * norm_sf((m0 - mu) / sd);
+        assert!(
+            (m - exact - correction).abs() < 1e-3,
+            "m̂ {m} vs {exact} + {correction}"
+        );
+        assert!(m >= m0);
+    }
+    // More candidates raise the estimate.
+    let one = MeanFieldCdf::new(vec![0.0], vec![1.0]).unwrap();
+    let two = MeanFieldCdf::new(vec![0.0, 0.0], vec![1.0, 1.0]).unwrap();
+    let o = MHatOptions::default();
+    assert!(m_hat(&two, -3.0, &o).unwrap() > m_hat(&one, -3.0, &o).unwrap() + 0.3);
+    assert!(m_hat(&one, f64::NAN, &o).is_err());
+}
+
+#[test]
+fn bad_inputs_are_errors() {
+    let gp = random_gp(5, 5, 2, 0.3, 1e-2);
+    assert!(Ensemble::new(vec![], VarianceMode::Noisy).is_err());
+    let gp3 = random_gp(5, 5, 3, 0.3, 1e-2);
+    assert!(matches!(
+        Ensemble::new(vec![&gp as &dyn Surrogate, &gp3], VarianceMode::Noisy),
+        Err(AcqError::DimensionMismatch { .. })
+    ));
+    let e = mes(Ensemble::single(&gp, VarianceMode::Noisy), vec![vec![]])
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("K = 0"), "{e}");
+    assert!(mes(
+        Ensemble::single(&gp, VarianceMode::Noisy),
+        vec![vec![f64::NAN]]
+    )
+    .is_err());
+    assert!(est(Ensemble::single(&gp, VarianceMode::Noisy), &[1.0, 2.0]).is_err());
+    assert!(pi(Ensemble::single(&gp, VarianceMode::Noisy), f64::INFINITY).is_err());
+    let acq = ei(Ensemble::single(&gp, VarianceMode::Noisy), 1.0).unwrap();
+    assert!(acq.value(&[0.1]).is_err());
+    assert!(acq.value(&[0.1, f64::NAN]).is_err());
+    let mut g = [0.0; 3];
+    assert!(acq.value_grad(&[0.1, 0.2], &mut g).is_err());
+}

@@ -1,0 +1,263 @@
+//! Exact inverse-CDF sampling of the mean-field CDF and the Gumbel fit by quartiles
+//! (thesis ch. 6 §2.6(b)–(c), pitfalls P3, P4, P14).
+
+use super::{check_k, MaxValueSampler, MeanFieldCdf, SampleContext};
+use crate::error::{ensure, ensure_finite, Result};
+use gp_core::Surrogate;
+use rand::{Rng, RngCore};
+use serde::{Deserialize, Serialize};
+
+/// A uniform draw in the open interval `(0, 1)`.
+fn open_uniform(rng: &mut dyn RngCore) -> f64 {
+    loop {
+        let u: f64 = rng.random();
+        if u > 0.0 {
+            return u;
+        }
+    }
+}
+
+fn floor_at(samples: &mut [f64], floor: Option<f64>) {
+    if let Some(f) = floor {
+        for s in samples {
+            *s = s.max(f);
+        }
+    }
+}
+
+/// Exact sampling of the mean-field CDF (ch. 6 §2.6(b)): `r ~ U(0, 1)`, solve `F̂(z) = r` by
+/// bisection in `z` to `z_tol`; `O(K |X̂| log 1/δ)`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ExactCdfSampler {
+    /// Bisection tolerance `δ` on `z` (1e-6).
+    pub z_tol: f64,
+    /// `Some(ε)`: floor every sample at `y_max + ε` (as MES-G/MES-R, P3); `None`: no floor.
+    pub floor_epsilon: Option<f64>,
+}
+
+impl Default for ExactCdfSampler {
+    /// `δ = 1e-6`, floor at `y_max + 0.1`.
+    fn default() -> Self {
+        Self {
+            z_tol: 1e-6,
+            floor_epsilon: Some(0.1),
+        }
+    }
+}
+
+impl ExactCdfSampler {
+    /// `k` samples from `cdf`, floored at `y_max + ε` when configured.
+    pub fn sample_cdf(
+        &self,
+        cdf: &MeanFieldCdf,
+        y_max: f64,
+        k: usize,
+        rng: &mut dyn RngCore,
+    ) -> Result<Vec<f64>> {
+        check_k(k)?;
+        let mut out = (0..k)
+            .map(|_| cdf.quantile(open_uniform(rng), self.z_tol))
+            .collect::<Result<Vec<f64>>>()?;
+        floor_at(&mut out, self.floor_epsilon.map(|e| y_max + e));
+        Ok(out)
+    }
+}
+
+impl<S: Surrogate + ?Sized> MaxValueSampler<S> for ExactCdfSampler {
+    fn sample(
+        &self,
+        model: &S,
+        ctx: &SampleContext<'_>,
+        k: usize,
+        rng: &mut dyn RngCore,
+    ) -> Result<Vec<f64>> {
+        check_k(k)?;
+        let cdf = MeanFieldCdf::from_model(model, ctx.mode, ctx.candidates)?;
+        self.sample_cdf(&cdf, ctx.y_max, k, rng)
+    }
+}
+
+/// Where the Gumbel location `a` comes from (P4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum GumbelLocation {
+    /// `a = z_.25 + b log log 4`: the two quartile equations (thesis, default).
+    #[default]
+    Quartiles,
+    /// `a = z_.5 + b log log 2`: the median, as the reference code.
+    Median,
+}
+
+/// The MES-G sampler (ch. 6 §2.6(c)): fit `G(z) = exp(−exp(−(z − a)/b))` to `F̂` by its
+/// quartiles and draw `y* = a − b log(−log r)`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GumbelSampler {
+    /// `ε` of step 1 and of the floor `y* ≥ y_max + ε` (0.1, [C]; P3 fixes [C]'s clamp).
+    pub epsilon: f64,
+    /// Stop bisecting once `|F̂(z) − r| <` this (0.01, [C]).
+    pub quantile_tol: f64,
+    /// Location rule (P4).
+    pub location: GumbelLocation,
+    /// Cap on the doublings of the right bracket; past it, fall back to exact sampling (60, P14).
+    pub max_doublings: usize,
+    /// Grid points bracketing the quartiles (100, [C]).
+    pub grid: usize,
+    /// Apply the floor `y* ≥ y_max + ε` (step 5, [R]).
+    pub floor: bool,
+}
+
+impl Default for GumbelSampler {
+    /// `ε = 0.1`, tolerance 0.01, quartile location, 60 doublings, 100 grid points, floored.
+    fn default() -> Self {
+        Self {
+            epsilon: 0.1,
+            quantile_tol: 0.01,
+            location: GumbelLocation::Quartiles,
+            max_doublings: 60,
+            grid: 100,
+            floor: true,
+        }
+    }
+}
+
+/// A fitted Gumbel `G(z) = exp(−exp(−(z − a)/b))`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GumbelFit {
+    /// Location `a`.
+    pub a: f64,
+    /// Scale `b > 0`.
+    pub b: f64,
+}
+
+/// What the fitting procedure concluded.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum GumbelOutcome {
+    /// `F̂(y_max) ≥ 0.25`: the maximum is (nearly) observed; every sample is `y_max + ε` (P14).
+    Degenerate,
+    /// The right bracket did not reach `F̂ ≥ 0.75` within the doubling cap (P14).
+    BracketFailed,
+    /// A proper fit.
+    Fitted(GumbelFit),
+}
+
+/// `log log 4 − log log(4/3) = 1.5725…` (ch. 6 §2.6(c) step 4).
+fn quartile_denominator() -> f64 {
+    4f64.ln().ln() - (4.0f64 / 3.0).ln().ln()
+}
+
+impl GumbelSampler {
+    fn validate(&self) -> Result<()> {
+        ensure(
+            self.epsilon.is_finite()
+                && self.epsilon >= 0.0
+                && self.quantile_tol > 0.0
+                && self.quantile_tol < 0.25
+                && self.grid >= 2,
+            "GumbelSampler",
+            || format!("need ε ≥ 0, 0 < quantile_tol < 0.25, grid ≥ 2; got {self:?}"),
+        )
+    }
+
+    /// Steps 1–4 of §2.6(c): the degenerate test, the bracket, the quartiles and the fit.
+    pub fn fit(&self, cdf: &MeanFieldCdf, y_max: f64) -> Result<GumbelOutcome> {
+        self.validate()?;
+        ensure_finite("Gumbel y_max", y_max)?;
+        let left = y_max;
+        if cdf.cdf(left) >= 0.25 {
+            return Ok(GumbelOutcome::Degenerate);
+        }
+        let mut right = cdf.max_upper(5.0);
+        if right <= left {
+            right = left + cdf.max_sd();
+        }
+        let mut doublings = 0;
+        while cdf.cdf(right) < 0.75 {
+            if doublings == self.max_doublings {
+                return Ok(GumbelOutcome::BracketFailed);
+            }
+            right = 2.0 * right - left;
+            doublings += 1;
+        }
+        let n = self.grid;
+        let zs: Vec<f64> = (0..n)
+            .map(|i| left + (right - left) * i as f64 / (n - 1) as f64)
+            .collect();
+        let fs: Vec<f64> = zs.iter().map(|&z| cdf.cdf(z)).collect();
+        let mut q = [0.0; 3];
+        for (slot, r) in q.iter_mut().zip([0.25, 0.5, 0.75]) {
+            // F̂(zs[0]) < 0.25 ≤ r and F̂(zs[n−1]) ≥ 0.75 ≥ r, so a bracket exists.
+            let i = fs.iter().position(|&f| f >= r).unwrap_or(n - 1).max(1);
+            *slot = self.bisect(cdf, r, zs[i - 1], zs[i]);
+        }
+        let b = (q[2] - q[0]) / quartile_denominator();
+        ensure(b > 0.0 && b.is_finite(), "Gumbel scale b", || {
+            format!("quartiles {q:?} give scale {b}")
+        })?;
+        let a = match self.location {
+            GumbelLocation::Quartiles => q[0] + b * 4f64.ln().ln(),
+            GumbelLocation::Median => q[1] + b * 2f64.ln().ln(),
+        };
+        Ok(GumbelOutcome::Fitted(GumbelFit { a, b }))
+    }
+
+    fn bisect(&self, cdf: &MeanFieldCdf, r: f64, mut lo: f64, mut hi: f64) -> f64 {
+        let mut mid = 0.5 * (lo + hi);
+        for _ in 0..200 {
+            let f = cdf.cdf(mid);
+            if (f - r).abs() < self.quantile_tol {
+                break;
+            }
+            if f < r {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+            mid = 0.5 * (lo + hi);
+        }
+        mid
+    }
+
+    /// `k` samples of `y*` from `cdf` (steps 1–5 of §2.6(c)); falls back to
+    /// [`ExactCdfSampler`] when the bracket fails (P14).
+    pub fn sample_cdf(
+        &self,
+        cdf: &MeanFieldCdf,
+        y_max: f64,
+        k: usize,
+        rng: &mut dyn RngCore,
+    ) -> Result<Vec<f64>> {
+        check_k(k)?;
+        let floor = self.floor.then_some(y_max + self.epsilon);
+        match self.fit(cdf, y_max)? {
+            GumbelOutcome::Degenerate => Ok(vec![y_max + self.epsilon; k]),
+            GumbelOutcome::BracketFailed => {
+                tracing::debug!("Gumbel bracket failed; exact inverse-CDF sampling instead");
+                let exact = ExactCdfSampler {
+                    z_tol: 1e-6,
+                    floor_epsilon: self.floor.then_some(self.epsilon),
+                };
+                exact.sample_cdf(cdf, y_max, k, rng)
+            }
+            GumbelOutcome::Fitted(GumbelFit { a, b }) => {
+                let mut out: Vec<f64> = (0..k)
+                    .map(|_| a - b * (-open_uniform(rng).ln()).ln())
+                    .collect();
+                floor_at(&mut out, floor);
+                Ok(out)
+            }
+        }
+    }
+}
+
+impl<S: Surrogate + ?Sized> MaxValueSampler<S> for GumbelSampler {
+    fn sample(
+        &self,
+        model: &S,
+        ctx: &SampleContext<'_>,
+        k: usize,
+        rng: &mut dyn RngCore,
+    ) -> Result<Vec<f64>> {
+        check_k(k)?;
+        let cdf = MeanFieldCdf::from_model(model, ctx.mode, ctx.candidates)?;
+        self.sample_cdf(&cdf, ctx.y_max, k, rng)
+    }
+}

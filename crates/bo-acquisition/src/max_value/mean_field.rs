@@ -1,0 +1,178 @@
+//! The mean-field CDF of the maximum over a finite set (thesis ch. 6 §2.6(a)).
+
+use crate::acquisition::{sd_for, Ensemble};
+use crate::error::{ensure, AcqError, Result};
+use faer::MatRef;
+use gp_core::stats::log_norm_cdf;
+use gp_core::{Surrogate, VarianceMode};
+use rayon::prelude::*;
+
+/// Candidates per parallel partial sum of [`MeanFieldCdf::log_cdf`].
+const CDF_CHUNK: usize = 2048;
+
+/// `F̂(z) = Pr̂[y* < z] = Π_{x∈X̂} Ψ((z − μ(x))/σ(x))`: the CDF of `max_{x∈X̂} f(x)` when the
+/// `f(x)` are treated as independent (ch. 6 §2.6(a)), held as the means and standard
+/// deviations over `X̂` and evaluated in log space.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MeanFieldCdf {
+    means: Vec<f64>,
+    sds: Vec<f64>,
+}
+
+impl MeanFieldCdf {
+    /// From means and standard deviations over `X̂` (same non-zero length, finite, `σ > 0`).
+    pub fn new(means: Vec<f64>, sds: Vec<f64>) -> Result<Self> {
+        if means.len() != sds.len() {
+            return Err(AcqError::DimensionMismatch {
+                what: "mean-field CDF: one sd per mean",
+                expected: means.len(),
+                got: sds.len(),
+            });
+        }
+        ensure(!means.is_empty(), "mean-field CDF candidates", || {
+            "the candidate set X̂ is empty".into()
+        })?;
+        for (i, (&m, &s)) in means.iter().zip(&sds).enumerate() {
+            ensure(
+                m.is_finite() && s.is_finite() && s > 0.0,
+                "mean-field CDF moments",
+                || format!("candidate {i} has mean {m} and sd {s}; need finite mean, sd > 0"),
+            )?;
+        }
+        Ok(Self { means, sds })
+    }
+
+    /// Over the rows of `candidates`, under member `i` of `ensemble` (its variance mode).
+    pub fn from_member(
+        ensemble: &Ensemble<'_>,
+        i: usize,
+        candidates: MatRef<'_, f64>,
+    ) -> Result<Self> {
+        let (means, sds) = ensemble.moments_many(i, candidates)?;
+        Self::new(means, sds)
+    }
+
+    /// Over the rows of `candidates`, under `model` with variance `mode`.
+    pub fn from_model<S: Surrogate + ?Sized>(
+        model: &S,
+        mode: VarianceMode,
+        candidates: MatRef<'_, f64>,
+    ) -> Result<Self> {
+        let (means, vars) = model.predict_many(candidates)?;
+        let noise = model.noise_var();
+        let sds = vars.iter().map(|&v| sd_for(mode, v, noise)).collect();
+        Self::new(means, sds)
+    }
+
+    /// Means over `X̂`.
+    pub fn means(&self) -> &[f64] {
+        &self.means
+    }
+
+    /// Standard deviations over `X̂`.
+    pub fn sds(&self) -> &[f64] {
+        &self.sds
+    }
+
+    /// `log F̂(z) = Σ log Ψ(γ_z(x))`: partial sums over fixed chunks of candidates, computed in
+    /// parallel and added in chunk order, so the result does not depend on the thread count.
+    pub fn log_cdf(&self, z: f64) -> f64 {
+        let partial: Vec<f64> = self
+            .means
+            .par_chunks(CDF_CHUNK)
+            .zip(self.sds.par_chunks(CDF_CHUNK))
+            .map(|(ms, ss)| {
+                ms.iter()
+                    .zip(ss)
+                    .map(|(&m, &s)| log_norm_cdf((z - m) / s))
+                    .sum::<f64>()
+            })
+            .collect();
+        partial.iter().sum()
+    }
+
+    /// `F̂(z)`.
+    pub fn cdf(&self, z: f64) -> f64 {
+        self.log_cdf(z).exp()
+    }
+
+    /// `max_x μ(x)`.
+    pub fn max_mean(&self) -> f64 {
+        self.means.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+    }
+
+    /// `max_x σ(x)`.
+    pub fn max_sd(&self) -> f64 {
+        self.sds.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+    }
+
+    /// `max_x μ(x) + k σ(x)`.
+    pub fn max_upper(&self, k: f64) -> f64 {
+        self.means
+            .iter()
+            .zip(&self.sds)
+            .map(|(&m, &s)| m + k * s)
+            .fold(f64::NEG_INFINITY, f64::max)
+    }
+
+    /// `min_x γ_θ(x) = min_x (θ − μ(x))/σ(x)` and its argmin (first on ties).
+    pub fn min_gamma(&self, theta: f64) -> (f64, usize) {
+        let mut best = (f64::INFINITY, 0);
+        for (i, (&m, &s)) in self.means.iter().zip(&self.sds).enumerate() {
+            let g = (theta - m) / s;
+            if g < best.0 {
+                best = (g, i);
+            }
+        }
+        best
+    }
+
+    /// The `p`-quantile `F̂⁻¹(p)`, `p ∈ (0, 1)`, by bracketing then bisection in `z` to
+    /// absolute tolerance `z_tol` (ch. 6 §2.6(b)). `F̂` is continuous and strictly increasing.
+    pub fn quantile(&self, p: f64, z_tol: f64) -> Result<f64> {
+        ensure(p > 0.0 && p < 1.0, "mean-field quantile p", || {
+            format!("{p} is not in (0, 1)")
+        })?;
+        ensure(
+            z_tol > 0.0 && z_tol.is_finite(),
+            "mean-field quantile z_tol",
+            || format!("{z_tol} must be positive and finite"),
+        )?;
+        let log_p = p.ln();
+        let step0 = self.max_sd();
+        // F̂(max μ) ≤ 1/2 for every candidate set; walk down/up with doubling steps.
+        let (mut lo, mut hi) = (self.max_mean(), self.max_upper(5.0));
+        let mut step = step0;
+        let mut tries = 0;
+        while self.log_cdf(lo) > log_p {
+            lo -= step;
+            step *= 2.0;
+            tries += 1;
+            ensure(tries <= 200, "mean-field quantile", || {
+                format!("no lower bracket for p = {p}")
+            })?;
+        }
+        step = step0;
+        tries = 0;
+        while self.log_cdf(hi) < log_p {
+            hi += step;
+            step *= 2.0;
+            tries += 1;
+            ensure(tries <= 200, "mean-field quantile", || {
+                format!("no upper bracket for p = {p}")
+            })?;
+        }
+        while hi - lo > z_tol {
+            let mid = 0.5 * (lo + hi);
+            if mid <= lo || mid >= hi {
+                break;
+            }
+            if self.log_cdf(mid) < log_p {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        Ok(0.5 * (lo + hi))
+    }
+}

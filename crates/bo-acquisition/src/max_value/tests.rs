@@ -1,0 +1,238 @@
+use super::*;
+use crate::acquisition::tests::random_gp;
+use crate::optimize::AcqOptimizerConfig;
+use faer::Mat;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn cands(seed: u64, m: usize, d: usize) -> Mat<f64> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    Mat::from_fn(m, d, |_, _| rng.random::<f64>())
+}
+
+fn empirical_quantile(sorted: &[f64], p: f64) -> f64 {
+    sorted[((sorted.len() as f64 * p) as usize).min(sorted.len() - 1)]
+}
+
+fn test_cdf() -> (MeanFieldCdf, f64) {
+    let gp = random_gp(11, 10, 2, 0.25, 1e-2);
+    let c = cands(12, 500, 2);
+    let cdf = MeanFieldCdf::from_model(&gp, gp_core::VarianceMode::Noisy, c.as_ref()).unwrap();
+    let y_max = gp.y().iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    (cdf, y_max)
+}
+
+#[test]
+fn exact_sampler_draws_from_the_mean_field_cdf() {
+    let (cdf, _) = test_cdf();
+    let sampler = ExactCdfSampler {
+        z_tol: 1e-6,
+        floor_epsilon: None,
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let n = 800;
+    let mut s = sampler
+        .sample_cdf(&cdf, f64::NEG_INFINITY, n, &mut rng)
+        .unwrap();
+    s.sort_by(f64::total_cmp);
+    // Kolmogorov–Smirnov: F̂(y*) must be uniform (critical value at α = 0.001: 1.95/√n).
+    let ks = s
+        .iter()
+        .enumerate()
+        .map(|(i, &z)| {
+            let f = cdf.cdf(z);
+            f64::max(
+                (f - i as f64 / n as f64).abs(),
+                (f - (i + 1) as f64 / n as f64).abs(),
+            )
+        })
+        .fold(0.0, f64::max);
+    assert!(ks < 1.95 / (n as f64).sqrt(), "KS statistic {ks}");
+    for p in [0.1, 0.25, 0.5, 0.75, 0.9] {
+        let f = cdf.cdf(empirical_quantile(&s, p));
+        assert!(
+            (f - p).abs() < 0.06,
+            "F̂ at the empirical {p}-quantile is {f}"
+        );
+    }
+    // quantile() inverts the CDF.
+    for p in [1e-6, 0.3, 0.999] {
+        assert!((cdf.cdf(cdf.quantile(p, 1e-10).unwrap()) / p - 1.0).abs() < 1e-6);
+    }
+}
+
+#[test]
+fn gumbel_fit_matches_the_mean_field_quartiles() {
+    let (cdf, _) = test_cdf();
+    let left = cdf.quantile(0.02, 1e-9).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    for location in [GumbelLocation::Quartiles, GumbelLocation::Median] {
+        let sampler = GumbelSampler {
+            location,
+            floor: false,
+            ..Default::default()
+        };
+        let GumbelOutcome::Fitted(GumbelFit { a, b }) = sampler.fit(&cdf, left).unwrap() else {
+            panic!("expected a fit");
+        };
+        let g_inv = |p: f64| a - b * (-p.ln()).ln();
+        let checked: &[f64] = match location {
+            GumbelLocation::Quartiles => &[0.25, 0.75],
+            GumbelLocation::Median => &[0.5],
+        };
+        for &p in checked {
+            let f = cdf.cdf(g_inv(p));
+            assert!((f - p).abs() < 0.011, "{location:?}: F̂(G⁻¹({p})) = {f}");
+        }
+        // The samples follow the fitted Gumbel, hence F̂ at their quartiles (fit tolerance 0.01
+        // plus Monte Carlo error).
+        let mut s = sampler.sample_cdf(&cdf, left, 20_000, &mut rng).unwrap();
+        s.sort_by(f64::total_cmp);
+        for p in [0.25, 0.5, 0.75] {
+            let z = empirical_quantile(&s, p);
+            assert!(
+                (z - g_inv(p)).abs() < 0.03 * b.max(1e-3) * 10.0,
+                "{p}: {z} vs {}",
+                g_inv(p)
+            );
+            assert!(
+                (cdf.cdf(z) - p).abs() < 0.05,
+                "{location:?}: F̂ at sample {p}-quantile {}",
+                cdf.cdf(z)
+            );
+        }
+    }
+}
+
+#[test]
+fn gumbel_floor_is_y_max_plus_epsilon_not_epsilon() {
+    let (cdf, _) = test_cdf();
+    // An incumbent at the mean-field 15% quantile: 15% of raw draws fall below it.
+    let y_max = cdf.quantile(0.15, 1e-9).unwrap();
+    let sampler = GumbelSampler::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let s = sampler.sample_cdf(&cdf, y_max, 2000, &mut rng).unwrap();
+    let floor = y_max + sampler.epsilon;
+    assert!(s.iter().all(|&v| v >= floor));
+    let at_floor = s.iter().filter(|&&v| v == floor).count();
+    assert!(at_floor > 100, "{at_floor} samples at the floor");
+}
+
+#[test]
+fn degenerate_and_failed_brackets_are_guarded() {
+    let (cdf, _) = test_cdf();
+    let sampler = GumbelSampler::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    // F̂(y_max) ≥ 0.25: the maximum is already observed (P14).
+    let y_max = cdf.quantile(0.6, 1e-9).unwrap();
+    assert_eq!(sampler.fit(&cdf, y_max).unwrap(), GumbelOutcome::Degenerate);
+    let s = sampler.sample_cdf(&cdf, y_max, 7, &mut rng).unwrap();
+    assert_eq!(s, vec![y_max + 0.1; 7]);
+    // 1.2e6 identical candidates: F̂(μ + 5σ) = Ψ(5)^1.2e6 ≈ 0.71 < 0.75, so with no doublings
+    // allowed the bracket fails (the sampler then falls back to exact sampling).
+    let many = MeanFieldCdf::new(vec![0.0; 1_200_000], vec![1.0; 1_200_000]).unwrap();
+    let capped = GumbelSampler {
+        max_doublings: 0,
+        ..Default::default()
+    };
+    assert_eq!(
+        capped.fit(&many, -1.0).unwrap(),
+        GumbelOutcome::BracketFailed
+    );
+}
+
+#[test]
+fn k_zero_and_bad_cdfs_are_errors() {
+    let gp = random_gp(13, 6, 2, 0.3, 1e-2);
+    let c = cands(14, 50, 2);
+    let bounds = [(0.0, 1.0); 2];
+    let ctx = SampleContext {
+        candidates: c.as_ref(),
+        y_max: 0.0,
+        x_obs: gp.x(),
+        bounds: &bounds,
+        mode: gp_core::VarianceMode::Noisy,
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    for e in [
+        GumbelSampler::default()
+            .sample(&gp, &ctx, 0, &mut rng)
+            .unwrap_err(),
+        ExactCdfSampler::default()
+            .sample(&gp, &ctx, 0, &mut rng)
+            .unwrap_err(),
+        RffMaxSampler::default()
+            .sample(&gp, &ctx, 0, &mut rng)
+            .unwrap_err(),
+    ] {
+        assert!(e.to_string().contains("K = 0"), "{e}");
+    }
+    assert!(MeanFieldCdf::new(vec![], vec![]).is_err());
+    assert!(MeanFieldCdf::new(vec![0.0], vec![0.0]).is_err());
+    assert!(MeanFieldCdf::new(vec![f64::NAN], vec![1.0]).is_err());
+    assert!(MeanFieldCdf::new(vec![0.0, 1.0], vec![1.0]).is_err());
+    let ok = MeanFieldCdf::new(vec![0.0], vec![1.0]).unwrap();
+    assert!(ok.quantile(1.0, 1e-6).is_err() && ok.quantile(0.5, 0.0).is_err());
+}
+
+#[test]
+fn mes_r_samples_match_the_expected_posterior_maximum() {
+    // 1-D GP: E[max f] from exact joint posterior draws on a fine grid vs the mean of MES-R
+    // samples (fresh RFF basis each, maximised by the §6.2 optimiser). E[max f] ≥ max μ.
+    let gp = random_gp(21, 5, 1, 0.2, 1e-3);
+    let grid = Mat::from_fn(201, 1, |i, _| i as f64 / 200.0);
+    let mut rng = ChaCha8Rng::seed_from_u64(6);
+    let draws = gp.sample_posterior(grid.as_ref(), 400, &mut rng).unwrap();
+    let maxima: Vec<f64> = (0..400)
+        .map(|j| {
+            (0..201)
+                .map(|i| draws[(i, j)])
+                .fold(f64::NEG_INFINITY, f64::max)
+        })
+        .collect();
+    let exact_mean = maxima.iter().sum::<f64>() / 400.0;
+    let exact_sd = (maxima.iter().map(|m| (m - exact_mean).powi(2)).sum::<f64>() / 399.0).sqrt();
+    let (means, _) = gp_core::Surrogate::predict_many(&gp, grid.as_ref()).unwrap();
+    let max_mu = means.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+
+    let bounds = [(0.0, 1.0)];
+    let ctx = SampleContext {
+        candidates: grid.as_ref(),
+        y_max: f64::MIN / 2.0,
+        x_obs: gp.x(),
+        bounds: &bounds,
+        mode: gp_core::VarianceMode::Noisy,
+    };
+    let sampler = RffMaxSampler {
+        epsilon: 0.0,
+        optimizer: AcqOptimizerConfig {
+            n_random: 500,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let k = 40;
+    let s = sampler.sample(&gp, &ctx, k, &mut rng).unwrap();
+    let rff_mean = s.iter().sum::<f64>() / k as f64;
+    let se = exact_sd * (1.0 / 400.0 + 1.0 / k as f64).sqrt();
+    assert!(
+        rff_mean >= max_mu,
+        "mean RFF max {rff_mean} below max μ {max_mu}"
+    );
+    assert!(
+        (rff_mean - exact_mean).abs() < 4.0 * se + 0.02,
+        "RFF {rff_mean} vs exact {exact_mean} ± {se}"
+    );
+    // The floor: with y_max above every sample, every sample is y_max + ε.
+    let ctx_high = SampleContext {
+        y_max: exact_mean + 10.0,
+        ..ctx
+    };
+    let floored = RffMaxSampler {
+        epsilon: 0.1,
+        ..sampler
+    }
+    .sample(&gp, &ctx_high, 3, &mut rng)
+    .unwrap();
+    assert!(floored.iter().all(|&v| v == exact_mean + 10.1));
+}
