@@ -5,6 +5,7 @@
 use clap::{Parser, Subcommand};
 
 mod bench_report;
+mod plan;
 mod reproduce;
 mod sim;
 mod sim_kitchen2d;
@@ -26,6 +27,8 @@ enum Cmd {
     Sim(sim::SimArgs),
     /// Run the criterion benches and write `docs/performance.md`.
     BenchReport(bench_report::BenchReportArgs),
+    /// Solve plain PDDL and print the plan: `cargo xtask plan --domain d.pddl --problem p.pddl`.
+    Plan(plan::PlanArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -34,6 +37,7 @@ fn main() -> anyhow::Result<()> {
         Cmd::Reproduce(args) => reproduce::run(&args),
         Cmd::Sim(args) => sim::run(&args),
         Cmd::BenchReport(args) => bench_report::run(&args),
+        Cmd::Plan(args) => plan::run(&args),
         Cmd::List => {
             for (chapter, what) in reproduce::CHAPTERS {
                 println!("{chapter:6} {what}");

@@ -32,5 +32,17 @@ pub use optimize::{maximize, AcqOptimizerConfig, Maximum};
 
 /// The names most users need: `use bo_acquisition::prelude::*;`.
 pub mod prelude {
+    pub use crate::acquisition::{
+        ei, est, mes, pi, posterior_mean, ucb, ucb_lambda, Acquisition, Ensemble, Marginalised,
+        Score,
+    };
+    pub use crate::bo_loop::{
+        run, BoConfig, BoOptimizer, BoState, EstTarget, HyperRegime, Method, ProblemSpec,
+    };
+    pub use crate::error::AcqError;
+    pub use crate::max_value::{
+        ExactCdfSampler, GumbelSampler, MaxValueSampler, MeanFieldCdf, RffMaxSampler, SampleContext,
+    };
     pub use crate::objective::{check_input, from_unit, to_unit, EvalError, Objective};
+    pub use crate::optimize::{maximize, AcqOptimizerConfig, Maximum};
 }

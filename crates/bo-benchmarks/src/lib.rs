@@ -8,8 +8,11 @@
 //! * [`push`]: thin adapters that make kitchen-sim's pushing tasks (push-3D, push-4D,
 //!   push-14D) `Objective`s;
 //! * [`synthetic`]: the ch. 6 §7 test functions (Branin, Hartmann 3/6, Eggholder, Shekel,
-//!   Michalewicz) and seeded GP / additive-GP prior draws with exact maxima.
+//!   Michalewicz) and seeded GP / additive-GP prior draws with exact maxima;
+//! * [`datasets`]: the Boston housing and breast-cancer (WDBC) CSVs of the ch. 6 E3 NN-tuning
+//!   tasks.
 
+pub mod datasets;
 pub mod push;
 pub mod rover;
 pub mod rover_obstacles;

@@ -36,11 +36,9 @@ impl<T: Task> PushObjective<T> {
                 expected,
                 got,
             },
-            SimError::NonFiniteInput { index, value, .. } => EvalError::NonFiniteInput {
-                name,
-                index,
-                value,
-            },
+            SimError::NonFiniteInput { index, value, .. } => {
+                EvalError::NonFiniteInput { name, index, value }
+            }
             SimError::OutOfBounds {
                 index,
                 value,

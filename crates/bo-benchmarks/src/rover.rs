@@ -91,7 +91,9 @@ impl CubicBezier {
             u.iter_mut().for_each(|ui| *ui /= total);
         } else {
             let denom = (m.max(2) - 1) as f64;
-            u.iter_mut().enumerate().for_each(|(i, ui)| *ui = i as f64 / denom);
+            u.iter_mut()
+                .enumerate()
+                .for_each(|(i, ui)| *ui = i as f64 / denom);
         }
         let mut normal = [[0.0; 4]; 4];
         let mut rhs = [[0.0; 2]; 4];
@@ -123,20 +125,14 @@ fn solve_spd4(a: [[f64; 4]; 4], b: [[f64; 2]; 4]) -> Option<[[f64; 2]; 4]> {
     let max_diag = (0..4).map(|j| a[j][j]).fold(0.0, f64::max);
     let mut l = [[0.0; 4]; 4];
     for j in 0..4 {
-        let mut d = a[j][j];
-        for k in 0..j {
-            d -= l[j][k] * l[j][k];
-        }
+        let d = a[j][j] - l[j][..j].iter().map(|v| v * v).sum::<f64>();
         if d.is_nan() || d <= 1e-12 * max_diag {
             return None;
         }
         l[j][j] = d.sqrt();
         for i in j + 1..4 {
-            let mut s = a[i][j];
-            for k in 0..j {
-                s -= l[i][k] * l[j][k];
-            }
-            l[i][j] = s / l[j][j];
+            let dot: f64 = l[i][..j].iter().zip(&l[j][..j]).map(|(p, q)| p * q).sum();
+            l[i][j] = (a[i][j] - dot) / l[j][j];
         }
     }
     let mut x = [[0.0; 2]; 4];
@@ -332,7 +328,7 @@ impl Objective for Rover60 {
                 p[0] += normal.sample(rng);
                 p[1] += normal.sample(rng);
             }
-        } else if !(sd == 0.0) {
+        } else if sd != 0.0 {
             return Err(EvalError::Failed {
                 name: self.name().to_string(),
                 reason: format!("waypoint_noise_sd = {sd} must be finite and non-negative"),

@@ -37,11 +37,18 @@ fn errors_are_mapped_to_eval_errors() {
     let obj = push14();
     assert!(matches!(
         obj.eval(&[0.0; 3]),
-        Err(EvalError::DimensionMismatch { expected: 14, got: 3, .. })
+        Err(EvalError::DimensionMismatch {
+            expected: 14,
+            got: 3,
+            ..
+        })
     ));
     let mut x = from_unit(&obj.bounds(), &[0.5; 14]);
     x[0] = 6.0;
-    assert!(matches!(obj.eval(&x), Err(EvalError::OutOfBounds { index: 0, .. })));
+    assert!(matches!(
+        obj.eval(&x),
+        Err(EvalError::OutOfBounds { index: 0, .. })
+    ));
     let p3 = push3([0.0, 0.0]).unwrap();
     let e = p3.eval(&[0.0, 0.0, 3.0]).unwrap_err();
     assert!(matches!(e, EvalError::Failed { .. }), "{e}");

@@ -1,11 +1,11 @@
 //! Rover 60-D: the spec's straight-line value, obstacles cost, normalisation round trip.
 
+use bo_acquisition::objective::{EvalError, Objective};
 use bo_benchmarks::rover::{
     in_collision, in_collision_brute_force, path_cost, unit_from_waypoints, waypoints_from_unit,
     CubicBezier, EndpointMode, Rover60, ROVER_FREE_COST, ROVER_GOAL, ROVER_START,
 };
 use bo_benchmarks::rover_obstacles::{ROVER_OBSTACLE_CENTRES, ROVER_OBSTACLE_SIDE};
-use bo_acquisition::objective::{EvalError, Objective};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -46,7 +46,10 @@ fn straight_line_has_the_specs_value() {
     assert!((c0[0] - 0.05).abs() < 1e-12 && (c1[1] - 0.95).abs() < 1e-12);
     let length = 0.9 * 2f64.sqrt();
     let in_obstacles = (5.0 - f - ROVER_FREE_COST * length) / 20.0;
-    assert!(in_obstacles > 0.3 && in_obstacles < length, "{in_obstacles}");
+    assert!(
+        in_obstacles > 0.3 && in_obstacles < length,
+        "{in_obstacles}"
+    );
     // The thesis' way-point penalty variant agrees here: first/last way-points are s and g.
     let thesis = Rover60 {
         endpoint_mode: EndpointMode::Waypoints,
@@ -115,7 +118,9 @@ fn through_an_obstacle_costs_more_than_around_it() {
     // End to end: a trajectory bent around the obstacles the straight line crosses scores
     // better than the straight line, if some detour of a random search avoids them.
     let rover = Rover60::new();
-    let straight = rover.eval(&unit_from_waypoints(&straight_waypoints())).unwrap();
+    let straight = rover
+        .eval(&unit_from_waypoints(&straight_waypoints()))
+        .unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let mut best = f64::NEG_INFINITY;
     for _ in 0..300 {
@@ -135,7 +140,10 @@ fn through_an_obstacle_costs_more_than_around_it() {
             .collect();
         best = best.max(rover.reward_of_waypoints(&w));
     }
-    assert!(best > straight + 1.0, "best detour {best} vs straight {straight}");
+    assert!(
+        best > straight + 1.0,
+        "best detour {best} vs straight {straight}"
+    );
 }
 
 #[test]
@@ -181,10 +189,17 @@ fn noise_and_bad_input() {
         waypoint_noise_sd: 0.0,
         ..Rover60::new()
     };
-    assert_eq!(quiet.eval_noisy(&x, &mut rng).unwrap(), quiet.eval(&x).unwrap());
+    assert_eq!(
+        quiet.eval_noisy(&x, &mut rng).unwrap(),
+        quiet.eval(&x).unwrap()
+    );
     assert!(matches!(
         rover.eval(&x[..59]),
-        Err(EvalError::DimensionMismatch { expected: 60, got: 59, .. })
+        Err(EvalError::DimensionMismatch {
+            expected: 60,
+            got: 59,
+            ..
+        })
     ));
     let mut bad = x.clone();
     bad[7] = 1.5;
@@ -193,7 +208,11 @@ fn noise_and_bad_input() {
         Err(EvalError::OutOfBounds { index: 7, .. })
     ));
     bad[7] = f64::NAN;
-    assert!(rover.eval(&bad).unwrap_err().to_string().contains("x[7] = NaN"));
+    assert!(rover
+        .eval(&bad)
+        .unwrap_err()
+        .to_string()
+        .contains("x[7] = NaN"));
     assert_eq!(rover.dim(), 60);
     assert_eq!(rover.optimum(), None);
 }

@@ -7,8 +7,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 /// Half a unit in the last published digit of `f*`.
-fn half_ulp(published: f64, decimals: i32) -> f64 {
-    let _ = published;
+fn half_ulp(decimals: i32) -> f64 {
     0.5 * 10f64.powi(-decimals)
 }
 
@@ -45,7 +44,7 @@ fn check_published_optimum(obj: &dyn Objective, decimals: i32, n_random: usize) 
     let name = obj.name().to_string();
     let f_star = obj.optimum().unwrap();
     let x_star = obj.optimizer().unwrap();
-    let tol = half_ulp(f_star, decimals);
+    let tol = half_ulp(decimals);
     let at = obj.eval(&x_star).unwrap();
     assert!(
         (at - f_star).abs() <= tol,

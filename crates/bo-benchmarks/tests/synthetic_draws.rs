@@ -287,3 +287,38 @@ fn gp_draw_thesis_3d() {
     eprintln!("thesis_3d construction: {:?}", t.elapsed());
     check_gp_max(&draw);
 }
+
+#[test]
+fn presets_follow_the_spec() {
+    let c = AdditiveDrawConfig::ch6(20);
+    assert_eq!(
+        c.kernel,
+        ComponentKernel::Se {
+            signal_var: 5.0,
+            lengthscale: 0.1
+        }
+    );
+    assert_eq!(
+        (c.n_support, c.value_noise_std, c.noise_std),
+        (1000, 1.0, 0.0)
+    );
+    assert_eq!(c.support_diag, SupportDiag::PerGroup(1e-4));
+    match AdditiveDrawConfig::ch8_skl(20).kernel {
+        ComponentKernel::Se { lengthscale, .. } => {
+            assert!((lengthscale.powi(-2) - 50.0).abs() < 1e-12)
+        }
+        k => panic!("{k:?}"),
+    }
+    let e = AdditiveDrawConfig::ebo_laplace(50, 1000);
+    assert_eq!(e.kernel, ComponentKernel::Laplace { rate: 10.0 });
+    assert_eq!(
+        (e.support_diag, e.noise_std),
+        (SupportDiag::Total(1e-4), 0.01)
+    );
+    let g = GpDrawConfig::thesis_3d().unwrap();
+    assert_eq!(
+        (g.kernel.signal_var, g.kernel.lengthscales.clone()),
+        (5.0, vec![0.0625; 3])
+    );
+    assert_eq!((g.n_features, g.noise_std), (10_000, 0.01));
+}

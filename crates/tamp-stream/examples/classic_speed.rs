@@ -10,17 +10,51 @@ fn main() {
         ("blocksworld-12", BLOCKSWORLD, blocksworld_problem(12, 1)),
         ("blocksworld-20", BLOCKSWORLD, blocksworld_problem(20, 1)),
         ("gripper-30", GRIPPER, gripper_problem(30)),
-        ("logistics-6-2-12", LOGISTICS, logistics_problem(6, 2, 12, 1)),
-        ("blocksworld-derived-10", BLOCKSWORLD_DERIVED, blocksworld_derived_problem(10, 1)),
+        (
+            "logistics-6-2-12",
+            LOGISTICS,
+            logistics_problem(6, 2, 12, 1),
+        ),
+        (
+            "blocksworld-derived-10",
+            BLOCKSWORLD_DERIVED,
+            blocksworld_derived_problem(10, 1),
+        ),
     ];
     for (name, d, p) in &cases {
         let task = PddlTask::parse(d, p).unwrap();
         for (label, opts) in [
             ("gbfs-ff", SearchOptions::default()),
-            ("gbfs-ff-lazy", SearchOptions { lazy: true, ..Default::default() }),
-            ("gbfs-add-nohelp", SearchOptions { heuristic: HeuristicKind::Add, helpful_actions: false, ..Default::default() }),
-            ("astar-blind", SearchOptions { heuristic: HeuristicKind::Blind, max_expansions: 200_000, ..SearchOptions::optimal() }),
-            ("astar-hmax", SearchOptions { max_expansions: 200_000, ..SearchOptions::optimal() }),
+            (
+                "gbfs-ff-lazy",
+                SearchOptions {
+                    lazy: true,
+                    ..Default::default()
+                },
+            ),
+            (
+                "gbfs-add-nohelp",
+                SearchOptions {
+                    heuristic: HeuristicKind::Add,
+                    helpful_actions: false,
+                    ..Default::default()
+                },
+            ),
+            (
+                "astar-blind",
+                SearchOptions {
+                    heuristic: HeuristicKind::Blind,
+                    max_expansions: 200_000,
+                    ..SearchOptions::optimal()
+                },
+            ),
+            (
+                "astar-hmax",
+                SearchOptions {
+                    max_expansions: 200_000,
+                    ..SearchOptions::optimal()
+                },
+            ),
         ] {
             let t = Instant::now();
             let sol = task.solve(&opts).unwrap();

@@ -1,7 +1,9 @@
 //! Solves the 2-D pick-and-place problem with each algorithm and prints plans and counts.
 //! `cargo run -p tamp-stream --example pick_place_2d --release -- <targets> <seed>`
 
-use tamp_stream::algorithms::{solve_adaptive, solve_focused, solve_incremental, FocusedOptions, IncrementalOptions};
+use tamp_stream::algorithms::{
+    solve_adaptive, solve_focused, solve_incremental, FocusedOptions, IncrementalOptions,
+};
 use tamp_stream::domains::pick_place_2d::World2d;
 
 fn main() {
@@ -12,9 +14,39 @@ fn main() {
     let p = world.problem().expect("problem");
     let reg = world.registry();
     let runs = [
-        ("incremental", solve_incremental(&p, &reg, &IncrementalOptions { seed, ..Default::default() })),
-        ("focused", solve_focused(&p, &reg, &FocusedOptions { seed, ..Default::default() })),
-        ("adaptive", solve_adaptive(&p, &reg, &FocusedOptions { seed, ..Default::default() })),
+        (
+            "incremental",
+            solve_incremental(
+                &p,
+                &reg,
+                &IncrementalOptions {
+                    seed,
+                    ..Default::default()
+                },
+            ),
+        ),
+        (
+            "focused",
+            solve_focused(
+                &p,
+                &reg,
+                &FocusedOptions {
+                    seed,
+                    ..Default::default()
+                },
+            ),
+        ),
+        (
+            "adaptive",
+            solve_adaptive(
+                &p,
+                &reg,
+                &FocusedOptions {
+                    seed,
+                    ..Default::default()
+                },
+            ),
+        ),
     ];
     for (name, sol) in runs {
         let sol = sol.expect("no error");
@@ -31,7 +63,10 @@ fn main() {
             st.evaluations, st.searches, st.expanded, st.iterations, st.skeletons, st.resets, st.level, st.objects, st.facts, st.seconds, st.search_seconds
         );
         for (n, s) in &st.streams {
-            println!("    {n:20} calls {:5} ok {:5} outputs {:5}", s.calls, s.successes, s.outputs);
+            println!(
+                "    {n:20} calls {:5} ok {:5} outputs {:5}",
+                s.calls, s.successes, s.outputs
+            );
         }
     }
 }

@@ -196,7 +196,9 @@ pub enum StreamError {
         name: String,
     },
     /// An implementation is registered under a name that no declaration has.
-    #[error("an implementation is registered for '{name}', which the stream file does not declare")]
+    #[error(
+        "an implementation is registered for '{name}', which the stream file does not declare"
+    )]
     NotDeclared {
         /// The registered name.
         name: String,
@@ -212,7 +214,9 @@ pub enum StreamError {
         message: String,
     },
     /// The stream yielded a tuple of the wrong length.
-    #[error("stream '{stream}' yielded a tuple of {got} value(s) but declares {expected} output(s)")]
+    #[error(
+        "stream '{stream}' yielded a tuple of {got} value(s) but declares {expected} output(s)"
+    )]
     WrongArity {
         /// The stream.
         stream: String,
@@ -232,7 +236,9 @@ pub enum StreamError {
         value: Vec<f64>,
     },
     /// A cost function returned a negative or non-finite cost.
-    #[error("cost function '{function}' returned {value} on ({inputs}); costs must be finite and >= 0")]
+    #[error(
+        "cost function '{function}' returned {value} on ({inputs}); costs must be finite and >= 0"
+    )]
     BadCost {
         /// The function.
         function: String,

@@ -36,8 +36,8 @@ pub mod validate;
 /// The items most programs need.
 pub mod prelude {
     pub use crate::algorithms::{
-        solve_focused, solve_incremental, FocusedOptions, IncrementalOptions, RunStats, TampPlan, TampProblem,
-        TampSolution, TampStep,
+        solve_focused, solve_incremental, FocusedOptions, IncrementalOptions, RunStats, TampPlan,
+        TampProblem, TampSolution, TampStep,
     };
     pub use crate::error::{Error, ModelError, ParseError, StreamError};
     pub use crate::planner::{solve_pddl, Outcome, PddlSolution, PddlTask, Plan};

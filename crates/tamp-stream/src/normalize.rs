@@ -172,21 +172,35 @@ impl<'a> Converter<'a> {
                 .rev()
                 .find(|(n, _)| n == v)
                 .map(|(_, t)| *t)
-                .ok_or_else(|| ModelError::UnboundVariable { name: v.clone(), pos }),
-            Term::Const(c) => self
-                .universe
-                .get(c)
-                .map(LTerm::Obj)
-                .ok_or_else(|| ModelError::UndefinedObject { name: c.clone(), pos }),
+                .ok_or_else(|| ModelError::UnboundVariable {
+                    name: v.clone(),
+                    pos,
+                }),
+            Term::Const(c) => {
+                self.universe
+                    .get(c)
+                    .map(LTerm::Obj)
+                    .ok_or_else(|| ModelError::UndefinedObject {
+                        name: c.clone(),
+                        pos,
+                    })
+            }
         }
     }
 
     fn atom(&self, a: &ast::Atom) -> Result<LAtom, ModelError> {
-        let pred = self.dm.pred(&a.pred).ok_or_else(|| ModelError::UndefinedPredicate {
-            name: a.pred.clone(),
-            pos: a.pos,
-        })?;
-        let args = a.args.iter().map(|t| self.term(t, a.pos)).collect::<Result<_, _>>()?;
+        let pred = self
+            .dm
+            .pred(&a.pred)
+            .ok_or_else(|| ModelError::UndefinedPredicate {
+                name: a.pred.clone(),
+                pos: a.pos,
+            })?;
+        let args = a
+            .args
+            .iter()
+            .map(|t| self.term(t, a.pos))
+            .collect::<Result<_, _>>()?;
         Ok(LAtom { pred, args })
     }
 
@@ -207,7 +221,10 @@ impl<'a> Converter<'a> {
             Formula::Eq(a, b, pos) => Nnf::Eq(self.term(a, *pos)?, self.term(b, *pos)?, positive),
             Formula::Not(g) => self.nnf(g, !positive)?,
             Formula::And(gs) | Formula::Or(gs) => {
-                let parts = gs.iter().map(|g| self.nnf(g, positive)).collect::<Result<Vec<_>, _>>()?;
+                let parts = gs
+                    .iter()
+                    .map(|g| self.nnf(g, positive))
+                    .collect::<Result<Vec<_>, _>>()?;
                 let is_and = matches!(f, Formula::And(_)) == positive;
                 if is_and {
                     Nnf::And(parts)
@@ -242,7 +259,12 @@ impl<'a> Converter<'a> {
     }
 
     /// Expands a universal quantifier into a conjunction over all objects of the types.
-    fn expand_forall(&mut self, vars: &[TypedName], g: &Formula, positive: bool) -> Result<Nnf, ModelError> {
+    fn expand_forall(
+        &mut self,
+        vars: &[TypedName],
+        g: &Formula,
+        positive: bool,
+    ) -> Result<Nnf, ModelError> {
         let mut domains = Vec::new();
         for v in vars {
             let ts = self.dm.types.resolve(&v.types, v.pos)?;
@@ -348,7 +370,14 @@ impl<'a> Converter<'a> {
     }
 
     /// Flattens an effect tree into [`LEffect`]s; `cond` are the enclosing `when` conditions.
-    fn effects(&mut self, e: &Effect, cond: &[Nnf], locals: &[u32], out: &mut Vec<LEffect>, cost: &mut Vec<CostTerm>) -> Result<(), ModelError> {
+    fn effects(
+        &mut self,
+        e: &Effect,
+        cond: &[Nnf],
+        locals: &[u32],
+        out: &mut Vec<LEffect>,
+        cost: &mut Vec<CostTerm>,
+    ) -> Result<(), ModelError> {
         match e {
             Effect::And(es) => {
                 for e in es {
@@ -413,11 +442,18 @@ impl<'a> Converter<'a> {
             Effect::IncreaseCost(expr, _) => match expr {
                 NumExpr::Const(v) => cost.push(CostTerm::Const(*v)),
                 NumExpr::Func(f) => {
-                    let id = self.dm.func(&f.name).ok_or_else(|| ModelError::UndefinedFunction {
-                        name: f.name.clone(),
-                        pos: f.pos,
-                    })?;
-                    let args = f.args.iter().map(|t| self.term(t, f.pos)).collect::<Result<_, _>>()?;
+                    let id =
+                        self.dm
+                            .func(&f.name)
+                            .ok_or_else(|| ModelError::UndefinedFunction {
+                                name: f.name.clone(),
+                                pos: f.pos,
+                            })?;
+                    let args = f
+                        .args
+                        .iter()
+                        .map(|t| self.term(t, f.pos))
+                        .collect::<Result<_, _>>()?;
                     cost.push(CostTerm::Func(id, args));
                 }
             },
@@ -427,7 +463,10 @@ impl<'a> Converter<'a> {
 
     fn unsupported_cost(&self) -> ModelError {
         ModelError::Unsupported {
-            what: format!("cost increase inside a conditional or quantified effect of '{}'", self.name),
+            what: format!(
+                "cost increase inside a conditional or quantified effect of '{}'",
+                self.name
+            ),
             pos: self.pos,
         }
     }
@@ -437,7 +476,10 @@ impl<'a> Converter<'a> {
 fn simplify(mut c: Conj) -> Option<Conj> {
     let mut seen: Vec<LLit> = Vec::with_capacity(c.lits.len());
     for l in c.lits.drain(..) {
-        if seen.iter().any(|s| s.atom == l.atom && s.positive != l.positive) {
+        if seen
+            .iter()
+            .any(|s| s.atom == l.atom && s.positive != l.positive)
+        {
             return None;
         }
         if !seen.contains(&l) {
@@ -450,7 +492,11 @@ fn simplify(mut c: Conj) -> Option<Conj> {
 }
 
 /// Normalises the domain's actions and axioms and the goal for a given set of objects.
-pub fn normalize(dm: &DomainModel, universe: &Universe, goal: &Formula) -> Result<NormalTask, ModelError> {
+pub fn normalize(
+    dm: &DomainModel,
+    universe: &Universe,
+    goal: &Formula,
+) -> Result<NormalTask, ModelError> {
     let mut schemas = Vec::new();
     for (ai, a) in dm.ast.actions.iter().enumerate() {
         let mut cv = Converter::new(dm, universe, &a.name, a.pos);
@@ -476,10 +522,12 @@ pub fn normalize(dm: &DomainModel, universe: &Universe, goal: &Formula) -> Resul
     for ax in &dm.ast.axioms {
         let mut cv = Converter::new(dm, universe, &ax.head.name, ax.pos);
         let head_vars = cv.bind_params(&ax.head.params)?;
-        let pred = dm.pred(&ax.head.name).ok_or_else(|| ModelError::UndefinedPredicate {
-            name: ax.head.name.clone(),
-            pos: ax.head.pos,
-        })?;
+        let pred = dm
+            .pred(&ax.head.name)
+            .ok_or_else(|| ModelError::UndefinedPredicate {
+                name: ax.head.name.clone(),
+                pos: ax.head.pos,
+            })?;
         let body = cv.nnf(&ax.body, true)?;
         for clause in cv.dnf(&body)? {
             rules.push(Rule {

@@ -7,7 +7,9 @@ use crate::model::{check_domain, check_problem, DomainModel, ProblemModel};
 use crate::normalize::normalize;
 use crate::pddl::{parse_domain, parse_problem};
 use crate::search::{search, Limit, SearchOptions, SearchStats, SearchStatus};
-use crate::validate::{validate_plan, PlanStep, ValidationError, ValidationInput, ValidationReport};
+use crate::validate::{
+    validate_plan, PlanStep, ValidationError, ValidationInput, ValidationReport,
+};
 use std::time::Instant;
 
 /// A sequential plan with its cost.
@@ -153,7 +155,11 @@ impl PddlTask {
         let act = &task.actions[a as usize];
         PlanStep {
             action: self.domain.ast.actions[act.action as usize].name.clone(),
-            args: act.args.iter().map(|&o| self.problem.universe.name(o).to_string()).collect(),
+            args: act
+                .args
+                .iter()
+                .map(|&o| self.problem.universe.name(o).to_string())
+                .collect(),
         }
     }
 
@@ -162,7 +168,11 @@ impl PddlTask {
         let u = &self.problem.universe;
         let objects: Vec<(String, Vec<String>)> = (0..u.len() as u32)
             .map(|o| {
-                let types = u.declared_types(o).iter().map(|&t| self.domain.types.name(t).to_string()).collect();
+                let types = u
+                    .declared_types(o)
+                    .iter()
+                    .map(|&t| self.domain.types.name(t).to_string())
+                    .collect();
                 (u.name(o).to_string(), types)
             })
             .collect();
@@ -195,6 +205,10 @@ impl PddlTask {
 }
 
 /// Parses, grounds and solves plain PDDL in one call.
-pub fn solve_pddl(domain_src: &str, problem_src: &str, opts: &SearchOptions) -> Result<PddlSolution, Error> {
+pub fn solve_pddl(
+    domain_src: &str,
+    problem_src: &str,
+    opts: &SearchOptions,
+) -> Result<PddlSolution, Error> {
     PddlTask::parse(domain_src, problem_src)?.solve(opts)
 }

@@ -169,13 +169,19 @@ impl<'a> Validator<'a> {
         self.objects
             .iter()
             .find(|(n, _)| *n == obj)
-            .is_some_and(|(_, ts)| ts.iter().any(|t| want.iter().any(|w| self.is_subtype(t, w))))
+            .is_some_and(|(_, ts)| {
+                ts.iter()
+                    .any(|t| want.iter().any(|w| self.is_subtype(t, w)))
+            })
     }
 
     fn objects_of(&self, want: &[String]) -> Vec<&'a str> {
         self.objects
             .iter()
-            .filter(|(_, ts)| ts.iter().any(|t| want.iter().any(|w| self.is_subtype(t, w))))
+            .filter(|(_, ts)| {
+                ts.iter()
+                    .any(|t| want.iter().any(|w| self.is_subtype(t, w)))
+            })
             .map(|(n, _)| *n)
             .collect()
     }
@@ -207,7 +213,11 @@ impl<'a> Validator<'a> {
         }
         let max = level.values().copied().max().unwrap_or(0);
         (0..=max)
-            .map(|s| (0..axioms.len()).filter(|&i| level[axioms[i].head.name.as_str()] == s).collect())
+            .map(|s| {
+                (0..axioms.len())
+                    .filter(|&i| level[axioms[i].head.name.as_str()] == s)
+                    .collect()
+            })
             .collect()
     }
 
@@ -219,8 +229,12 @@ impl<'a> Validator<'a> {
                 let mut new = Vec::new();
                 for &i in stratum {
                     let ax = &self.input.domain.axioms[i];
-                    let vars: Vec<(String, Vec<String>)> =
-                        ax.head.params.iter().map(|p| (p.name.clone(), p.types.clone())).collect();
+                    let vars: Vec<(String, Vec<String>)> = ax
+                        .head
+                        .params
+                        .iter()
+                        .map(|p| (p.name.clone(), p.types.clone()))
+                        .collect();
                     let mut env = Env::new();
                     self.bindings(&vars, &ax.body, &state, &mut env, &mut |env| {
                         let args = ax
@@ -245,7 +259,14 @@ impl<'a> Validator<'a> {
     }
 
     /// Calls `f` for every binding of `vars` (given `env`) under which `body` holds.
-    fn bindings(&self, vars: &[(String, Vec<String>)], body: &Formula, state: &State, env: &mut Env, f: &mut dyn FnMut(&Env)) {
+    fn bindings(
+        &self,
+        vars: &[(String, Vec<String>)],
+        body: &Formula,
+        state: &State,
+        env: &mut Env,
+        f: &mut dyn FnMut(&Env),
+    ) {
         let Some(((name, types), rest)) = vars.split_first() else {
             if self.holds(body, state, env) {
                 f(env);
@@ -261,8 +282,20 @@ impl<'a> Validator<'a> {
 
     /// Values `var` can take for `body` to hold: taken from a positive conjunct mentioning it
     /// when there is one (a necessary condition), otherwise all objects of its type.
-    fn candidates(&self, var: &str, types: &[String], body: &Formula, state: &State, env: &Env) -> Vec<String> {
-        let typed = |v: &Vec<String>| -> Vec<String> { v.iter().filter(|o| self.has_type(o, types)).cloned().collect() };
+    fn candidates(
+        &self,
+        var: &str,
+        types: &[String],
+        body: &Formula,
+        state: &State,
+        env: &Env,
+    ) -> Vec<String> {
+        let typed = |v: &Vec<String>| -> Vec<String> {
+            v.iter()
+                .filter(|o| self.has_type(o, types))
+                .cloned()
+                .collect()
+        };
         if let Some((pred, args)) = find_conjunct(body, var) {
             let mut out = BTreeSet::new();
             'atoms: for (p, vals) in state.range((pred.to_string(), Vec::new())..) {
@@ -301,7 +334,10 @@ impl<'a> Validator<'a> {
             }
             return typed(&out.into_iter().collect());
         }
-        self.objects_of(types).into_iter().map(str::to_string).collect()
+        self.objects_of(types)
+            .into_iter()
+            .map(str::to_string)
+            .collect()
     }
 
     fn term(&self, t: &Term, env: &Env) -> String {
@@ -324,19 +360,31 @@ impl<'a> Validator<'a> {
             Formula::Or(gs) => gs.iter().any(|g| self.holds(g, state, env)),
             Formula::Imply(a, b) => !self.holds(a, state, env) || self.holds(b, state, env),
             Formula::Exists(vars, g) => {
-                let vars: Vec<(String, Vec<String>)> = vars.iter().map(|v| (v.name.clone(), v.types.clone())).collect();
+                let vars: Vec<(String, Vec<String>)> = vars
+                    .iter()
+                    .map(|v| (v.name.clone(), v.types.clone()))
+                    .collect();
                 let mut found = false;
                 self.bindings(&vars, g, state, env, &mut |_| found = true);
                 found
             }
             Formula::Forall(vars, g) => {
-                let vars: Vec<(String, Vec<String>)> = vars.iter().map(|v| (v.name.clone(), v.types.clone())).collect();
+                let vars: Vec<(String, Vec<String>)> = vars
+                    .iter()
+                    .map(|v| (v.name.clone(), v.types.clone()))
+                    .collect();
                 self.forall(&vars, g, state, env)
             }
         }
     }
 
-    fn forall(&self, vars: &[(String, Vec<String>)], g: &Formula, state: &State, env: &mut Env) -> bool {
+    fn forall(
+        &self,
+        vars: &[(String, Vec<String>)],
+        g: &Formula,
+        state: &State,
+        env: &mut Env,
+    ) -> bool {
         let Some(((name, types), rest)) = vars.split_first() else {
             return self.holds(g, state, env);
         };
@@ -351,44 +399,69 @@ impl<'a> Validator<'a> {
         true
     }
 
-    /// Collects the effect atoms (adds, deletes) and cost of an effect in the closed state.
-    fn effects(&self, e: &Effect, state: &State, env: &mut Env, adds: &mut Vec<StrAtom>, dels: &mut Vec<StrAtom>, costs: &mut Vec<(String, Vec<String>)>, cost: &mut f64) {
+    /// Collects the effect atoms and costs of an effect, conditions read in the closed state.
+    fn effects(&self, e: &Effect, state: &State, env: &mut Env, acc: &mut EffectAcc) {
         match e {
-            Effect::Add(a) => adds.push((a.pred.clone(), a.args.iter().map(|t| self.term(t, env)).collect())),
-            Effect::Del(a) => dels.push((a.pred.clone(), a.args.iter().map(|t| self.term(t, env)).collect())),
+            Effect::Add(a) => acc.adds.push((
+                a.pred.clone(),
+                a.args.iter().map(|t| self.term(t, env)).collect(),
+            )),
+            Effect::Del(a) => acc.dels.push((
+                a.pred.clone(),
+                a.args.iter().map(|t| self.term(t, env)).collect(),
+            )),
             Effect::And(es) => {
                 for e in es {
-                    self.effects(e, state, env, adds, dels, costs, cost);
+                    self.effects(e, state, env, acc);
                 }
             }
             Effect::When(c, e) => {
                 if self.holds(c, state, env) {
-                    self.effects(e, state, env, adds, dels, costs, cost);
+                    self.effects(e, state, env, acc);
                 }
             }
             Effect::Forall(vars, e) => {
-                let vars: Vec<(String, Vec<String>)> = vars.iter().map(|v| (v.name.clone(), v.types.clone())).collect();
-                self.forall_effects(&vars, e, state, env, adds, dels, costs, cost);
+                let vars: Vec<(String, Vec<String>)> = vars
+                    .iter()
+                    .map(|v| (v.name.clone(), v.types.clone()))
+                    .collect();
+                self.forall_effects(&vars, e, state, env, acc);
             }
-            Effect::IncreaseCost(NumExpr::Const(c), _) => *cost += c,
-            Effect::IncreaseCost(NumExpr::Func(f), _) => {
-                costs.push((f.name.clone(), f.args.iter().map(|t| self.term(t, env)).collect()))
-            }
+            Effect::IncreaseCost(NumExpr::Const(c), _) => acc.cost += c,
+            Effect::IncreaseCost(NumExpr::Func(f), _) => acc.cost_terms.push((
+                f.name.clone(),
+                f.args.iter().map(|t| self.term(t, env)).collect(),
+            )),
         }
     }
 
-    #[allow(clippy::too_many_arguments)]
-    fn forall_effects(&self, vars: &[(String, Vec<String>)], e: &Effect, state: &State, env: &mut Env, adds: &mut Vec<StrAtom>, dels: &mut Vec<StrAtom>, costs: &mut Vec<(String, Vec<String>)>, cost: &mut f64) {
+    fn forall_effects(
+        &self,
+        vars: &[(String, Vec<String>)],
+        e: &Effect,
+        state: &State,
+        env: &mut Env,
+        acc: &mut EffectAcc,
+    ) {
         let Some(((name, types), rest)) = vars.split_first() else {
-            self.effects(e, state, env, adds, dels, costs, cost);
+            self.effects(e, state, env, acc);
             return;
         };
         for o in self.objects_of(types) {
             env.push((name.clone(), o.to_string()));
-            self.forall_effects(rest, e, state, env, adds, dels, costs, cost);
+            self.forall_effects(rest, e, state, env, acc);
             env.pop();
         }
     }
+}
+
+/// What one step's effect does.
+#[derive(Default)]
+struct EffectAcc {
+    adds: Vec<StrAtom>,
+    dels: Vec<StrAtom>,
+    cost_terms: Vec<StrAtom>,
+    cost: f64,
 }
 
 fn lookup<'e>(env: &'e Env, var: &'e str) -> &'e str {
@@ -396,7 +469,10 @@ fn lookup<'e>(env: &'e Env, var: &'e str) -> &'e str {
 }
 
 fn try_lookup<'e>(env: &'e Env, var: &str) -> Option<&'e str> {
-    env.iter().rev().find(|(n, _)| n == var).map(|(_, v)| v.as_str())
+    env.iter()
+        .rev()
+        .find(|(n, _)| n == var)
+        .map(|(_, v)| v.as_str())
 }
 
 /// A positive atom mentioning `var` that must hold for `f` to hold (searched through `and`
@@ -436,7 +512,10 @@ fn polar_preds<'f>(f: &'f Formula, pos: bool, out: &mut Vec<(&'f str, bool)>) {
 }
 
 /// Validates `plan` from `input.init`; returns the plan's cost.
-pub fn validate_plan(input: &ValidationInput<'_>, plan: &[PlanStep]) -> Result<ValidationReport, ValidationError> {
+pub fn validate_plan(
+    input: &ValidationInput<'_>,
+    plan: &[PlanStep],
+) -> Result<ValidationReport, ValidationError> {
     let v = Validator::new(input);
     let mut base: State = input.init.iter().cloned().collect();
     let mut total = 0.0;
@@ -472,22 +551,28 @@ pub fn validate_plan(input: &ValidationInput<'_>, plan: &[PlanStep]) -> Result<V
         }
         let state = v.close(&base);
         if !v.holds(&action.precondition, &state, &mut env) {
-            return Err(ValidationError::PreconditionFalse { step, what: s.to_string() });
-        }
-        let (mut adds, mut dels, mut fcosts, mut cost) = (Vec::new(), Vec::new(), Vec::new(), 0.0);
-        v.effects(&action.effect, &state, &mut env, &mut adds, &mut dels, &mut fcosts, &mut cost);
-        for (name, args) in fcosts {
-            cost += (input.function_value)(&name, &args).ok_or_else(|| ValidationError::UndefinedCost {
+            return Err(ValidationError::PreconditionFalse {
                 step,
-                function: name.clone(),
                 what: s.to_string(),
+            });
+        }
+        let mut acc = EffectAcc::default();
+        v.effects(&action.effect, &state, &mut env, &mut acc);
+        let mut cost = acc.cost;
+        for (name, args) in acc.cost_terms {
+            cost += (input.function_value)(&name, &args).ok_or_else(|| {
+                ValidationError::UndefinedCost {
+                    step,
+                    function: name.clone(),
+                    what: s.to_string(),
+                }
             })?;
         }
         total += if input.use_costs { cost } else { 1.0 };
-        for d in dels {
+        for d in acc.dels {
             base.remove(&d);
         }
-        base.extend(adds);
+        base.extend(acc.adds);
     }
     let state = v.close(&base);
     if !v.holds(input.goal, &state, &mut Env::new()) {

@@ -6,7 +6,11 @@ use tamp_stream::domains::classic::*;
 use tamp_stream::planner::{Outcome, PddlTask};
 use tamp_stream::search::{Algorithm, HeuristicKind, Limit, SearchOptions};
 
-fn solve(domain: &str, problem: &str, opts: &SearchOptions) -> (PddlTask, Outcome<tamp_stream::planner::Plan>) {
+fn solve(
+    domain: &str,
+    problem: &str,
+    opts: &SearchOptions,
+) -> (PddlTask, Outcome<tamp_stream::planner::Plan>) {
     let task = PddlTask::parse(domain, problem).expect("parses");
     let sol = task.solve(opts).expect("grounds");
     (task, sol.outcome)
@@ -15,9 +19,19 @@ fn solve(domain: &str, problem: &str, opts: &SearchOptions) -> (PddlTask, Outcom
 /// Solves, validates, and returns the validated cost.
 fn solve_valid(domain: &str, problem: &str, opts: &SearchOptions) -> f64 {
     let (task, outcome) = solve(domain, problem, opts);
-    let plan = outcome.plan().unwrap_or_else(|| panic!("no plan: {}", outcome.describe())).clone();
-    let report = task.validate(&plan.steps).expect("validator accepts the plan");
-    assert!((report.cost - plan.cost).abs() < 1e-9, "planner cost {} != validated {}", plan.cost, report.cost);
+    let plan = outcome
+        .plan()
+        .unwrap_or_else(|| panic!("no plan: {}", outcome.describe()))
+        .clone();
+    let report = task
+        .validate(&plan.steps)
+        .expect("validator accepts the plan");
+    assert!(
+        (report.cost - plan.cost).abs() < 1e-9,
+        "planner cost {} != validated {}",
+        plan.cost,
+        report.cost
+    );
     plan.cost
 }
 
@@ -50,7 +64,10 @@ const SUSSMAN: &str = "(define (problem sussman) (:domain blocksworld) (:objects
 
 #[test]
 fn sussman_anomaly_optimal_is_six() {
-    assert_eq!(solve_valid(BLOCKSWORLD, SUSSMAN, &SearchOptions::optimal()), 6.0);
+    assert_eq!(
+        solve_valid(BLOCKSWORLD, SUSSMAN, &SearchOptions::optimal()),
+        6.0
+    );
     let blind = SearchOptions {
         heuristic: HeuristicKind::Blind,
         ..SearchOptions::optimal()
@@ -154,18 +171,30 @@ fn validator_rejects_broken_plans() {
     use tamp_stream::validate::ValidationError as V;
     let mut missing = plan.clone();
     missing.remove(0);
-    assert!(matches!(task.validate(&missing), Err(V::PreconditionFalse { step: 0, .. })));
+    assert!(matches!(
+        task.validate(&missing),
+        Err(V::PreconditionFalse { step: 0, .. })
+    ));
     let short = &plan[..plan.len() - 1];
     assert_eq!(task.validate(short), Err(V::GoalFalse));
     let mut unknown = plan.clone();
     unknown[2].action = "teleport".into();
-    assert!(matches!(task.validate(&unknown), Err(V::UnknownAction { step: 2, .. })));
+    assert!(matches!(
+        task.validate(&unknown),
+        Err(V::UnknownAction { step: 2, .. })
+    ));
     let mut arity = plan.clone();
     arity[0].args.push("a".into());
-    assert!(matches!(task.validate(&arity), Err(V::WrongArity { step: 0, .. })));
+    assert!(matches!(
+        task.validate(&arity),
+        Err(V::WrongArity { step: 0, .. })
+    ));
     let mut bad_obj = plan.clone();
     bad_obj[0].args[0] = "zz".into();
-    assert!(matches!(task.validate(&bad_obj), Err(V::BadArgument { step: 0, .. })));
+    assert!(matches!(
+        task.validate(&bad_obj),
+        Err(V::BadArgument { step: 0, .. })
+    ));
 }
 
 #[test]
@@ -184,7 +213,8 @@ fn unsolvable_problems_are_proved() {
         }
     }
     // A ball that is nowhere cannot be carried: reachability analysis alone proves it.
-    let unreachable = "(define (problem u3) (:domain gripper) (:objects ra - room g - gripper b - ball)
+    let unreachable =
+        "(define (problem u3) (:domain gripper) (:objects ra - room g - gripper b - ball)
       (:init (at-robby ra) (free g)) (:goal (carry b g)))";
     let task = PddlTask::parse(GRIPPER, unreachable).unwrap();
     assert!(!task.ground(&Default::default()).unwrap().goal_reachable);

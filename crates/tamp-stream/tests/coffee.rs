@@ -1,12 +1,12 @@
 //! The coffee task (spec §4.7) parses and is solved with simple geometric streams over a 1-D
 //! table; the plan has the expected shape and passes the independent validator.
 
+use rand::Rng;
 use std::collections::BTreeMap;
 use std::sync::Arc;
 use tamp_stream::algorithms::{solve_focused, FocusedOptions, TampSolution};
 use tamp_stream::domains::coffee::{Scene, SceneObject};
 use tamp_stream::stream::{StreamRegistry, Value};
-use rand::Rng;
 
 /// A swept control: the x-interval it passes through, the lowest height it reaches, and the
 /// objects it is meant to touch.
@@ -29,19 +29,28 @@ fn control(x_a: f64, x_b: f64, y_lo: f64, ignore: &[&str]) -> Value {
 
 /// Geometric streams for a scene. `pour_collision_margin` widens the pour sweep.
 fn registry(scene: &Scene) -> StreamRegistry {
-    let objs: Arc<BTreeMap<String, SceneObject>> =
-        Arc::new(scene.objects.iter().map(|o| (o.name.to_string(), o.clone())).collect());
+    let objs: Arc<BTreeMap<String, SceneObject>> = Arc::new(
+        scene
+            .objects
+            .iter()
+            .map(|o| (o.name.to_string(), o.clone()))
+            .collect(),
+    );
     let faucet = scene.faucet_x;
     let size = {
         let objs = objs.clone();
-        move |v: &Value| -> Option<(f64, f64)> { objs.get(v.as_sym()?).map(|o| (o.width, o.height)) }
+        move |v: &Value| -> Option<(f64, f64)> {
+            objs.get(v.as_sym()?).map(|o| (o.width, o.height))
+        }
     };
     let xy = |v: &Value| -> Option<(f64, f64)> {
         let r = v.as_real()?;
         Some((r[0], r[1]))
     };
     let mut reg = StreamRegistry::new();
-    reg.sampler("sample-grasp", |_, rng| Some(vec![Value::real([rng.random_range(0.0..=1.0)])]));
+    reg.sampler("sample-grasp", |_, rng| {
+        Some(vec![Value::real([rng.random_range(0.0..=1.0)])])
+    });
     {
         let size = size.clone();
         reg.function("grasp-control", move |x| {
@@ -49,7 +58,10 @@ fn registry(scene: &Scene) -> StreamRegistry {
             let (px, py) = xy(&x[2])?;
             let y = py + h * x[3].as_real()?[0];
             let name = x[1].as_sym()?;
-            Some(vec![Value::real([px, y + 5.0]), control(px - 0.3, px + 0.3, y, &[name])])
+            Some(vec![
+                Value::real([px, y + 5.0]),
+                control(px - 0.3, px + 0.3, y, &[name]),
+            ])
         });
     }
     reg.function("fill-pose", move |_| Some(vec![Value::real([faucet, 8.0])]));
@@ -66,7 +78,10 @@ fn registry(scene: &Scene) -> StreamRegistry {
             }
             let q = [tx + dx, ty + h_t + 3.0];
             let names = [x[1].as_sym()?, x[3].as_sym()?];
-            Some(vec![Value::real(q), control(tx, q[0] + dx.signum() * w_o / 2.0, ty + h_t + 1.0, &names)])
+            Some(vec![
+                Value::real(q),
+                control(tx, q[0] + dx.signum() * w_o / 2.0, ty + h_t + 1.0, &names),
+            ])
         });
     }
     {
@@ -83,7 +98,12 @@ fn registry(scene: &Scene) -> StreamRegistry {
             Some(vec![
                 Value::real([tx, ty + h_t + 3.0]),
                 Value::real([tx, ty + h_t + 4.0]),
-                control(tx - w_t / 2.0 + 0.3, tx + w_t / 2.0 - 0.3, ty + depth * h_t, &names),
+                control(
+                    tx - w_t / 2.0 + 0.3,
+                    tx + w_t / 2.0 - 0.3,
+                    ty + depth * h_t,
+                    &names,
+                ),
             ])
         });
     }
@@ -123,7 +143,12 @@ fn registry(scene: &Scene) -> StreamRegistry {
             Some(vec![
                 Value::real([px + w_b / 2.0 + 0.5, 0.5]),
                 Value::real([p2x + w_b / 2.0 + 0.5, 0.5]),
-                control(px.min(p2x) - w_b / 2.0, px.max(p2x) + w_b / 2.0 + 1.0, 0.0, &[name]),
+                control(
+                    px.min(p2x) - w_b / 2.0,
+                    px.max(p2x) + w_b / 2.0 + 1.0,
+                    0.0,
+                    &[name],
+                ),
             ])
         });
     }
@@ -151,30 +176,58 @@ fn registry(scene: &Scene) -> StreamRegistry {
         });
     }
     reg.test("test-collision", move |x| {
-        let (Some(c), Some((w, h)), Some((px, py)), Some(name)) = (x[0].downcast::<Control>(), size(&x[1]), xy(&x[2]), x[1].as_sym())
-        else {
+        let (Some(c), Some((w, h)), Some((px, py)), Some(name)) = (
+            x[0].downcast::<Control>(),
+            size(&x[1]),
+            xy(&x[2]),
+            x[1].as_sym(),
+        ) else {
             return false;
         };
-        !c.ignore.iter().any(|i| i == name) && c.x_hi > px - w / 2.0 && c.x_lo < px + w / 2.0 && c.y_lo < py + h
+        !c.ignore.iter().any(|i| i == name)
+            && c.x_hi > px - w / 2.0
+            && c.x_lo < px + w / 2.0
+            && c.y_lo < py + h
     });
     reg
 }
 
 fn assert_coffee_shape(sol: &TampSolution) {
-    let plan = sol.plan().unwrap_or_else(|| panic!("not solved: {}", sol.outcome.describe()));
+    let plan = sol
+        .plan()
+        .unwrap_or_else(|| panic!("not solved: {}", sol.outcome.describe()));
     let names = plan.action_names();
-    let first = |a: &str| names.iter().position(|n| *n == a).unwrap_or_else(|| panic!("no {a} in {names:?}"));
+    let first = |a: &str| {
+        names
+            .iter()
+            .position(|n| *n == a)
+            .unwrap_or_else(|| panic!("no {a} in {names:?}"))
+    };
     let last = |a: &str| names.iter().rposition(|n| *n == a).unwrap();
     for a in ["push", "fill", "pour", "scoop", "dump", "stir", "stack"] {
         first(a);
     }
-    assert_eq!(names.iter().filter(|n| **n == "push").count(), 1, "{names:?}");
+    assert_eq!(
+        names.iter().filter(|n| **n == "push").count(),
+        1,
+        "{names:?}"
+    );
     assert!(first("scoop") < first("dump"), "{names:?}");
-    assert!(first("fill") < first("stir") && first("pour") < first("stir") && first("dump") < first("stir"));
-    assert!(first("push") < last("stack"), "the block moves before the cup lands on it");
+    assert!(
+        first("fill") < first("stir")
+            && first("pour") < first("stir")
+            && first("dump") < first("stir")
+    );
+    assert!(
+        first("push") < last("stack"),
+        "the block moves before the cup lands on it"
+    );
     // No two moves in a row (CanMove).
     for w in names.windows(2) {
-        assert!(!(w[0].starts_with("move") && w[1].starts_with("move")), "{names:?}");
+        assert!(
+            !(w[0].starts_with("move") && w[1].starts_with("move")),
+            "{names:?}"
+        );
     }
     // Every action costs 1.
     assert_eq!(plan.cost, plan.steps.len() as f64);
@@ -186,12 +239,22 @@ fn assert_coffee_shape(sol: &TampSolution) {
 #[test]
 fn coffee_domain_parses_with_the_declared_streams() {
     let scene = Scene::random(0);
-    let p = scene.problem().expect("coffee domain, streams and problem check");
+    let p = scene
+        .problem()
+        .expect("coffee domain, streams and problem check");
     assert_eq!(p.domain.ast.actions.len(), 11);
     assert_eq!(p.streams.len(), 12);
-    let collision = p.streams.iter().find(|s| s.decl.name == "test-collision").unwrap();
-    assert!(collision.eager && !collision.optimistic_success, "collision is used under `not unsafe`");
-    p.check_registry(&registry(&scene)).expect("every stream implemented");
+    let collision = p
+        .streams
+        .iter()
+        .find(|s| s.decl.name == "test-collision")
+        .unwrap();
+    assert!(
+        collision.eager && !collision.optimistic_success,
+        "collision is used under `not unsafe`"
+    );
+    p.check_registry(&registry(&scene))
+        .expect("every stream implemented");
 }
 
 #[test]
@@ -200,7 +263,15 @@ fn coffee_task_solved_by_focused() {
         let scene = Scene::random(seed);
         let p = scene.problem().unwrap();
         let reg = registry(&scene);
-        let sol = solve_focused(&p, &reg, &FocusedOptions { seed, ..Default::default() }).unwrap();
+        let sol = solve_focused(
+            &p,
+            &reg,
+            &FocusedOptions {
+                seed,
+                ..Default::default()
+            },
+        )
+        .unwrap();
         assert_coffee_shape(&sol);
         sol.validate(&p).expect("validator accepts the coffee plan");
     }

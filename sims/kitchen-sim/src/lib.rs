@@ -30,14 +30,14 @@ pub use error::{check_box, SimError};
 /// The names most users need: `use kitchen_sim::prelude::*;`.
 pub mod prelude {
     pub use crate::error::{check_box, SimError};
+    pub use crate::k2d::{
+        K2dError, Outcome, Pose as K2dPose, PourTask, Primitive, PushTask, ScoopTask, ScoreTask,
+        World as Kitchen2D,
+    };
     pub use crate::push::{
         push14_max_reward, random_goal, simulate, BodyId, BodyRole, BodySpec, BodyState,
         DiscPushAction, DiscPushOutcome, DiscPushParams, DiscPushWorld, Frame, GroundFriction,
         HandCommand, Push14, Push3, Push4, PushWorld, Rect, Rollout, Scene, Shape, Task,
         WorldParams, Wrench,
-    };
-    pub use crate::k2d::{
-        K2dError, Outcome, Pose as K2dPose, PourTask, Primitive, PushTask, ScoopTask, ScoreTask,
-        World as Kitchen2D,
     };
 }

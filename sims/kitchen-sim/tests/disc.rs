@@ -62,7 +62,9 @@ fn transitions_are_deterministic_without_noise_and_seeded_with_it() {
     assert_eq!(o1, o2);
     let run = |seed| {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        w.transition(s, &a, Some(&mut rng), None).unwrap().next_state
+        w.transition(s, &a, Some(&mut rng), None)
+            .unwrap()
+            .next_state
     };
     assert_eq!(run(5), run(5));
     assert_ne!(run(5), run(6));
@@ -88,12 +90,22 @@ fn obstacles_stop_the_disc_and_are_reported() {
     assert!(out.next_state[0] > 6.9);
     // Pushed away from the wall: no collision.
     let away = w
-        .transition([6.6, 5.0], &push(std::f64::consts::PI, 0.0, 2.0), None, None)
+        .transition(
+            [6.6, 5.0],
+            &push(std::f64::consts::PI, 0.0, 2.0),
+            None,
+            None,
+        )
         .unwrap();
     assert!(!away.collided && away.delta[0] < -0.3);
     // The outer wall counts too.
     let edge = w
-        .transition([1.3, 15.0], &push(std::f64::consts::PI, 0.0, 2.0), None, None)
+        .transition(
+            [1.3, 15.0],
+            &push(std::f64::consts::PI, 0.0, 2.0),
+            None,
+            None,
+        )
         .unwrap();
     assert!(edge.collided);
 }
@@ -133,8 +145,10 @@ fn bad_states_and_actions_are_errors() {
         .unwrap_err();
     assert!(e.to_string().contains("x[1] = 1.5"), "{e}");
     assert!(DiscPushAction::from_slice(&[0.0, 0.0, 3.5]).is_err());
-    let mut p = DiscPushParams::default();
-    p.object_mass = 0.0;
+    let p = DiscPushParams {
+        object_mass: 0.0,
+        ..DiscPushParams::default()
+    };
     assert!(DiscPushWorld::free_space(p).is_err());
 }
 
@@ -154,6 +168,9 @@ fn dataset_does_not_depend_on_the_thread_count() {
     for s in &one {
         assert!((-1.0..=1.0).contains(&s.offset));
         assert!((DISC_PUSH_MIN_SAMPLED_DURATION..=3.0).contains(&s.duration));
-        assert!(s.delta[0] >= 0.0, "pushes along z = 0 never pull back: {s:?}");
+        assert!(
+            s.delta[0] >= 0.0,
+            "pushes along z = 0 never pull back: {s:?}"
+        );
     }
 }

@@ -94,6 +94,25 @@ fn impossible_cups_are_rejected() {
     assert!(w
         .add_object("cup", ObjectKind::Cup(nan_cup), Pose::default())
         .is_err());
+    // Two objects of one name, and an id the world never handed out.
+    w.add_object(
+        "mug",
+        ObjectKind::Cup(CupSpec::new(4.0, 4.0).unwrap()),
+        Pose::new(8.0, 0.0, 0.0),
+    )
+    .unwrap();
+    let e = w
+        .add_object(
+            "mug",
+            ObjectKind::Cup(CupSpec::new(4.0, 4.0).unwrap()),
+            Pose::default(),
+        )
+        .unwrap_err();
+    assert_eq!(e, K2dError::DuplicateObject("mug".into()));
+    assert!(matches!(
+        w.object_pose(kitchen_sim::k2d::ObjectId(99)),
+        Err(K2dError::UnknownObjectId(99))
+    ));
     // Too many particles for the cup.
     let cup = w
         .add_object(

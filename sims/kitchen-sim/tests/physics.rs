@@ -112,11 +112,7 @@ fn friction_stops_a_coasting_object_at_the_coulomb_distance() {
     let params = WorldParams::box2d_like();
     for (spec, v0, w0) in [
         (disc_at([0.0, 0.0]), 4.0, 3.0),
-        (
-            hand_spec("hand", [1.0, 0.3], [0.0, 0.0], 0.3),
-            5.3,
-            -2.0,
-        ),
+        (hand_spec("hand", [1.0, 0.3], [0.0, 0.0], 0.3), 5.3, -2.0),
     ] {
         let mut world = PushWorld::new(params).unwrap();
         let id = world.add_body(spec.clone()).unwrap();

@@ -12,8 +12,8 @@ fn aimed_push14() -> Vec<f64> {
         let d = [goal[0] - start[0], goal[1] - start[1]];
         let n = d[0].hypot(d[1]);
         let u = [d[0] / n, d[1] / n];
-        let theta = (u[1].atan2(u[0]) - std::f64::consts::FRAC_PI_2)
-            .rem_euclid(2.0 * std::f64::consts::PI);
+        let theta =
+            (u[1].atan2(u[0]) - std::f64::consts::FRAC_PI_2).rem_euclid(2.0 * std::f64::consts::PI);
         (
             [start[0] - back * u[0], start[1] - back * u[1]],
             [speed * u[0], speed * u[1]],
@@ -66,7 +66,10 @@ fn noise_off_is_bit_for_bit_deterministic() {
     // Noise level 0 draws nothing even when an RNG is given.
     let quiet = Push14::new().with_noise_sd(0.0).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(1);
-    assert_eq!(quiet.reward(&x, Some(&mut rng)).unwrap().to_bits(), a.to_bits());
+    assert_eq!(
+        quiet.reward(&x, Some(&mut rng)).unwrap().to_bits(),
+        a.to_bits()
+    );
 
     let p3 = Push3::new([2.0, 1.0]).unwrap();
     let x3 = [-3.0, -1.0, 8.0];
@@ -192,7 +195,10 @@ fn recorded_frames_cover_the_rollout() {
     assert_eq!(roll.frames.len(), roll.steps / 10 + 1);
     assert!(roll.frames.iter().all(|f| f.poses.len() == 4));
     // Recording does not change the result.
-    assert_eq!(r.to_bits(), t.reward(&aimed_push14(), None).unwrap().to_bits());
+    assert_eq!(
+        r.to_bits(),
+        t.reward(&aimed_push14(), None).unwrap().to_bits()
+    );
     let last = &roll.frames.last().unwrap().poses;
     assert_eq!(last[0].0, roll.final_states[0].position);
 }

@@ -253,9 +253,9 @@ impl BoOptimizer {
         Ok(from_unit(self.bounds(), &u))
     }
 
-    /// Records `y` observed at `x` (objective units). `x` need not be the asked point, but it
-    /// must lie in the box and `y` must be finite; on error nothing changes (a pending point
-    /// stays pending).
+    /// Records `y` observed at `x` (objective units). `x` need not be the asked point (an asked
+    /// point stays pending until it is told), but it must lie in the box and `y` must be
+    /// finite; on error nothing changes.
     pub fn tell(&mut self, x: &[f64], y: f64) -> Result<()> {
         let bounds = self.bounds().to_vec();
         if x.len() != bounds.len() {

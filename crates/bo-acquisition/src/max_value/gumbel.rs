@@ -158,10 +158,13 @@ impl GumbelSampler {
     }
 
     /// Steps 1–4 of §2.6(c): the degenerate test, the bracket, the quartiles and the fit.
+    /// Every evaluation is at `z ≥ y_max`, so candidates that cannot matter there are dropped
+    /// first ([`MeanFieldCdf::restricted_above`]).
     pub fn fit(&self, cdf: &MeanFieldCdf, y_max: f64) -> Result<GumbelOutcome> {
         self.validate()?;
         ensure_finite("Gumbel y_max", y_max)?;
         let left = y_max;
+        let cdf = &cdf.restricted_above(left);
         if cdf.cdf(left) >= 0.25 {
             return Ok(GumbelOutcome::Degenerate);
         }
@@ -177,16 +180,24 @@ impl GumbelSampler {
             right = 2.0 * right - left;
             doublings += 1;
         }
+        // The [C] bracket of each target r is [z_{i−1}, z_i] with i the first point of the
+        // equispaced grid where F̂ ≥ r. F̂ is increasing, so a binary search over the grid finds
+        // the same i with O(log grid) evaluations instead of one per grid point.
         let n = self.grid;
-        let zs: Vec<f64> = (0..n)
-            .map(|i| left + (right - left) * i as f64 / (n - 1) as f64)
-            .collect();
-        let fs: Vec<f64> = zs.iter().map(|&z| cdf.cdf(z)).collect();
+        let z_at = |i: usize| left + (right - left) * i as f64 / (n - 1) as f64;
         let mut q = [0.0; 3];
         for (slot, r) in q.iter_mut().zip([0.25, 0.5, 0.75]) {
-            // F̂(zs[0]) < 0.25 ≤ r and F̂(zs[n−1]) ≥ 0.75 ≥ r, so a bracket exists.
-            let i = fs.iter().position(|&f| f >= r).unwrap_or(n - 1).max(1);
-            *slot = self.bisect(cdf, r, zs[i - 1], zs[i]);
+            // Invariant: F̂(z_lo) < r ≤ F̂(z_hi) (F̂(z_0) < 0.25, F̂(z_{n−1}) ≥ 0.75).
+            let (mut lo, mut hi) = (0, n - 1);
+            while hi - lo > 1 {
+                let mid = (lo + hi) / 2;
+                if cdf.cdf(z_at(mid)) >= r {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                }
+            }
+            *slot = self.bisect(cdf, r, z_at(hi - 1), z_at(hi));
         }
         let b = (q[2] - q[0]) / quartile_denominator();
         ensure(b > 0.0 && b.is_finite(), "Gumbel scale b", || {

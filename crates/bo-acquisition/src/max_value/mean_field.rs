@@ -7,6 +7,9 @@ use gp_core::stats::log_norm_cdf;
 use gp_core::{Surrogate, VarianceMode};
 use rayon::prelude::*;
 
+/// Above this `γ`, `log Ψ(γ) > −1e-17` (see [`MeanFieldCdf::restricted_above`]).
+const PRUNE_GAMMA: f64 = 8.5;
+
 /// Candidates per parallel partial sum of [`MeanFieldCdf::log_cdf`].
 const CDF_CHUNK: usize = 2048;
 
@@ -62,6 +65,27 @@ impl MeanFieldCdf {
         let noise = model.noise_var();
         let sds = vars.iter().map(|&v| sd_for(mode, v, noise)).collect();
         Self::new(means, sds)
+    }
+
+    /// The same CDF for arguments `z ≥ left` only: drops every candidate with
+    /// `(left − μ)/σ > 8.5`, whose factor `Ψ(γ_z) ≥ Ψ(8.5) = 1 − 9.5e-18` is 1 to double
+    /// precision there (so `log F̂` changes by less than `1e-17` per dropped candidate). Keeps at
+    /// least one candidate. Speeds up the Gumbel fit, which only looks right of `y_max`.
+    pub fn restricted_above(&self, left: f64) -> Self {
+        let keep: Vec<usize> = (0..self.means.len())
+            .filter(|&i| (left - self.means[i]) / self.sds[i] <= PRUNE_GAMMA)
+            .collect();
+        if keep.is_empty() {
+            let (_, i) = self.min_gamma(left);
+            return Self {
+                means: vec![self.means[i]],
+                sds: vec![self.sds[i]],
+            };
+        }
+        Self {
+            means: keep.iter().map(|&i| self.means[i]).collect(),
+            sds: keep.iter().map(|&i| self.sds[i]).collect(),
+        }
     }
 
     /// Means over `X̂`.

@@ -62,6 +62,18 @@ fn exact_sampler_draws_from_the_mean_field_cdf() {
 }
 
 #[test]
+fn restricting_the_cdf_is_exact_right_of_the_cut() {
+    let (cdf, _) = test_cdf();
+    let left = cdf.quantile(0.01, 1e-9).unwrap();
+    let cut = cdf.restricted_above(left);
+    assert!(cut.means().len() < cdf.means().len(), "nothing was dropped");
+    for p in [0.01, 0.3, 0.9, 0.999] {
+        let z = cdf.quantile(p, 1e-9).unwrap();
+        assert!((cut.log_cdf(z) - cdf.log_cdf(z)).abs() < 1e-13, "p = {p}");
+    }
+}
+
+#[test]
 fn gumbel_fit_matches_the_mean_field_quartiles() {
     let (cdf, _) = test_cdf();
     let left = cdf.quantile(0.02, 1e-9).unwrap();

@@ -1,7 +1,7 @@
 //! A draw from an additive GP prior as an objective on `[0, 1]^d`, maximised exactly group by
 //! group (spec ch. 6 §7 "Synthetic Add-GP draw", experiment E5; ch. 8 §5.1 and §5.2).
 //!
-//! Construction (ch. 6 §7 [C], ch. 8 §5.1): groups `A_1..A_M` by a [`GroupRule`]; `n` support
+//! Construction (ch. 6 §7 \[C\], ch. 8 §5.1): groups `A_1..A_M` by a [`GroupRule`]; `n` support
 //! points `X_s ~ U[0,1]^d`; `K_ss = Σ_m K_m(X_s, X_s) + δI` (δ = 10⁻⁴ per group in ch. 6 /
 //! ch. 8 §5.1, σ² = 10⁻⁴ in all for ch. 8 §5.2); values `y_s = L ε + τ ε'` with `L Lᵀ = K_ss`,
 //! `ε, ε' ~ N(0, I)` (τ = 1 in ch. 6 §7, 0 in ch. 8 §5.2); and the posterior-mean interpolant
@@ -28,10 +28,10 @@ use rand_distr::StandardNormal;
 /// How the dimensions are split into groups.
 #[derive(Debug, Clone, PartialEq)]
 pub enum GroupRule {
-    /// Ch. 6 §7 / ch. 8 §5.1 [C]: left to right, size `u ~ U{1,2,3}`, set to 2 with probability
+    /// Ch. 6 §7 / ch. 8 §5.1 \[C\]: left to right, size `u ~ U{1,2,3}`, set to 2 with probability
     /// 0.5 when `u = 1` (so P(1) = 1/6, P(2) = 1/2, P(3) = 1/3); the last group is truncated.
     UpToThree,
-    /// Ch. 8 §5.2 [C]: dimension `i ≥ 1` joins the current group if (run < 3 and U < 0.5) or
+    /// Ch. 8 §5.2 \[C\]: dimension `i ≥ 1` joins the current group if (run < 3 and U < 0.5) or
     /// (run < 4 and U < 0.1), one `U ~ U[0,1]` per dimension; sizes 1–4.
     UpToFour,
     /// Given groups (disjoint, covering `0..d`).
@@ -109,9 +109,22 @@ impl AdditiveDrawConfig {
         }
     }
 
+    /// The ch. 8 §5.1 (SKL) setting, which is also the ch. 6 reference code's lengthscale
+    /// (P1 flag): [`AdditiveDrawConfig::ch6`] with `1/ℓ² = 50`, i.e. `ℓ = 1/√50 ≈ 0.141`.
+    pub fn ch8_skl(dim: usize) -> Self {
+        Self {
+            kernel: ComponentKernel::Se {
+                signal_var: 5.0,
+                lengthscale: 50f64.sqrt().recip(),
+            },
+            ..Self::ch6(dim)
+        }
+    }
+
     /// The ch. 8 §5.2 (EBO) setting: groups [`GroupRule::UpToFour`], Laplace with `λ = 10` and
-    /// total variance 1, `n` support points (1000 for 50-D), `σ² = 10⁻⁴`, `τ = 0`, noise-free
-    /// (ch. 8 adds `N(0, 0.01²)` observation noise: set `noise_std`).
+    /// total variance 1, `n` support points (1000 for 50-D), `σ² = 10⁻⁴`, `τ = 0`, and
+    /// observation noise `N(0, 0.01²)`. Fixed groups for the E4 (`|A_m| = 1`, 20-D) and E9
+    /// (2-D, `z = [0, 1]`) variants: set `groups` to [`GroupRule::Fixed`].
     pub fn ebo_laplace(dim: usize, n_support: usize) -> Self {
         Self {
             dim,
@@ -120,7 +133,7 @@ impl AdditiveDrawConfig {
             n_support,
             support_diag: SupportDiag::Total(1e-4),
             value_noise_std: 0.0,
-            noise_std: 0.0,
+            noise_std: 0.01,
             grid_points: [2001, 101, 31, 13],
             n_refine: 10,
         }

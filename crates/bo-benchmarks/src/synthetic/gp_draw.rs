@@ -1,7 +1,7 @@
 //! A draw from a zero-mean SE GP prior as an objective on `[0, 1]^d` (spec ch. 6 §7 "Synthetic
 //! GP draw", experiment E1), with its maximiser found exactly on a fine grid.
 //!
-//! Construction (ch. 6 §7 [T + C], ch. 6 §1.6): `D` random Fourier features of the SE kernel
+//! Construction (ch. 6 §7 \[T + C\], ch. 6 §1.6): `D` random Fourier features of the SE kernel
 //! and standard-normal weights, `f(x) = Σ_i θ_i sqrt(2s²/D) cos(ω_iᵀx + c_i)` with
 //! `ω_i ~ N(0, ℓ⁻²I)`, `c_i ~ U[0, 2π]`, `θ_i ~ N(0, 1)` (gp-core's [`RffSample::prior`]). The
 //! thesis setting is `d = 3`, `s² = 5`, `ℓ = 0.0625`, `D = 10⁴` and noise `N(0, 0.01²)`

@@ -122,3 +122,49 @@ pub(crate) fn refine_max(
     }
     Ok(best)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn discrete_local_maxima_best_first() {
+        // 1-D: peaks at 1 (value 2) and 3 (value 3); the ends are not peaks.
+        let v = [0.0, 2.0, 1.0, 3.0, 0.0];
+        assert_eq!(top_local_maxima(&v, 5, 1, 10), vec![3, 1]);
+        assert_eq!(top_local_maxima(&v, 5, 1, 1), vec![3]);
+        // 2-D 3×3 (last index fastest): a corner peak and an edge peak.
+        let v = [5.0, 1.0, 0.0, 1.0, 0.0, 4.0, 0.1, 0.2, 0.3];
+        assert_eq!(top_local_maxima(&v, 3, 2, 10), vec![0, 5]);
+        assert_eq!(grid_point(5, 3, 2), vec![0.5, 1.0]);
+        // Ties count (a plateau yields starts rather than none).
+        assert_eq!(top_local_maxima(&[1.0, 1.0], 2, 1, 10).len(), 2);
+    }
+
+    #[test]
+    fn search_settings_are_checked() {
+        let ok = MaxSearch {
+            points_per_dim: 10,
+            n_refine: 1,
+        };
+        assert_eq!(ok.validate(3).unwrap(), 1000);
+        assert!(MaxSearch {
+            points_per_dim: 1,
+            n_refine: 1
+        }
+        .validate(1)
+        .is_err());
+        assert!(MaxSearch {
+            points_per_dim: 5,
+            n_refine: 0
+        }
+        .validate(1)
+        .is_err());
+        assert!(MaxSearch {
+            points_per_dim: 1000,
+            n_refine: 1
+        }
+        .validate(3)
+        .is_err());
+    }
+}

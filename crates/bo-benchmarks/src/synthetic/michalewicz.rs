@@ -17,15 +17,7 @@ const STEEPNESS: i32 = 10;
 /// `d`-D optimum). For `i = 2, 6, 10` the spec's 1.570796 is exactly `π/2`, where
 /// `g_i = 1 · sin^{20}(iπ/4) = 1`, the largest value any `g_i` can take.
 const ARGMAX_1D: [f64; 10] = [
-    2.202906,
-    FRAC_PI_2,
-    1.284992,
-    1.923058,
-    1.720470,
-    FRAC_PI_2,
-    1.454414,
-    1.756087,
-    1.655717,
+    2.202906, FRAC_PI_2, 1.284992, 1.923058, 1.720470, FRAC_PI_2, 1.454414, 1.756087, 1.655717,
     FRAC_PI_2,
 ];
 

@@ -9,7 +9,9 @@ use crate::ground::join::{join, FactStore, JoinSpec, UNBOUND};
 use crate::ground::{ground, CostOracle, GroundOptions, Task};
 use crate::model::{FuncId, FuncKind, GroundAtom, ObjId, PredId, Universe};
 use crate::normalize::{normalize, LAtom, LTerm};
-use crate::stream::{format_values, Feedback, PlanContext, StreamRegistry, StreamStats, Value, ValueKey};
+use crate::stream::{
+    format_values, Feedback, PlanContext, StreamRegistry, StreamStats, Value, ValueKey,
+};
 use crate::validate::StrAtom;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::time::Instant;
@@ -139,7 +141,12 @@ pub(crate) fn stream_bindings(
 impl<'a> Engine<'a> {
     /// Sets up the initial objects and facts; checks that every declaration has an
     /// implementation and vice versa.
-    pub fn new(p: &'a TampProblem, reg: &'a StreamRegistry, seed: u64, deadline: Option<Instant>) -> Result<Self, Error> {
+    pub fn new(
+        p: &'a TampProblem,
+        reg: &'a StreamRegistry,
+        seed: u64,
+        deadline: Option<Instant>,
+    ) -> Result<Self, Error> {
         p.check_registry(reg)?;
         let universe = p.problem.universe.clone();
         let n_preds = p.domain.preds.len();
@@ -193,7 +200,11 @@ impl<'a> Engine<'a> {
         if let Some(&i) = self.index.get(&(stream, inputs.into())) {
             return i;
         }
-        let level = inputs.iter().map(|&o| self.obj_level[o as usize]).max().unwrap_or(0);
+        let level = inputs
+            .iter()
+            .map(|&o| self.obj_level[o as usize])
+            .max()
+            .unwrap_or(0);
         let id = self.instances.len() as u32;
         self.instances.push(Instance {
             stream,
@@ -227,8 +238,17 @@ impl<'a> Engine<'a> {
     /// (semi-naive join over the real facts). Returns the new instance ids.
     pub fn discover(&mut self) -> Vec<u32> {
         let n = self.facts.n_preds();
-        let cur: Vec<u32> = (0..n as PredId).map(|p| self.facts.count(p) as u32).collect();
-        let found = stream_bindings(&self.p.streams, &self.facts, &self.universe, &self.disc_old, &cur, self.disc_first);
+        let cur: Vec<u32> = (0..n as PredId)
+            .map(|p| self.facts.count(p) as u32)
+            .collect();
+        let found = stream_bindings(
+            &self.p.streams,
+            &self.facts,
+            &self.universe,
+            &self.disc_old,
+            &cur,
+            self.disc_first,
+        );
         self.disc_old = cur;
         self.disc_first = false;
         let before = self.instances.len();
@@ -247,7 +267,10 @@ impl<'a> Engine<'a> {
                 .filter(|&i| {
                     let inst = &self.instances[i as usize];
                     let info = &self.p.streams[inst.stream as usize];
-                    info.is_test() && (!eager_only || info.eager) && inst.calls == 0 && !inst.exhausted
+                    info.is_test()
+                        && (!eager_only || info.eager)
+                        && inst.calls == 0
+                        && !inst.exhausted
                 })
                 .collect();
             if pending.is_empty() {
@@ -298,17 +321,23 @@ impl<'a> Engine<'a> {
         let mut imp = match self.instances[id as usize].imp.take() {
             Some(imp) => imp,
             None => {
-                let reg = self.reg.streams.get(&name).ok_or_else(|| StreamError::NotRegistered { name: name.clone() })?;
+                let reg = self
+                    .reg
+                    .streams
+                    .get(&name)
+                    .ok_or_else(|| StreamError::NotRegistered { name: name.clone() })?;
                 let mut seed = mix64(self.seed ^ stable_str_hash(&name));
                 for &o in self.instances[id as usize].inputs.iter() {
                     seed = mix64(seed ^ stable_str_hash(self.universe.name(o)));
                 }
                 self.stats[stream as usize].instances += 1;
-                catch_unwind(AssertUnwindSafe(|| reg.imp.instantiate(&inputs, seed))).map_err(|e| StreamError::Panicked {
-                    stream: name.clone(),
-                    inputs: format_values(&inputs),
-                    message: panic_message(e),
-                })?
+                catch_unwind(AssertUnwindSafe(|| reg.imp.instantiate(&inputs, seed))).map_err(
+                    |e| StreamError::Panicked {
+                        stream: name.clone(),
+                        inputs: format_values(&inputs),
+                        message: panic_message(e),
+                    },
+                )?
             }
         };
         let outputs_so_far = self.instances[id as usize].outputs.len() as u32;
@@ -324,10 +353,12 @@ impl<'a> Engine<'a> {
                 last,
                 yielded: outputs_so_far,
             };
-            catch_unwind(AssertUnwindSafe(|| imp.feedback(&fb))).map_err(|e| StreamError::Panicked {
-                stream: name.clone(),
-                inputs: format_values(&inputs),
-                message: panic_message(e),
+            catch_unwind(AssertUnwindSafe(|| imp.feedback(&fb))).map_err(|e| {
+                StreamError::Panicked {
+                    stream: name.clone(),
+                    inputs: format_values(&inputs),
+                    message: panic_message(e),
+                }
             })?;
         }
         let ctx = PlanContext {
@@ -400,8 +431,16 @@ impl<'a> Engine<'a> {
     }
 
     /// Tells the instance that produced `output` that `failed_stream` failed on it.
-    pub fn feedback_downstream(&mut self, producer: u32, output: &[ObjId], failed_stream: &str) -> Result<(), Error> {
-        let values: Vec<Value> = output.iter().map(|&o| self.values[o as usize].clone()).collect();
+    pub fn feedback_downstream(
+        &mut self,
+        producer: u32,
+        output: &[ObjId],
+        failed_stream: &str,
+    ) -> Result<(), Error> {
+        let values: Vec<Value> = output
+            .iter()
+            .map(|&o| self.values[o as usize].clone())
+            .collect();
         let stream = self.instances[producer as usize].stream;
         self.stats[stream as usize].skeleton_failures += 1;
         if let Some(imp) = self.instances[producer as usize].imp.as_mut() {
@@ -410,10 +449,12 @@ impl<'a> Engine<'a> {
                 stream: failed_stream.to_string(),
             };
             let name = self.p.streams[stream as usize].decl.name.clone();
-            catch_unwind(AssertUnwindSafe(|| imp.feedback(&fb))).map_err(|e| StreamError::Panicked {
-                stream: name,
-                inputs: format_values(&values),
-                message: panic_message(e),
+            catch_unwind(AssertUnwindSafe(|| imp.feedback(&fb))).map_err(|e| {
+                StreamError::Panicked {
+                    stream: name,
+                    inputs: format_values(&values),
+                    message: panic_message(e),
+                }
             })?;
         }
         Ok(())
@@ -439,12 +480,21 @@ impl<'a> Engine<'a> {
                 if !holds {
                     None
                 } else {
-                    let reg = self.reg.costs.get(&info.name).ok_or_else(|| StreamError::NotRegistered { name: info.name.clone() })?;
-                    let vals: Vec<Value> = args.iter().map(|&o| self.values[o as usize].clone()).collect();
-                    let r = catch_unwind(AssertUnwindSafe(|| (reg.imp)(&vals))).map_err(|e| StreamError::Panicked {
-                        stream: info.name.clone(),
-                        inputs: format_values(&vals),
-                        message: panic_message(e),
+                    let reg = self.reg.costs.get(&info.name).ok_or_else(|| {
+                        StreamError::NotRegistered {
+                            name: info.name.clone(),
+                        }
+                    })?;
+                    let vals: Vec<Value> = args
+                        .iter()
+                        .map(|&o| self.values[o as usize].clone())
+                        .collect();
+                    let r = catch_unwind(AssertUnwindSafe(|| (reg.imp)(&vals))).map_err(|e| {
+                        StreamError::Panicked {
+                            stream: info.name.clone(),
+                            inputs: format_values(&vals),
+                            message: panic_message(e),
+                        }
                     })?;
                     if let Some(c) = r {
                         if !c.is_finite() || c < 0.0 {
@@ -466,7 +516,12 @@ impl<'a> Engine<'a> {
 
     /// Grounds the problem over `universe` and `init` (real objects, plus optimistic
     /// objects with ids >= `first_optimistic` whose costs are the optimistic bounds).
-    pub fn ground_over(&mut self, universe: &Universe, init: &[GroundAtom], first_optimistic: ObjId) -> Result<Task, Error> {
+    pub fn ground_over(
+        &mut self,
+        universe: &Universe,
+        init: &[GroundAtom],
+        first_optimistic: ObjId,
+    ) -> Result<Task, Error> {
         let normal = normalize(&self.p.domain, universe, &self.p.problem.ast.goal)?;
         struct Oracle<'e, 'a> {
             eng: &'e mut Engine<'a>,
@@ -476,7 +531,13 @@ impl<'a> Engine<'a> {
             fn cost(&mut self, func: FuncId, args: &[ObjId]) -> Result<Option<f64>, Error> {
                 if args.iter().any(|&o| o >= self.first_optimistic) {
                     let info = &self.eng.p.domain.funcs[func as usize];
-                    return Ok(Some(self.eng.reg.costs.get(&info.name).map_or(0.0, |c| c.optimistic)));
+                    return Ok(Some(
+                        self.eng
+                            .reg
+                            .costs
+                            .get(&info.name)
+                            .map_or(0.0, |c| c.optimistic),
+                    ));
                 }
                 self.eng.real_cost(func, args)
             }
@@ -487,7 +548,15 @@ impl<'a> Engine<'a> {
             eng: self,
             first_optimistic,
         };
-        ground(dm, universe, init, &normal, use_costs, &mut oracle, &GroundOptions::default())
+        ground(
+            dm,
+            universe,
+            init,
+            &normal,
+            use_costs,
+            &mut oracle,
+            &GroundOptions::default(),
+        )
     }
 
     /// Grounds the real problem.
@@ -506,29 +575,55 @@ impl<'a> Engine<'a> {
             .map(|o| {
                 (
                     u.name(o).to_string(),
-                    u.declared_types(o).iter().map(|&t| dm.types.name(t).to_string()).collect(),
+                    u.declared_types(o)
+                        .iter()
+                        .map(|&t| dm.types.name(t).to_string())
+                        .collect(),
                 )
             })
             .collect();
         let facts = self
             .fact_list
             .iter()
-            .map(|a| (dm.preds[a.pred as usize].name.clone(), a.args.iter().map(|&o| u.name(o).to_string()).collect()))
+            .map(|a| {
+                (
+                    dm.preds[a.pred as usize].name.clone(),
+                    a.args.iter().map(|&o| u.name(o).to_string()).collect(),
+                )
+            })
             .collect();
         let mut costs: Vec<(StrAtom, f64)> = self
             .p
             .problem
             .func_values
             .iter()
-            .map(|((f, args), v)| ((dm.funcs[*f as usize].name.clone(), args.iter().map(|&o| u.name(o).to_string()).collect()), *v))
+            .map(|((f, args), v)| {
+                (
+                    (
+                        dm.funcs[*f as usize].name.clone(),
+                        args.iter().map(|&o| u.name(o).to_string()).collect(),
+                    ),
+                    *v,
+                )
+            })
             .collect();
         for ((f, args), v) in &self.cost_cache {
             if let Some(v) = v {
-                costs.push(((dm.funcs[*f as usize].name.clone(), args.iter().map(|&o| u.name(o).to_string()).collect()), *v));
+                costs.push((
+                    (
+                        dm.funcs[*f as usize].name.clone(),
+                        args.iter().map(|&o| u.name(o).to_string()).collect(),
+                    ),
+                    *v,
+                ));
             }
         }
         costs.sort_by(|a, b| a.0.cmp(&b.0));
-        Evidence { objects, facts, costs }
+        Evidence {
+            objects,
+            facts,
+            costs,
+        }
     }
 
     /// Builds a plan from ground actions of a task over the real universe.
@@ -540,9 +635,17 @@ impl<'a> Engine<'a> {
                 super::TampStep {
                     step: crate::validate::PlanStep {
                         action: self.p.domain.ast.actions[act.action as usize].name.clone(),
-                        args: act.args.iter().map(|&o| self.universe.name(o).to_string()).collect(),
+                        args: act
+                            .args
+                            .iter()
+                            .map(|&o| self.universe.name(o).to_string())
+                            .collect(),
                     },
-                    values: act.args.iter().map(|&o| self.values[o as usize].clone()).collect(),
+                    values: act
+                        .args
+                        .iter()
+                        .map(|&o| self.values[o as usize].clone())
+                        .collect(),
                 }
             })
             .collect();

@@ -86,7 +86,12 @@ fn bind(eng: &mut Engine<'_>, opt: &Optimistic, sp: &[u32]) -> Result<Binding, E
         let mut best: Option<(usize, Vec<ObjId>, f64)> = None;
         for (k, &i) in remaining.iter().enumerate() {
             let inst = &opt.insts[i as usize];
-            let Some(inputs) = inst.inputs.iter().map(|&o| map(o, &mapping)).collect::<Option<Vec<_>>>() else {
+            let Some(inputs) = inst
+                .inputs
+                .iter()
+                .map(|&o| map(o, &mapping))
+                .collect::<Option<Vec<_>>>()
+            else {
                 continue;
             };
             if !eng.domain_holds(inst.stream, &inputs) {
@@ -144,7 +149,9 @@ fn check_real(task: &Task, steps: &[(u32, Vec<ObjId>)]) -> Option<(Vec<u32>, f64
     let mut cost = 0.0;
     for (action, args) in steps {
         let cands = index.get(&(*action, args.as_slice()))?;
-        let &a = cands.iter().find(|&&a| task.applicable(&state, a as usize))?;
+        let &a = cands
+            .iter()
+            .find(|&&a| task.applicable(&state, a as usize))?;
         task.apply(&state, a as usize, &mut next, &mut counters);
         std::mem::swap(&mut state, &mut next);
         cost += task.actions[a as usize].cost;
@@ -153,7 +160,13 @@ fn check_real(task: &Task, steps: &[(u32, Vec<ObjId>)]) -> Option<(Vec<u32>, f64
     task.is_goal(&state).then_some((out, cost))
 }
 
-fn finish(eng: &Engine<'_>, outcome: Outcome<TampPlan>, mut stats: RunStats, start: Instant, level: u32) -> TampSolution {
+fn finish(
+    eng: &Engine<'_>,
+    outcome: Outcome<TampPlan>,
+    mut stats: RunStats,
+    start: Instant,
+    level: u32,
+) -> TampSolution {
     stats.level = level;
     eng.finish_stats(&mut stats, start);
     TampSolution {
@@ -164,16 +177,29 @@ fn finish(eng: &Engine<'_>, outcome: Outcome<TampPlan>, mut stats: RunStats, sta
 }
 
 /// Solves `p` with the focused algorithm.
-pub fn solve_focused(p: &TampProblem, reg: &StreamRegistry, opts: &FocusedOptions) -> Result<TampSolution, Error> {
+pub fn solve_focused(
+    p: &TampProblem,
+    reg: &StreamRegistry,
+    opts: &FocusedOptions,
+) -> Result<TampSolution, Error> {
     run(p, reg, opts, false)
 }
 
 /// Solves `p` with the adaptive variant of the focused algorithm.
-pub fn solve_adaptive(p: &TampProblem, reg: &StreamRegistry, opts: &FocusedOptions) -> Result<TampSolution, Error> {
+pub fn solve_adaptive(
+    p: &TampProblem,
+    reg: &StreamRegistry,
+    opts: &FocusedOptions,
+) -> Result<TampSolution, Error> {
     run(p, reg, opts, true)
 }
 
-fn run(p: &TampProblem, reg: &StreamRegistry, opts: &FocusedOptions, adaptive: bool) -> Result<TampSolution, Error> {
+fn run(
+    p: &TampProblem,
+    reg: &StreamRegistry,
+    opts: &FocusedOptions,
+    adaptive: bool,
+) -> Result<TampSolution, Error> {
     if !opts.eager_ratio.is_finite() || opts.eager_ratio < 0.0 {
         return Err(Error::BadOption {
             name: "eager_ratio",
@@ -188,17 +214,31 @@ fn run(p: &TampProblem, reg: &StreamRegistry, opts: &FocusedOptions, adaptive: b
     let mut level = opts.initial_level;
     // Negated certified predicates break the relaxation argument behind the early
     // unsolvability proof (optimistic tests assume success).
-    let negated_certified = p
-        .streams
-        .iter()
-        .any(|s| s.eager || s.certified.iter().any(|a| p.domain.preds[a.pred as usize].negated));
+    let negated_certified = p.streams.iter().any(|s| {
+        s.eager
+            || s.certified
+                .iter()
+                .any(|a| p.domain.preds[a.pred as usize].negated)
+    });
     loop {
         stats.iterations += 1;
         if eng.timed_out() {
-            return Ok(finish(&eng, Outcome::LimitReached(Limit::Time), stats, start, level));
+            return Ok(finish(
+                &eng,
+                Outcome::LimitReached(Limit::Time),
+                stats,
+                start,
+                level,
+            ));
         }
         if stats.iterations > opts.max_iterations || eng.evaluations >= opts.max_evaluations {
-            return Ok(finish(&eng, Outcome::LimitReached(Limit::Iterations), stats, start, level));
+            return Ok(finish(
+                &eng,
+                Outcome::LimitReached(Limit::Iterations),
+                stats,
+                start,
+                level,
+            ));
         }
         eng.discover();
         eng.evaluate_tests(true)?;
@@ -240,7 +280,13 @@ fn run(p: &TampProblem, reg: &StreamRegistry, opts: &FocusedOptions, adaptive: b
                             let args = act
                                 .args
                                 .iter()
-                                .map(|&o| if o < opt.first_opt { Some(o) } else { mapping.get(&o).copied() })
+                                .map(|&o| {
+                                    if o < opt.first_opt {
+                                        Some(o)
+                                    } else {
+                                        mapping.get(&o).copied()
+                                    }
+                                })
                                 .collect::<Option<Vec<_>>>()?;
                             Some((act.action, args))
                         })
@@ -256,7 +302,13 @@ fn run(p: &TampProblem, reg: &StreamRegistry, opts: &FocusedOptions, adaptive: b
                 }
             }
             SearchStatus::LimitReached(Limit::Time) => {
-                return Ok(finish(&eng, Outcome::LimitReached(Limit::Time), stats, start, level));
+                return Ok(finish(
+                    &eng,
+                    Outcome::LimitReached(Limit::Time),
+                    stats,
+                    start,
+                    level,
+                ));
             }
             status => {
                 let exhaustive = status == SearchStatus::Unsolvable;
@@ -289,7 +341,13 @@ fn run(p: &TampProblem, reg: &StreamRegistry, opts: &FocusedOptions, adaptive: b
                         return Ok(finish(&eng, Outcome::Unsolvable, stats, start, level));
                     }
                     if live.is_empty() {
-                        return Ok(finish(&eng, Outcome::LimitReached(Limit::Expansions), stats, start, level));
+                        return Ok(finish(
+                            &eng,
+                            Outcome::LimitReached(Limit::Expansions),
+                            stats,
+                            start,
+                            level,
+                        ));
                     }
                     for id in live {
                         if eng.timed_out() {
@@ -302,7 +360,9 @@ fn run(p: &TampProblem, reg: &StreamRegistry, opts: &FocusedOptions, adaptive: b
         }
         if adaptive {
             // Eagerly evaluate the cheapest never-called instances with real inputs.
-            let budget = ((eng.evaluations - evals_before) as f64 * opts.eager_ratio).ceil().max(1.0) as usize;
+            let budget = ((eng.evaluations - evals_before) as f64 * opts.eager_ratio)
+                .ceil()
+                .max(1.0) as usize;
             eng.discover();
             let mut pending: Vec<u32> = (0..eng.instances.len() as u32)
                 .filter(|&i| {

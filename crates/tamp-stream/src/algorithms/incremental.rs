@@ -42,7 +42,12 @@ impl Default for IncrementalOptions {
     }
 }
 
-fn finish(eng: &Engine<'_>, outcome: Outcome<super::TampPlan>, mut stats: RunStats, start: Instant) -> TampSolution {
+fn finish(
+    eng: &Engine<'_>,
+    outcome: Outcome<super::TampPlan>,
+    mut stats: RunStats,
+    start: Instant,
+) -> TampSolution {
     eng.finish_stats(&mut stats, start);
     TampSolution {
         outcome,
@@ -52,7 +57,11 @@ fn finish(eng: &Engine<'_>, outcome: Outcome<super::TampPlan>, mut stats: RunSta
 }
 
 /// Solves `p` with the incremental algorithm.
-pub fn solve_incremental(p: &TampProblem, reg: &StreamRegistry, opts: &IncrementalOptions) -> Result<TampSolution, Error> {
+pub fn solve_incremental(
+    p: &TampProblem,
+    reg: &StreamRegistry,
+    opts: &IncrementalOptions,
+) -> Result<TampSolution, Error> {
     let start = Instant::now();
     let deadline = opts.time_limit.map(|d| start + d);
     let mut eng = Engine::new(p, reg, opts.seed, deadline)?;
@@ -61,7 +70,12 @@ pub fn solve_incremental(p: &TampProblem, reg: &StreamRegistry, opts: &Increment
         stats.iterations += 1;
         eng.evaluate_tests(false)?;
         if eng.timed_out() {
-            return Ok(finish(&eng, Outcome::LimitReached(Limit::Time), stats, start));
+            return Ok(finish(
+                &eng,
+                Outcome::LimitReached(Limit::Time),
+                stats,
+                start,
+            ));
         }
         let task = eng.ground_real()?;
         let result = search(&task, &opts.search, deadline);
@@ -74,7 +88,12 @@ pub fn solve_incremental(p: &TampProblem, reg: &StreamRegistry, opts: &Increment
                 return Ok(finish(&eng, Outcome::Solved(plan), stats, start));
             }
             SearchStatus::LimitReached(Limit::Time) => {
-                return Ok(finish(&eng, Outcome::LimitReached(Limit::Time), stats, start));
+                return Ok(finish(
+                    &eng,
+                    Outcome::LimitReached(Limit::Time),
+                    stats,
+                    start,
+                ));
             }
             SearchStatus::LimitReached(_) => false,
             SearchStatus::Unsolvable => true,
@@ -100,15 +119,30 @@ pub fn solve_incremental(p: &TampProblem, reg: &StreamRegistry, opts: &Increment
         });
         for id in queue {
             if eng.timed_out() {
-                return Ok(finish(&eng, Outcome::LimitReached(Limit::Time), stats, start));
+                return Ok(finish(
+                    &eng,
+                    Outcome::LimitReached(Limit::Time),
+                    stats,
+                    start,
+                ));
             }
             if eng.evaluations >= opts.max_evaluations {
-                return Ok(finish(&eng, Outcome::LimitReached(Limit::Iterations), stats, start));
+                return Ok(finish(
+                    &eng,
+                    Outcome::LimitReached(Limit::Iterations),
+                    stats,
+                    start,
+                ));
             }
             eng.evaluate(id)?;
         }
         if stats.iterations >= opts.max_iterations {
-            return Ok(finish(&eng, Outcome::LimitReached(Limit::Iterations), stats, start));
+            return Ok(finish(
+                &eng,
+                Outcome::LimitReached(Limit::Iterations),
+                stats,
+                start,
+            ));
         }
     }
 }

@@ -27,7 +27,9 @@ use crate::pddl::ast::Signature;
 use crate::pddl::{parse_domain, parse_problem, parse_streams, Pos};
 use crate::planner::Outcome;
 use crate::stream::{check_streams, FunctionInfo, StreamInfo, StreamRegistry, StreamStats, Value};
-use crate::validate::{validate_plan, PlanStep, ValidationError, ValidationInput, ValidationReport};
+use crate::validate::{
+    validate_plan, PlanStep, ValidationError, ValidationInput, ValidationReport,
+};
 
 /// A planning problem with streams.
 #[derive(Clone, Debug)]
@@ -51,7 +53,8 @@ impl TampProblem {
         let sigs: Vec<Signature> = file.functions.iter().map(|f| f.head.clone()).collect();
         let mut domain = check_domain(parse_domain(domain_src)?, &sigs)?;
         let problem = check_problem(&mut domain, parse_problem(problem_src)?)?;
-        let (streams, functions) = check_streams(&domain, &problem.universe, &file, &problem.ast.goal)?;
+        let (streams, functions) =
+            check_streams(&domain, &problem.universe, &file, &problem.ast.goal)?;
         let values = (0..problem.universe.len() as u32)
             .map(|o| Value::sym(problem.universe.name(o)))
             .collect();
@@ -66,10 +69,14 @@ impl TampProblem {
 
     /// Binds a continuous value to a problem object (a pose, a configuration, ...).
     pub fn set_value(&mut self, object: &str, value: Value) -> Result<(), Error> {
-        let o = self.problem.universe.get(&object.to_lowercase()).ok_or_else(|| ModelError::UndefinedObject {
-            name: object.to_string(),
-            pos: Pos::default(),
-        })?;
+        let o = self
+            .problem
+            .universe
+            .get(&object.to_lowercase())
+            .ok_or_else(|| ModelError::UndefinedObject {
+                name: object.to_string(),
+                pos: Pos::default(),
+            })?;
         if let Value::Real(v) = &value {
             if v.iter().any(|x| !x.is_finite()) {
                 return Err(Error::BadOption {
@@ -87,12 +94,16 @@ impl TampProblem {
     pub fn check_registry(&self, reg: &StreamRegistry) -> Result<(), StreamError> {
         for s in &self.streams {
             if !reg.streams.contains_key(&s.decl.name) {
-                return Err(StreamError::NotRegistered { name: s.decl.name.clone() });
+                return Err(StreamError::NotRegistered {
+                    name: s.decl.name.clone(),
+                });
             }
         }
         for f in &self.functions {
             if !reg.costs.contains_key(&f.name) {
-                return Err(StreamError::NotRegistered { name: f.name.clone() });
+                return Err(StreamError::NotRegistered {
+                    name: f.name.clone(),
+                });
             }
         }
         for name in reg.streams.keys() {

@@ -62,7 +62,9 @@ pub(crate) fn instantiate(eng: &mut Engine<'_>, level_limit: u32, max_insts: usi
     let mut first = true;
     let mut counter = 0u32;
     loop {
-        let cur: Vec<u32> = (0..n_preds as PredId).map(|p| store.count(p) as u32).collect();
+        let cur: Vec<u32> = (0..n_preds as PredId)
+            .map(|p| store.count(p) as u32)
+            .collect();
         let combos = stream_bindings(&eng.p.streams, &store, &universe, &old, &cur, first);
         old = cur;
         first = false;
@@ -75,8 +77,16 @@ pub(crate) fn instantiate(eng: &mut Engine<'_>, level_limit: u32, max_insts: usi
             if !info.optimistic_success {
                 continue;
             }
-            let in_level = inputs.iter().map(|o| obj_level.get(o).copied().unwrap_or(0)).max().unwrap_or(0);
-            let level = if info.is_test() { in_level } else { in_level + 1 };
+            let in_level = inputs
+                .iter()
+                .map(|o| obj_level.get(o).copied().unwrap_or(0))
+                .max()
+                .unwrap_or(0);
+            let level = if info.is_test() {
+                in_level
+            } else {
+                in_level + 1
+            };
             if level > level_limit {
                 opt.fixpoint = false;
                 continue;
@@ -98,7 +108,9 @@ pub(crate) fn instantiate(eng: &mut Engine<'_>, level_limit: u32, max_insts: usi
             let mut outputs = Vec::new();
             for k in info.n_inputs..info.var_types.len() {
                 counter += 1;
-                let var = info.decl.outputs[k - info.n_inputs].name.trim_start_matches('?');
+                let var = info.decl.outputs[k - info.n_inputs]
+                    .name
+                    .trim_start_matches('?');
                 let o = universe.add(&format!("@{var}{counter}"), &info.var_types[k]);
                 obj_level.insert(o, level);
                 opt.creator.insert(o, inst_id);
@@ -108,7 +120,11 @@ pub(crate) fn instantiate(eng: &mut Engine<'_>, level_limit: u32, max_insts: usi
             let domain_effort: f64 = info
                 .domain
                 .iter()
-                .map(|a| opt.supporter.get(&ground_atom(a, &inputs)).map_or(0.0, |s| s.1))
+                .map(|a| {
+                    opt.supporter
+                        .get(&ground_atom(a, &inputs))
+                        .map_or(0.0, |s| s.1)
+                })
                 .sum();
             let effort = eng.effort(stream) + domain_effort;
             for a in &info.certified {
@@ -122,7 +138,11 @@ pub(crate) fn instantiate(eng: &mut Engine<'_>, level_limit: u32, max_insts: usi
                     }
                 }
             }
-            opt.insts.push(OptInstance { stream, inputs, outputs });
+            opt.insts.push(OptInstance {
+                stream,
+                inputs,
+                outputs,
+            });
             any = true;
         }
         if !any {
@@ -135,7 +155,12 @@ pub(crate) fn instantiate(eng: &mut Engine<'_>, level_limit: u32, max_insts: usi
 
 /// The optimistic instances a plan of `task` (over the optimistic problem) relies on, in an
 /// order compatible with their dependencies.
-pub(crate) fn stream_plan(eng: &Engine<'_>, opt: &Optimistic, task: &Task, actions: &[u32]) -> Vec<u32> {
+pub(crate) fn stream_plan(
+    eng: &Engine<'_>,
+    opt: &Optimistic,
+    task: &Task,
+    actions: &[u32],
+) -> Vec<u32> {
     let mut needed: Vec<GroundAtom> = Vec::new();
     let mut state = task.init.clone();
     let mut next = Vec::new();
@@ -147,8 +172,13 @@ pub(crate) fn stream_plan(eng: &Engine<'_>, opt: &Optimistic, task: &Task, actio
         }
         let mut s = state.to_vec();
         support.fill(u32::MAX);
-        task.axioms.evaluate(&mut s, &mut counters, Some(&mut support));
-        let mut stack: Vec<FactId> = facts.iter().copied().filter(|&f| task.is_derived[f as usize]).collect();
+        task.axioms
+            .evaluate(&mut s, &mut counters, Some(&mut support));
+        let mut stack: Vec<FactId> = facts
+            .iter()
+            .copied()
+            .filter(|&f| task.is_derived[f as usize])
+            .collect();
         let mut seen = FxSet::default();
         while let Some(f) = stack.pop() {
             if !seen.insert(f) {
@@ -159,19 +189,37 @@ pub(crate) fn stream_plan(eng: &Engine<'_>, opt: &Optimistic, task: &Task, actio
                 continue;
             }
             let rule = &task.axioms.rules[r as usize];
-            needed.extend(rule.support.iter().map(|&i| task.static_atoms[i as usize].clone()));
-            stack.extend(rule.pos.iter().copied().filter(|&p| task.is_derived[p as usize]));
+            needed.extend(
+                rule.support
+                    .iter()
+                    .map(|&i| task.static_atoms[i as usize].clone()),
+            );
+            stack.extend(
+                rule.pos
+                    .iter()
+                    .copied()
+                    .filter(|&p| task.is_derived[p as usize]),
+            );
         }
     };
     let mut args_used: Vec<ObjId> = Vec::new();
     for &a in actions {
         let act = &task.actions[a as usize];
-        needed.extend(act.support.iter().map(|&i| task.static_atoms[i as usize].clone()));
+        needed.extend(
+            act.support
+                .iter()
+                .map(|&i| task.static_atoms[i as usize].clone()),
+        );
         trace(&state, &act.pre_pos, &mut needed);
         for c in &act.cond {
-            let fires = c.pos.iter().all(|&f| bitset::get(&state, f)) && !c.neg.iter().any(|&f| bitset::get(&state, f));
+            let fires = c.pos.iter().all(|&f| bitset::get(&state, f))
+                && !c.neg.iter().any(|&f| bitset::get(&state, f));
             if fires {
-                needed.extend(c.support.iter().map(|&i| task.static_atoms[i as usize].clone()));
+                needed.extend(
+                    c.support
+                        .iter()
+                        .map(|&i| task.static_atoms[i as usize].clone()),
+                );
                 trace(&state, &c.pos, &mut needed);
             }
         }

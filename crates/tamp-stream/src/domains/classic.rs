@@ -70,7 +70,8 @@ pub fn blocksworld_problem(n: usize, seed: u64) -> String {
 pub fn blocksworld_derived_problem(n: usize, seed: u64) -> String {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let init = random_towers(n, &mut rng);
-    let mut s = format!("(define (problem bwd-{n}-{seed}) (:domain blocksworld-derived)\n (:objects");
+    let mut s =
+        format!("(define (problem bwd-{n}-{seed}) (:domain blocksworld-derived)\n (:objects");
     for b in 1..=n {
         let _ = write!(s, " b{b}");
     }
@@ -107,9 +108,14 @@ pub fn gripper_problem(n: usize) -> String {
 /// truck, `planes` airplanes, `packages` packages at random places with random destinations.
 pub fn logistics_problem(cities: usize, planes: usize, packages: usize, seed: u64) -> String {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut s = format!("(define (problem log-{cities}-{planes}-{packages}-{seed}) (:domain logistics)\n (:objects");
+    let mut s = format!(
+        "(define (problem log-{cities}-{planes}-{packages}-{seed}) (:domain logistics)\n (:objects"
+    );
     for c in 1..=cities {
-        let _ = write!(s, " city{c} - city apt{c} - airport pos{c} - location truck{c} - truck");
+        let _ = write!(
+            s,
+            " city{c} - city apt{c} - airport pos{c} - location truck{c} - truck"
+        );
     }
     for p in 1..=planes {
         let _ = write!(s, " plane{p} - airplane");
@@ -127,7 +133,10 @@ pub fn logistics_problem(cities: usize, planes: usize, packages: usize, seed: u6
         }
     };
     for c in 1..=cities {
-        let _ = write!(s, " (in-city apt{c} city{c}) (in-city pos{c} city{c}) (at truck{c} pos{c})");
+        let _ = write!(
+            s,
+            " (in-city apt{c} city{c}) (in-city pos{c} city{c}) (at truck{c} pos{c})"
+        );
     }
     for p in 1..=planes {
         let c = rng.random_range(1..=cities);
@@ -143,14 +152,19 @@ pub fn logistics_problem(cities: usize, planes: usize, packages: usize, seed: u6
         let _ = write!(s, " (at pkg{k} {from})");
         let _ = write!(goals, " (at pkg{k} {to})");
     }
-    let _ = write!(s, ")\n (:goal (and{goals}))\n (:metric minimize (total-cost)))\n");
+    let _ = write!(
+        s,
+        ")\n (:goal (and{goals}))\n (:metric minimize (total-cost)))\n"
+    );
     s
 }
 
 /// Briefcase: `n` objects at home to be delivered to `office` (some to `office`, the rest
 /// stay home), ending with `(done)`.
 pub fn briefcase_problem(n: usize) -> String {
-    let mut s = format!("(define (problem briefcase-{n}) (:domain briefcase)\n (:objects home office - location");
+    let mut s = format!(
+        "(define (problem briefcase-{n}) (:domain briefcase)\n (:objects home office - location"
+    );
     for k in 1..=n {
         let _ = write!(s, " o{k}");
     }

@@ -52,8 +52,13 @@ impl Scene {
     /// at least 2 units between them, the faucet anywhere over the right part of the table.
     pub fn random(seed: u64) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let sizes: [(&'static str, f64, f64); 5] =
-            [("cup", 3.0, 4.0), ("cream", 2.5, 3.0), ("sugar", 3.5, 4.0), ("spoon", 1.0, 3.0), ("stirrer", 0.5, 5.0)];
+        let sizes: [(&'static str, f64, f64); 5] = [
+            ("cup", 3.0, 4.0),
+            ("cream", 2.5, 3.0),
+            ("sugar", 3.5, 4.0),
+            ("spoon", 1.0, 3.0),
+            ("stirrer", 0.5, 5.0),
+        ];
         let mut objects = vec![SceneObject {
             name: "block",
             x: rng.random_range(-22.0..-18.0),
@@ -65,7 +70,9 @@ impl Scene {
             let mut x = 0.0;
             for attempt in 0..10_000 {
                 x = rng.random_range(-12.0..26.0);
-                let free = placed.iter().all(|o| (o.x - x).abs() >= (o.width + width) / 2.0 + 2.0);
+                let free = placed
+                    .iter()
+                    .all(|o| (o.x - x).abs() >= (o.width + width) / 2.0 + 2.0);
                 if free {
                     break;
                 }
@@ -74,7 +81,12 @@ impl Scene {
                     x = -12.0 + 8.0 * placed.len() as f64;
                 }
             }
-            placed.push(SceneObject { name, x, width, height });
+            placed.push(SceneObject {
+                name,
+                x,
+                width,
+                height,
+            });
         }
         objects.extend(placed);
         Scene {
@@ -92,19 +104,28 @@ impl Scene {
 
     /// The PDDL problem text.
     pub fn problem_text(&self) -> String {
-        let mut s = String::from("(define (problem coffee) (:domain kitchen-coffee)\n (:objects gr q0 pgoal");
+        let mut s = String::from(
+            "(define (problem coffee) (:domain kitchen-coffee)\n (:objects gr q0 pgoal",
+        );
         for o in &self.objects {
             let _ = write!(s, " {} p-{}", o.name, o.name);
         }
-        s.push_str(")\n (:init (gripper gr) (freepose gr q0) (atpose gr q0) (empty gr) (canmove gr)");
+        s.push_str(
+            ")\n (:init (gripper gr) (freepose gr q0) (atpose gr q0) (empty gr) (canmove gr)",
+        );
         s.push_str(" (block block) (pose block p-block) (atpose block p-block) (pose block pgoal) (clear block)");
         s.push_str(" (cup cup) (cup sugar) (pourer cream) (spoon spoon) (stirrer stirrer)");
         s.push_str(" (hascream cream) (hassugar sugar)");
         for o in &self.objects[1..] {
             let n = o.name;
-            let _ = write!(s, " (graspable {n}) (pose {n} p-{n}) (atpose {n} p-{n}) (tablesupport p-{n})");
+            let _ = write!(
+                s,
+                " (graspable {n}) (pose {n} p-{n}) (atpose {n} p-{n}) (tablesupport p-{n})"
+            );
         }
-        s.push_str(")\n (:goal (and (atpose block pgoal) (on cup block) (hascoffee cup) (hascream cup)");
+        s.push_str(
+            ")\n (:goal (and (atpose block pgoal) (on cup block) (hascoffee cup) (hascream cup)",
+        );
         s.push_str(" (hassugar cup) (mixed cup) (empty gr)))\n (:metric minimize (total-cost)))\n");
         s
     }

@@ -4,5 +4,5 @@
 //! Every generator is deterministic for its arguments (and seed).
 
 pub mod classic;
-pub mod pick_place_2d;
 pub mod coffee;
+pub mod pick_place_2d;

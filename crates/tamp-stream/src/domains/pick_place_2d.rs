@@ -76,17 +76,24 @@ impl World2d {
     }
 
     fn block_index(name: &str) -> Option<usize> {
-        name.strip_prefix('b')?.parse::<usize>().ok()?.checked_sub(1)
+        name.strip_prefix('b')?
+            .parse::<usize>()
+            .ok()?
+            .checked_sub(1)
     }
 
     /// The PDDL problem text.
     pub fn problem_text(&self) -> String {
         let n = self.widths.len();
-        let mut s = String::from("(define (problem pick-place-2d) (:domain pick-place-2d)\n (:objects table goal q0");
+        let mut s = String::from(
+            "(define (problem pick-place-2d) (:domain pick-place-2d)\n (:objects table goal q0",
+        );
         for i in 1..=n {
             let _ = write!(s, " b{i} p{i}");
         }
-        s.push_str(")\n (:init (region table) (region goal) (conf q0) (atconf q0) (handempty) (canmove)");
+        s.push_str(
+            ")\n (:init (region table) (region goal) (conf q0) (atconf q0) (handempty) (canmove)",
+        );
         for i in 1..=n {
             let _ = write!(s, " (block b{i}) (pose b{i} p{i}) (atpose b{i} p{i})");
             let x = self.init_poses[i - 1];
@@ -122,10 +129,13 @@ impl World2d {
     /// overlap test and Euclidean distance.
     pub fn registry(&self) -> StreamRegistry {
         let world = Arc::new(self.clone());
-        let regions: BTreeMap<&'static str, (f64, f64)> = [("table", self.table), ("goal", self.goal)].into();
+        let regions: BTreeMap<&'static str, (f64, f64)> =
+            [("table", self.table), ("goal", self.goal)].into();
         let width = {
             let w = world.clone();
-            move |v: &Value| -> Option<f64> { Self::block_index(v.as_sym()?).and_then(|i| w.widths.get(i).copied()) }
+            move |v: &Value| -> Option<f64> {
+                Self::block_index(v.as_sym()?).and_then(|i| w.widths.get(i).copied())
+            }
         };
         let mut reg = StreamRegistry::new();
         {

@@ -11,7 +11,9 @@ use crate::normalize::Rule;
 /// positive derived body predicate and strictly higher than each negated one.
 pub fn stratify(dm: &DomainModel, rules: &[Rule], n_preds: usize) -> Result<Vec<u32>, ModelError> {
     let mut stratum = vec![0u32; n_preds];
-    let is_derived = |p: PredId| (p as usize) >= dm.preds.len() || dm.preds[p as usize].kind == PredKind::Derived;
+    let is_derived = |p: PredId| {
+        (p as usize) >= dm.preds.len() || dm.preds[p as usize].kind == PredKind::Derived
+    };
     let n_derived = (0..n_preds as PredId).filter(|&p| is_derived(p)).count() as u32;
     loop {
         let mut changed = false;
@@ -95,7 +97,12 @@ impl AxiomEvaluator {
 
     /// Recomputes all derived facts of `state` from its base facts. `counters` is scratch
     /// space; when `support` is given, it receives for each derived fact the rule deriving it.
-    pub fn evaluate(&self, state: &mut [u64], counters: &mut Vec<u32>, mut support: Option<&mut Vec<u32>>) {
+    pub fn evaluate(
+        &self,
+        state: &mut [u64],
+        counters: &mut Vec<u32>,
+        mut support: Option<&mut Vec<u32>>,
+    ) {
         if self.rules.is_empty() {
             return;
         }
@@ -113,7 +120,8 @@ impl AxiomEvaluator {
                     counters[r as usize] = u32::MAX;
                     continue;
                 }
-                counters[r as usize] = rule.pos.iter().filter(|&&f| !bitset::get(state, f)).count() as u32;
+                counters[r as usize] =
+                    rule.pos.iter().filter(|&&f| !bitset::get(state, f)).count() as u32;
             }
             for r in lo..hi {
                 if counters[r as usize] == 0 {

@@ -73,8 +73,13 @@ fn ground_args(a: &LAtom, b: &[ObjId]) -> Vec<ObjId> {
 
 impl Checks<'_> {
     fn holds(&self, store: &FactStore, b: &[ObjId]) -> bool {
-        self.eqs.iter().all(|&(x, y, eq)| (resolve(x, b) == resolve(y, b)) == eq)
-            && !self.neg_static.iter().any(|a| store.contains(a.pred, &ground_args(a, b)))
+        self.eqs
+            .iter()
+            .all(|&(x, y, eq)| (resolve(x, b) == resolve(y, b)) == eq)
+            && !self
+                .neg_static
+                .iter()
+                .any(|a| store.contains(a.pred, &ground_args(a, b)))
     }
 }
 
@@ -120,7 +125,12 @@ impl<'a> Grounder<'a> {
     /// Splits a clause into positive atoms to join and the post-binding checks. Negative
     /// literals on fluent/derived predicates are ignored (relaxation).
     fn split<'c>(&self, c: &'c Conj) -> (Vec<LAtom>, Checks<'c>) {
-        let pos = c.lits.iter().filter(|l| l.positive).map(|l| l.atom.clone()).collect();
+        let pos = c
+            .lits
+            .iter()
+            .filter(|l| l.positive)
+            .map(|l| l.atom.clone())
+            .collect();
         let neg_static = c
             .lits
             .iter()
@@ -138,10 +148,18 @@ impl<'a> Grounder<'a> {
 
     /// Whether every type in `var_types[vs]` has at least one object.
     fn inhabited(&self, var_types: &[Vec<TypeId>], vs: &[u32]) -> bool {
-        vs.iter().all(|&v| var_types[v as usize].iter().any(|&t| !self.universe.of_type(t).is_empty()))
+        vs.iter().all(|&v| {
+            var_types[v as usize]
+                .iter()
+                .any(|&t| !self.universe.of_type(t).is_empty())
+        })
     }
 
-    fn relaxed_rules<'r>(&self, normal: &'r NormalTask, goal_rules: &'r [Rule]) -> Vec<Relaxed<'r>> {
+    fn relaxed_rules<'r>(
+        &self,
+        normal: &'r NormalTask,
+        goal_rules: &'r [Rule],
+    ) -> Vec<Relaxed<'r>> {
         let mut out = Vec::new();
         for s in &normal.schemas {
             let (pre_pos, pre_checks) = self.split(&s.pre);
@@ -161,7 +179,11 @@ impl<'a> Grounder<'a> {
                 atoms.extend(checks.neg_static.iter().copied());
                 let bind = vars_of(&atoms, &checks.eqs, &[]);
                 // Parameters that nothing mentions only need an object of their type.
-                let unused: Vec<u32> = params.iter().copied().filter(|p| !bind.contains(p)).collect();
+                let unused: Vec<u32> = params
+                    .iter()
+                    .copied()
+                    .filter(|p| !bind.contains(p))
+                    .collect();
                 if !self.inhabited(&s.var_types, &unused) {
                     continue;
                 }
@@ -198,7 +220,9 @@ impl<'a> Grounder<'a> {
         let mut first = true;
         let mut total: usize = (0..n as PredId).map(|p| self.store.count(p)).sum();
         loop {
-            let cur: Vec<u32> = (0..n as PredId).map(|p| self.store.count(p) as u32).collect();
+            let cur: Vec<u32> = (0..n as PredId)
+                .map(|p| self.store.count(p) as u32)
+                .collect();
             let mut found: Vec<(PredId, Vec<ObjId>)> = Vec::new();
             for r in rules {
                 let mut binding = vec![UNBOUND; r.var_types.len()];
@@ -274,11 +298,20 @@ impl<'a> Grounder<'a> {
     }
 
     /// All complete bindings of a clause over the final store, with `pre` pre-bound.
-    fn bindings(&self, c: &Conj, var_types: &[Vec<TypeId>], must_bind: &[u32], pre: &[ObjId]) -> Vec<Vec<ObjId>> {
+    fn bindings(
+        &self,
+        c: &Conj,
+        var_types: &[Vec<TypeId>],
+        must_bind: &[u32],
+        pre: &[ObjId],
+    ) -> Vec<Vec<ObjId>> {
         let (pos, checks) = self.split(c);
         let atoms: Vec<&LAtom> = c.lits.iter().map(|l| &l.atom).collect();
         let bind = vars_of(&atoms, &checks.eqs, must_bind);
-        let ranges: Vec<(u32, u32)> = pos.iter().map(|a| (0, self.store.count(a.pred) as u32)).collect();
+        let ranges: Vec<(u32, u32)> = pos
+            .iter()
+            .map(|a| (0, self.store.count(a.pred) as u32))
+            .collect();
         let spec = JoinSpec {
             atoms: &pos,
             ranges: &ranges,
@@ -325,7 +358,12 @@ impl Builder {
 
 /// Ground literals of a clause: (positive facts, negative facts, static support), or `None`
 /// when a positive literal is unreachable.
-fn ground_clause(g: &Grounder<'_>, bld: &mut Builder, c: &Conj, b: &[ObjId]) -> Option<(Vec<FactId>, Vec<FactId>, Vec<u32>)> {
+fn ground_clause(
+    g: &Grounder<'_>,
+    bld: &mut Builder,
+    c: &Conj,
+    b: &[ObjId],
+) -> Option<(Vec<FactId>, Vec<FactId>, Vec<u32>)> {
     let (mut pos, mut neg, mut sup) = (Vec::new(), Vec::new(), Vec::new());
     for l in &c.lits {
         let args = ground_args(&l.atom, b);
@@ -378,7 +416,10 @@ pub fn ground(
     // A goal that is one ground conjunction is used directly; otherwise rules derive @goal.
     let simple_goal = normal.goal.len() == 1
         && normal.goal[0].eqs.is_empty()
-        && normal.goal[0].lits.iter().all(|l| l.atom.args.iter().all(|t| matches!(t, LTerm::Obj(_))));
+        && normal.goal[0]
+            .lits
+            .iter()
+            .all(|l| l.atom.args.iter().all(|t| matches!(t, LTerm::Obj(_))));
     let goal_rules: Vec<Rule> = if simple_goal {
         Vec::new()
     } else {
@@ -418,7 +459,9 @@ pub fn ground(
 
     // Actions.
     let mut actions = Vec::new();
-    let mut seen: FxSet<(u32, Box<[ObjId]>, Vec<FactId>, Vec<FactId>)> = FxSet::default();
+    // (schema, arguments, positive preconditions, negative preconditions) already emitted.
+    type ActionKey = (u32, Box<[ObjId]>, Vec<FactId>, Vec<FactId>);
+    let mut seen: FxSet<ActionKey> = FxSet::default();
     for s in &normal.schemas {
         let params: Vec<u32> = (0..s.n_params as u32).collect();
         for b in g.bindings(&s.pre, &s.var_types, &params, &[]) {
@@ -426,7 +469,12 @@ pub fn ground(
                 continue;
             };
             let args: Box<[ObjId]> = b[..s.n_params].into();
-            if !seen.insert((s.action as u32, args.clone(), pre_pos.clone(), pre_neg.clone())) {
+            if !seen.insert((
+                s.action as u32,
+                args.clone(),
+                pre_pos.clone(),
+                pre_neg.clone(),
+            )) {
                 continue;
             }
             let mut cost = 0.0;
@@ -463,17 +511,26 @@ pub fn ground(
                 support,
             };
             for e in &s.effects {
-                let local_bindings = if e.locals.is_empty() && e.cond.lits.is_empty() && e.cond.eqs.is_empty() {
-                    vec![b.clone()]
-                } else {
-                    g.bindings(&e.cond, &s.var_types, &e.locals, &b)
-                };
+                let local_bindings =
+                    if e.locals.is_empty() && e.cond.lits.is_empty() && e.cond.eqs.is_empty() {
+                        vec![b.clone()]
+                    } else {
+                        g.bindings(&e.cond, &s.var_types, &e.locals, &b)
+                    };
                 for lb in local_bindings {
                     let Some((pos, neg, sup)) = ground_clause(&g, &mut bld, &e.cond, &lb) else {
                         continue;
                     };
-                    let add: Vec<FactId> = e.add.iter().filter_map(|a| bld.fact(a.pred, ground_args(a, &lb))).collect();
-                    let del: Vec<FactId> = e.del.iter().filter_map(|a| bld.fact(a.pred, ground_args(a, &lb))).collect();
+                    let add: Vec<FactId> = e
+                        .add
+                        .iter()
+                        .filter_map(|a| bld.fact(a.pred, ground_args(a, &lb)))
+                        .collect();
+                    let del: Vec<FactId> = e
+                        .del
+                        .iter()
+                        .filter_map(|a| bld.fact(a.pred, ground_args(a, &lb)))
+                        .collect();
                     if pos.is_empty() && neg.is_empty() {
                         act.add.extend(add);
                         act.del.extend(del);
@@ -528,7 +585,15 @@ pub fn ground(
             let Some(head) = bld.fact(r.head.pred, ground_args(&r.head, &b)) else {
                 continue;
             };
-            ground_rules.push((strata[r.head.pred as usize], GroundRule { head, pos, neg, support }));
+            ground_rules.push((
+                strata[r.head.pred as usize],
+                GroundRule {
+                    head,
+                    pos,
+                    neg,
+                    support,
+                },
+            ));
         }
     }
     let derived: Vec<FactId> = (0..bld.facts.len() as FactId)
@@ -572,7 +637,11 @@ pub fn ground(
     }
     let mut counters = Vec::new();
     axioms.evaluate(&mut state, &mut counters, None);
-    let is_derived = bld.facts.iter().map(|a| g.kind(a.pred) == PredKind::Derived).collect();
+    let is_derived = bld
+        .facts
+        .iter()
+        .map(|a| g.kind(a.pred) == PredKind::Derived)
+        .collect();
     Ok(Task {
         facts: bld.facts,
         fact_index: bld.fact_index,

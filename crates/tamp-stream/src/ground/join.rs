@@ -121,7 +121,9 @@ fn join_rec(
 ) -> bool {
     // Pick the pending atom with the fewest candidate atoms: fully bound atoms are a single
     // lookup; otherwise the shortest argument index among the bound positions.
-    let mut best: Option<(usize, usize, Option<(usize, ObjId)>)> = None;
+    // (atom index, candidate count, the bound position and value used as the index key).
+    type Choice = (usize, usize, Option<(usize, ObjId)>);
+    let mut best: Option<Choice> = None;
     for (i, a) in spec.atoms.iter().enumerate() {
         if done[i] {
             continue;

@@ -107,7 +107,8 @@ impl Task {
     #[inline]
     pub fn applicable(&self, state: &[u64], a: usize) -> bool {
         let act = &self.actions[a];
-        act.pre_pos.iter().all(|&f| bitset::get(state, f)) && !act.pre_neg.iter().any(|&f| bitset::get(state, f))
+        act.pre_pos.iter().all(|&f| bitset::get(state, f))
+            && !act.pre_neg.iter().any(|&f| bitset::get(state, f))
     }
 
     /// Writes the successor of `state` under action `a` into `out` (deletes before adds, then
@@ -118,7 +119,9 @@ impl Task {
         out.extend_from_slice(state);
         let mut cond_add: Vec<FactId> = Vec::new();
         for c in &act.cond {
-            if c.pos.iter().all(|&f| bitset::get(state, f)) && !c.neg.iter().any(|&f| bitset::get(state, f)) {
+            if c.pos.iter().all(|&f| bitset::get(state, f))
+                && !c.neg.iter().any(|&f| bitset::get(state, f))
+            {
                 for &f in &c.del {
                     bitset::clear(out, f);
                 }

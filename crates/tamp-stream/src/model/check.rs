@@ -113,7 +113,10 @@ type Scope = Vec<(String, Vec<TypeId>)>;
 
 /// Checks a domain. `stream_functions` are cost functions declared in a stream file, which
 /// actions may use without declaring them in `:functions`.
-pub fn check_domain(ast: Domain, stream_functions: &[Signature]) -> Result<DomainModel, ModelError> {
+pub fn check_domain(
+    ast: Domain,
+    stream_functions: &[Signature],
+) -> Result<DomainModel, ModelError> {
     for (r, pos) in &ast.requirements {
         let ok = SUPPORTED_REQUIREMENTS.contains(&r.as_str())
             || matches!(r.as_str(), ":fluents" | ":numeric-fluents");
@@ -180,10 +183,12 @@ pub fn check_domain(ast: Domain, stream_functions: &[Signature]) -> Result<Domai
     }
     // Predicate kinds: derived heads first, then effects.
     for ax in &ast.axioms {
-        let id = dm.pred(&ax.head.name).ok_or_else(|| ModelError::UndefinedPredicate {
-            name: ax.head.name.clone(),
-            pos: ax.head.pos,
-        })?;
+        let id = dm
+            .pred(&ax.head.name)
+            .ok_or_else(|| ModelError::UndefinedPredicate {
+                name: ax.head.name.clone(),
+                pos: ax.head.pos,
+            })?;
         dm.preds[id as usize].kind = PredKind::Derived;
     }
     let mut names = FxMap::default();
@@ -233,7 +238,11 @@ pub fn check_domain(ast: Domain, stream_functions: &[Signature]) -> Result<Domai
     Ok(dm)
 }
 
-fn add_function(dm: &mut DomainModel, sig: &Signature, from_streams: bool) -> Result<(), ModelError> {
+fn add_function(
+    dm: &mut DomainModel,
+    sig: &Signature,
+    from_streams: bool,
+) -> Result<(), ModelError> {
     let params = resolve_params(&dm.types, &sig.params)?;
     if let Some(&id) = dm.func_index.get(&sig.name) {
         let f = &mut dm.funcs[id as usize];
@@ -262,7 +271,8 @@ fn add_function(dm: &mut DomainModel, sig: &Signature, from_streams: bool) -> Re
     } else {
         FuncKind::Static
     };
-    dm.func_index.insert(sig.name.clone(), dm.funcs.len() as FuncId);
+    dm.func_index
+        .insert(sig.name.clone(), dm.funcs.len() as FuncId);
     dm.funcs.push(FuncInfo {
         name: sig.name.clone(),
         params,
@@ -273,7 +283,10 @@ fn add_function(dm: &mut DomainModel, sig: &Signature, from_streams: bool) -> Re
 }
 
 fn resolve_params(types: &TypeTable, params: &[TypedName]) -> Result<Vec<Vec<TypeId>>, ModelError> {
-    params.iter().map(|p| types.resolve(&p.types, p.pos)).collect()
+    params
+        .iter()
+        .map(|p| types.resolve(&p.types, p.pos))
+        .collect()
 }
 
 fn params_scope(types: &TypeTable, params: &[TypedName]) -> Result<Scope, ModelError> {
@@ -299,10 +312,12 @@ fn check_unique_vars(params: &[TypedName]) -> Result<(), ModelError> {
 fn mark_fluents(dm: &mut DomainModel, e: &Effect) -> Result<(), ModelError> {
     match e {
         Effect::Add(a) | Effect::Del(a) => {
-            let id = dm.pred(&a.pred).ok_or_else(|| ModelError::UndefinedPredicate {
-                name: a.pred.clone(),
-                pos: a.pos,
-            })?;
+            let id = dm
+                .pred(&a.pred)
+                .ok_or_else(|| ModelError::UndefinedPredicate {
+                    name: a.pred.clone(),
+                    pos: a.pos,
+                })?;
             let p = &mut dm.preds[id as usize];
             if p.kind == PredKind::Derived {
                 return Err(ModelError::DerivedMisused {
@@ -342,14 +357,26 @@ impl Checker<'_> {
                     name: v.clone(),
                     pos,
                 }),
-            Term::Const(c) => self.objects.get(c).cloned().ok_or_else(|| ModelError::UndefinedObject {
-                name: c.clone(),
-                pos,
-            }),
+            Term::Const(c) => {
+                self.objects
+                    .get(c)
+                    .cloned()
+                    .ok_or_else(|| ModelError::UndefinedObject {
+                        name: c.clone(),
+                        pos,
+                    })
+            }
         }
     }
 
-    fn args(&self, name: &str, params: &[Vec<TypeId>], args: &[Term], scope: &Scope, pos: Pos) -> Result<(), ModelError> {
+    fn args(
+        &self,
+        name: &str,
+        params: &[Vec<TypeId>],
+        args: &[Term],
+        scope: &Scope,
+        pos: Pos,
+    ) -> Result<(), ModelError> {
         if params.len() != args.len() {
             return Err(ModelError::ArityMismatch {
                 name: name.to_string(),
@@ -362,7 +389,9 @@ impl Checker<'_> {
         for (param, arg) in params.iter().zip(args) {
             let got = self.term_types(arg, scope, pos)?;
             let ok = match arg {
-                Term::Const(_) => got.iter().any(|&g| param.iter().any(|&p| types.is_subtype(g, p))),
+                Term::Const(_) => got
+                    .iter()
+                    .any(|&g| param.iter().any(|&p| types.is_subtype(g, p))),
                 Term::Var(_) => types.compatible(&got, param),
             };
             if !ok {
@@ -380,16 +409,31 @@ impl Checker<'_> {
 
     /// Checks an atom and returns its predicate.
     pub fn atom(&self, a: &Atom, scope: &Scope) -> Result<PredId, ModelError> {
-        let id = self.dm.pred(&a.pred).ok_or_else(|| ModelError::UndefinedPredicate {
-            name: a.pred.clone(),
-            pos: a.pos,
-        })?;
-        self.args(&a.pred, &self.dm.preds[id as usize].params, &a.args, scope, a.pos)?;
+        let id = self
+            .dm
+            .pred(&a.pred)
+            .ok_or_else(|| ModelError::UndefinedPredicate {
+                name: a.pred.clone(),
+                pos: a.pos,
+            })?;
+        self.args(
+            &a.pred,
+            &self.dm.preds[id as usize].params,
+            &a.args,
+            scope,
+            a.pos,
+        )?;
         Ok(id)
     }
 
     /// Checks a formula; `reads` collects (predicate, occurs positively).
-    pub fn formula(&self, f: &Formula, scope: &mut Scope, positive: bool, reads: &mut Vec<(PredId, bool)>) -> Result<(), ModelError> {
+    pub fn formula(
+        &self,
+        f: &Formula,
+        scope: &mut Scope,
+        positive: bool,
+        reads: &mut Vec<(PredId, bool)>,
+    ) -> Result<(), ModelError> {
         match f {
             Formula::True => Ok(()),
             Formula::Atom(a) => {
@@ -423,7 +467,12 @@ impl Checker<'_> {
         }
     }
 
-    fn effect(&self, e: &Effect, scope: &mut Scope, reads: &mut Vec<(PredId, bool)>) -> Result<(), ModelError> {
+    fn effect(
+        &self,
+        e: &Effect,
+        scope: &mut Scope,
+        reads: &mut Vec<(PredId, bool)>,
+    ) -> Result<(), ModelError> {
         match e {
             Effect::Add(a) | Effect::Del(a) => self.atom(a, scope).map(|_| ()),
             Effect::And(es) => es.iter().try_for_each(|e| self.effect(e, scope, reads)),
@@ -450,11 +499,20 @@ impl Checker<'_> {
                 }
             }
             Effect::IncreaseCost(NumExpr::Func(f), _) => {
-                let id = self.dm.func(&f.name).ok_or_else(|| ModelError::UndefinedFunction {
-                    name: f.name.clone(),
-                    pos: f.pos,
-                })?;
-                self.args(&f.name, &self.dm.funcs[id as usize].params, &f.args, scope, f.pos)
+                let id = self
+                    .dm
+                    .func(&f.name)
+                    .ok_or_else(|| ModelError::UndefinedFunction {
+                        name: f.name.clone(),
+                        pos: f.pos,
+                    })?;
+                self.args(
+                    &f.name,
+                    &self.dm.funcs[id as usize].params,
+                    &f.args,
+                    scope,
+                    f.pos,
+                )
             }
         }
     }
@@ -486,7 +544,10 @@ pub fn check_problem(dm: &mut DomainModel, ast: Problem) -> Result<ProblemModel,
         }
         universe.add(&o.name, &ts);
     }
-    let checker = Checker { dm, objects: &objects };
+    let checker = Checker {
+        dm,
+        objects: &objects,
+    };
     let mut init = Vec::new();
     let mut seen = crate::fxhash::FxSet::default();
     let mut func_values = FxMap::default();
@@ -512,11 +573,19 @@ pub fn check_problem(dm: &mut DomainModel, ast: Problem) -> Result<ProblemModel,
                 }
             }
             InitItem::FuncValue(f, v) => {
-                let id = dm.func(&f.name).ok_or_else(|| ModelError::UndefinedFunction {
-                    name: f.name.clone(),
-                    pos: f.pos,
-                })?;
-                checker.args(&f.name, &dm.funcs[id as usize].params, &f.args, &Vec::new(), f.pos)?;
+                let id = dm
+                    .func(&f.name)
+                    .ok_or_else(|| ModelError::UndefinedFunction {
+                        name: f.name.clone(),
+                        pos: f.pos,
+                    })?;
+                checker.args(
+                    &f.name,
+                    &dm.funcs[id as usize].params,
+                    &f.args,
+                    &Vec::new(),
+                    f.pos,
+                )?;
                 if dm.funcs[id as usize].kind == FuncKind::TotalCost {
                     continue;
                 }
@@ -527,7 +596,11 @@ pub fn check_problem(dm: &mut DomainModel, ast: Problem) -> Result<ProblemModel,
                         pos: f.pos,
                     });
                 }
-                let args: Box<[ObjId]> = f.args.iter().map(|t| universe.get(t.name()).expect("checked")).collect();
+                let args: Box<[ObjId]> = f
+                    .args
+                    .iter()
+                    .map(|t| universe.get(t.name()).expect("checked"))
+                    .collect();
                 func_values.insert((id, args), *v);
             }
         }

@@ -4,7 +4,9 @@
 mod check;
 pub mod types;
 
-pub use check::{check_domain, check_problem, DomainModel, FuncInfo, FuncKind, PredInfo, PredKind, ProblemModel};
+pub use check::{
+    check_domain, check_problem, DomainModel, FuncInfo, FuncKind, PredInfo, PredKind, ProblemModel,
+};
 pub use types::{ObjId, TypeId, TypeTable, Universe};
 
 /// Index of a predicate in [`DomainModel::preds`].

@@ -51,7 +51,11 @@ impl TypeTable {
                 });
             }
             let id = intern(&d.name, d.pos, &mut names);
-            let ps: Vec<TypeId> = d.parents.iter().map(|p| intern(p, d.pos, &mut names)).collect();
+            let ps: Vec<TypeId> = d
+                .parents
+                .iter()
+                .map(|p| intern(p, d.pos, &mut names))
+                .collect();
             if parents.len() < names.len() {
                 parents.resize(names.len(), Vec::new());
             }
@@ -140,8 +144,10 @@ impl TypeTable {
     /// Whether some alternative of `a` and some alternative of `b` are related (one is below
     /// the other), i.e. a value could have both types.
     pub fn compatible(&self, a: &[TypeId], b: &[TypeId]) -> bool {
-        a.iter()
-            .any(|&x| b.iter().any(|&y| self.is_subtype(x, y) || self.is_subtype(y, x)))
+        a.iter().any(|&x| {
+            b.iter()
+                .any(|&y| self.is_subtype(x, y) || self.is_subtype(y, x))
+        })
     }
 
     /// Formats a type alternative list (`t` or `(either a b)`).
@@ -179,7 +185,9 @@ impl Universe {
             declared: Vec::new(),
             of_type: vec![Vec::new(); n],
             member: vec![Vec::new(); n],
-            ancestors: (0..n as TypeId).map(|t| types.ancestors(t).to_vec()).collect(),
+            ancestors: (0..n as TypeId)
+                .map(|t| types.ancestors(t).to_vec())
+                .collect(),
         }
     }
 
@@ -253,7 +261,10 @@ impl Universe {
         if ts.len() == 1 {
             return self.of_type(ts[0]).to_vec();
         }
-        let mut v: Vec<ObjId> = ts.iter().flat_map(|&t| self.of_type(t).iter().copied()).collect();
+        let mut v: Vec<ObjId> = ts
+            .iter()
+            .flat_map(|&t| self.of_type(t).iter().copied())
+            .collect();
         v.sort_unstable();
         v.dedup();
         v

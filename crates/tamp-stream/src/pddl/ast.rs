@@ -44,9 +44,10 @@ pub struct Atom {
 }
 
 /// A goal description (precondition, goal, axiom body or effect condition).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Default)]
 pub enum Formula {
     /// The empty precondition.
+    #[default]
     True,
     /// A predicate atom.
     Atom(Atom),
@@ -203,12 +204,6 @@ pub struct Problem {
     pub goal: Formula,
     /// The metric, if any (then action costs count; otherwise plan length).
     pub metric: Option<Metric>,
-}
-
-impl Default for Formula {
-    fn default() -> Self {
-        Formula::True
-    }
 }
 
 /// `(:stream name :inputs (...) :domain (...) :outputs (...) :certified (...))`.

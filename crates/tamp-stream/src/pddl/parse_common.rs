@@ -24,16 +24,16 @@ pub fn expect_atom<'a>(e: &'a SExpr, what: &str) -> PResult<&'a str> {
 pub fn expect_name<'a>(e: &'a SExpr, what: &str) -> PResult<&'a str> {
     let text = expect_atom(e, what)?;
     if text.starts_with('?') || text.starts_with(':') || text == "-" {
-        return Err(ParseError::new(e.pos(), format!("expected {what}, found '{text}'")));
+        return Err(ParseError::new(
+            e.pos(),
+            format!("expected {what}, found '{text}'"),
+        ));
     }
     Ok(text)
 }
 
 /// Parses `(define (<kind> name) ...)` and returns the name and the remaining sections.
-pub fn parse_define<'a>(
-    src: &'a [SExpr],
-    kind: &str,
-) -> PResult<(String, &'a [SExpr], Pos)> {
+pub fn parse_define<'a>(src: &'a [SExpr], kind: &str) -> PResult<(String, &'a [SExpr], Pos)> {
     let Some(first) = src.first() else {
         return Err(ParseError::new(
             Pos { line: 1, col: 1 },
@@ -41,16 +41,22 @@ pub fn parse_define<'a>(
         ));
     };
     if let Some(extra) = src.get(1) {
-        return Err(ParseError::new(extra.pos(), "unexpected text after the (define ...) form"));
+        return Err(ParseError::new(
+            extra.pos(),
+            "unexpected text after the (define ...) form",
+        ));
     }
     let items = expect_list(first, "(define ...)")?;
     match items.first().and_then(SExpr::as_atom) {
         Some("define") => {}
         _ => return Err(ParseError::new(first.pos(), "expected (define ...)")),
     }
-    let header = items
-        .get(1)
-        .ok_or_else(|| ParseError::new(first.pos(), format!("expected ({kind} <name>) after define")))?;
+    let header = items.get(1).ok_or_else(|| {
+        ParseError::new(
+            first.pos(),
+            format!("expected ({kind} <name>) after define"),
+        )
+    })?;
     let h = expect_list(header, &format!("({kind} <name>)"))?;
     match (h.first().and_then(SExpr::as_atom), h.len()) {
         (Some(k), 2) if k == kind => {}
@@ -76,7 +82,10 @@ pub fn parse_typed_list(items: &[SExpr], vars: bool) -> PResult<Vec<TypedName>> 
         let text = expect_atom(e, if vars { "a variable" } else { "a name" })?;
         if text == "-" {
             if pending.is_empty() {
-                return Err(ParseError::new(e.pos(), "'-' must follow at least one name"));
+                return Err(ParseError::new(
+                    e.pos(),
+                    "'-' must follow at least one name",
+                ));
             }
             let ty = items
                 .get(i + 1)
@@ -93,10 +102,16 @@ pub fn parse_typed_list(items: &[SExpr], vars: bool) -> PResult<Vec<TypedName>> 
             continue;
         }
         if vars && !text.starts_with('?') {
-            return Err(ParseError::new(e.pos(), format!("expected a variable (?name), found '{text}'")));
+            return Err(ParseError::new(
+                e.pos(),
+                format!("expected a variable (?name), found '{text}'"),
+            ));
         }
         if !vars && (text.starts_with('?') || text.starts_with(':')) {
-            return Err(ParseError::new(e.pos(), format!("expected a name, found '{text}'")));
+            return Err(ParseError::new(
+                e.pos(),
+                format!("expected a name, found '{text}'"),
+            ));
         }
         pending.push((text.to_string(), e.pos()));
         i += 1;
@@ -117,7 +132,10 @@ fn parse_type_ref(e: &SExpr) -> PResult<Vec<String>> {
         SExpr::Atom { .. } => Ok(vec![expect_name(e, "a type name")?.to_string()]),
         SExpr::List { items, pos } => {
             if items.first().and_then(SExpr::as_atom) != Some("either") || items.len() < 2 {
-                return Err(ParseError::new(*pos, "expected a type name or (either <type>...)"));
+                return Err(ParseError::new(
+                    *pos,
+                    "expected a type name or (either <type>...)",
+                ));
             }
             items[1..]
                 .iter()
@@ -130,10 +148,16 @@ fn parse_type_ref(e: &SExpr) -> PResult<Vec<String>> {
 /// Parses a term (variable or constant).
 pub fn parse_term(e: &SExpr) -> PResult<Term> {
     let text = e.as_atom().ok_or_else(|| {
-        ParseError::new(e.pos(), "nested function terms are not supported as arguments")
+        ParseError::new(
+            e.pos(),
+            "nested function terms are not supported as arguments",
+        )
     })?;
     if text.starts_with(':') || text == "-" {
-        return Err(ParseError::new(e.pos(), format!("expected a term, found '{text}'")));
+        return Err(ParseError::new(
+            e.pos(),
+            format!("expected a term, found '{text}'"),
+        ));
     }
     Ok(if text.starts_with('?') {
         Term::Var(text.to_string())
@@ -182,7 +206,10 @@ pub fn parse_signature(e: &SExpr) -> PResult<Signature> {
 
 fn one_arg<'a>(items: &'a [SExpr], pos: Pos, op: &str) -> PResult<&'a SExpr> {
     if items.len() != 2 {
-        return Err(ParseError::new(pos, format!("({op} ...) takes exactly one argument")));
+        return Err(ParseError::new(
+            pos,
+            format!("({op} ...) takes exactly one argument"),
+        ));
     }
     Ok(&items[1])
 }
@@ -195,15 +222,33 @@ pub fn parse_formula(e: &SExpr) -> PResult<Formula> {
         return Ok(Formula::True);
     };
     let Some(op) = head.as_atom() else {
-        return Err(ParseError::new(head.pos(), "expected an operator or predicate name"));
+        return Err(ParseError::new(
+            head.pos(),
+            "expected an operator or predicate name",
+        ));
     };
     match op {
-        "and" => Ok(Formula::And(items[1..].iter().map(parse_formula).collect::<PResult<_>>()?)),
-        "or" => Ok(Formula::Or(items[1..].iter().map(parse_formula).collect::<PResult<_>>()?)),
-        "not" => Ok(Formula::Not(Box::new(parse_formula(one_arg(items, pos, "not")?)?))),
+        "and" => Ok(Formula::And(
+            items[1..]
+                .iter()
+                .map(parse_formula)
+                .collect::<PResult<_>>()?,
+        )),
+        "or" => Ok(Formula::Or(
+            items[1..]
+                .iter()
+                .map(parse_formula)
+                .collect::<PResult<_>>()?,
+        )),
+        "not" => Ok(Formula::Not(Box::new(parse_formula(one_arg(
+            items, pos, "not",
+        )?)?))),
         "imply" => {
             if items.len() != 3 {
-                return Err(ParseError::new(pos, "(imply a b) takes exactly two arguments"));
+                return Err(ParseError::new(
+                    pos,
+                    "(imply a b) takes exactly two arguments",
+                ));
             }
             Ok(Formula::Imply(
                 Box::new(parse_formula(&items[1])?),
@@ -212,7 +257,10 @@ pub fn parse_formula(e: &SExpr) -> PResult<Formula> {
         }
         "exists" | "forall" => {
             if items.len() != 3 {
-                return Err(ParseError::new(pos, format!("({op} (vars) formula) takes two arguments")));
+                return Err(ParseError::new(
+                    pos,
+                    format!("({op} (vars) formula) takes two arguments"),
+                ));
             }
             let vars = parse_typed_list(expect_list(&items[1], "a variable list")?, true)?;
             let body = Box::new(parse_formula(&items[2])?);
@@ -226,7 +274,11 @@ pub fn parse_formula(e: &SExpr) -> PResult<Formula> {
             if items.len() != 3 {
                 return Err(ParseError::new(pos, "(= a b) takes exactly two arguments"));
             }
-            Ok(Formula::Eq(parse_term(&items[1])?, parse_term(&items[2])?, pos))
+            Ok(Formula::Eq(
+                parse_term(&items[1])?,
+                parse_term(&items[2])?,
+                pos,
+            ))
         }
         "<" | ">" | "<=" | ">=" => Err(ParseError::new(
             pos,
@@ -245,30 +297,50 @@ pub fn parse_effect(e: &SExpr) -> PResult<Effect> {
         return Ok(Effect::And(Vec::new()));
     };
     let Some(op) = head.as_atom() else {
-        return Err(ParseError::new(head.pos(), "expected an effect operator or predicate name"));
+        return Err(ParseError::new(
+            head.pos(),
+            "expected an effect operator or predicate name",
+        ));
     };
     match op {
-        "and" => Ok(Effect::And(items[1..].iter().map(parse_effect).collect::<PResult<_>>()?)),
+        "and" => Ok(Effect::And(
+            items[1..]
+                .iter()
+                .map(parse_effect)
+                .collect::<PResult<_>>()?,
+        )),
         "not" => {
             let inner = one_arg(items, pos, "not")?;
             Ok(Effect::Del(parse_atom(inner)?))
         }
         "when" => {
             if items.len() != 3 {
-                return Err(ParseError::new(pos, "(when condition effect) takes two arguments"));
+                return Err(ParseError::new(
+                    pos,
+                    "(when condition effect) takes two arguments",
+                ));
             }
-            Ok(Effect::When(parse_formula(&items[1])?, Box::new(parse_effect(&items[2])?)))
+            Ok(Effect::When(
+                parse_formula(&items[1])?,
+                Box::new(parse_effect(&items[2])?),
+            ))
         }
         "forall" => {
             if items.len() != 3 {
-                return Err(ParseError::new(pos, "(forall (vars) effect) takes two arguments"));
+                return Err(ParseError::new(
+                    pos,
+                    "(forall (vars) effect) takes two arguments",
+                ));
             }
             let vars = parse_typed_list(expect_list(&items[1], "a variable list")?, true)?;
             Ok(Effect::Forall(vars, Box::new(parse_effect(&items[2])?)))
         }
         "increase" => {
             if items.len() != 3 {
-                return Err(ParseError::new(pos, "(increase (total-cost) amount) takes two arguments"));
+                return Err(ParseError::new(
+                    pos,
+                    "(increase (total-cost) amount) takes two arguments",
+                ));
             }
             let target = parse_func_term(&items[1])?;
             if target.name != "total-cost" || !target.args.is_empty() {
@@ -298,7 +370,10 @@ pub fn parse_number(e: &SExpr) -> PResult<f64> {
         .parse()
         .map_err(|_| ParseError::new(e.pos(), format!("expected a number, found '{text}'")))?;
     if !v.is_finite() {
-        return Err(ParseError::new(e.pos(), format!("number '{text}' is not finite")));
+        return Err(ParseError::new(
+            e.pos(),
+            format!("number '{text}' is not finite"),
+        ));
     }
     Ok(v)
 }
@@ -326,7 +401,10 @@ pub fn keyword_pairs(items: &[SExpr]) -> PResult<Vec<(&str, &SExpr, Pos)>> {
     while i < items.len() {
         let key = expect_atom(&items[i], "a :keyword")?;
         if !key.starts_with(':') {
-            return Err(ParseError::new(items[i].pos(), format!("expected a :keyword, found '{key}'")));
+            return Err(ParseError::new(
+                items[i].pos(),
+                format!("expected a :keyword, found '{key}'"),
+            ));
         }
         let value = items
             .get(i + 1)
@@ -346,9 +424,15 @@ pub fn parse_atom_conjunction(e: &SExpr) -> PResult<Vec<Atom>> {
             .into_iter()
             .map(|p| match p {
                 Formula::Atom(a) => Ok(a),
-                _ => Err(ParseError::new(e.pos(), "only a conjunction of atoms is allowed here")),
+                _ => Err(ParseError::new(
+                    e.pos(),
+                    "only a conjunction of atoms is allowed here",
+                )),
             })
             .collect(),
-        _ => Err(ParseError::new(e.pos(), "only a conjunction of atoms is allowed here")),
+        _ => Err(ParseError::new(
+            e.pos(),
+            "only a conjunction of atoms is allowed here",
+        )),
     }
 }

@@ -31,15 +31,15 @@ pub fn parse_domain(src: &str) -> Result<Domain, ParseError> {
     };
     for sec in sections {
         let items = expect_list(sec, "a domain section")?;
-        let key = items
-            .first()
-            .and_then(SExpr::as_atom)
-            .ok_or_else(|| ParseError::new(sec.pos(), "expected a section such as (:predicates ...)"))?;
+        let key = items.first().and_then(SExpr::as_atom).ok_or_else(|| {
+            ParseError::new(sec.pos(), "expected a section such as (:predicates ...)")
+        })?;
         let rest = &items[1..];
         match key {
             ":requirements" => {
                 for r in rest {
-                    d.requirements.push((expect_atom(r, "a requirement")?.to_string(), r.pos()));
+                    d.requirements
+                        .push((expect_atom(r, "a requirement")?.to_string(), r.pos()));
                 }
             }
             ":types" => {
@@ -61,7 +61,10 @@ pub fn parse_domain(src: &str) -> Result<Domain, ParseError> {
             ":action" => d.actions.push(parse_action(rest, sec)?),
             ":derived" => {
                 if rest.len() != 2 {
-                    return Err(ParseError::new(sec.pos(), "(:derived (head ?x ...) body) takes two parts"));
+                    return Err(ParseError::new(
+                        sec.pos(),
+                        "(:derived (head ?x ...) body) takes two parts",
+                    ));
                 }
                 d.axioms.push(Axiom {
                     head: parse_signature(&rest[0])?,
@@ -70,10 +73,16 @@ pub fn parse_domain(src: &str) -> Result<Domain, ParseError> {
                 });
             }
             ":durative-action" => {
-                return Err(ParseError::new(sec.pos(), "durative actions are not supported"))
+                return Err(ParseError::new(
+                    sec.pos(),
+                    "durative actions are not supported",
+                ))
             }
             other => {
-                return Err(ParseError::new(sec.pos(), format!("unknown domain section '{other}'")))
+                return Err(ParseError::new(
+                    sec.pos(),
+                    format!("unknown domain section '{other}'"),
+                ))
             }
         }
     }
@@ -92,7 +101,10 @@ fn parse_function_decls(items: &[SExpr]) -> Result<Vec<Signature>, ParseError> {
                 .get(i + 1)
                 .ok_or_else(|| ParseError::new(items[i].pos(), "expected 'number' after '-'"))?;
             if ty.as_atom() != Some("number") {
-                return Err(ParseError::new(ty.pos(), "only numeric functions (- number) are supported"));
+                return Err(ParseError::new(
+                    ty.pos(),
+                    "only numeric functions (- number) are supported",
+                ));
             }
             i += 2;
         }
@@ -123,12 +135,18 @@ fn parse_action(rest: &[SExpr], sec: &SExpr) -> Result<Action, ParseError> {
                 seen_effect = true;
             }
             other => {
-                return Err(ParseError::new(kpos, format!("unknown action keyword '{other}'")))
+                return Err(ParseError::new(
+                    kpos,
+                    format!("unknown action keyword '{other}'"),
+                ))
             }
         }
     }
     if !seen_effect {
-        return Err(ParseError::new(sec.pos(), format!("action '{}' has no :effect", action.name)));
+        return Err(ParseError::new(
+            sec.pos(),
+            format!("action '{}' has no :effect", action.name),
+        ));
     }
     Ok(action)
 }
@@ -169,34 +187,55 @@ pub fn parse_problem(src: &str) -> Result<Problem, ParseError> {
             }
             ":goal" => {
                 let [g] = rest else {
-                    return Err(ParseError::new(sec.pos(), "(:goal formula) takes one formula"));
+                    return Err(ParseError::new(
+                        sec.pos(),
+                        "(:goal formula) takes one formula",
+                    ));
                 };
                 p.goal = parse_formula(g)?;
                 seen_goal = true;
             }
             ":metric" => {
                 let [dir, expr] = rest else {
-                    return Err(ParseError::new(sec.pos(), "expected (:metric minimize (total-cost))"));
+                    return Err(ParseError::new(
+                        sec.pos(),
+                        "expected (:metric minimize (total-cost))",
+                    ));
                 };
                 if dir.as_atom() != Some("minimize") {
-                    return Err(ParseError::new(dir.pos(), "only 'minimize' metrics are supported"));
+                    return Err(ParseError::new(
+                        dir.pos(),
+                        "only 'minimize' metrics are supported",
+                    ));
                 }
                 let f = parse_func_term(expr)?;
                 if f.name != "total-cost" || !f.args.is_empty() {
-                    return Err(ParseError::new(expr.pos(), "only (total-cost) can be the metric"));
+                    return Err(ParseError::new(
+                        expr.pos(),
+                        "only (total-cost) can be the metric",
+                    ));
                 }
                 p.metric = Some(Metric { pos: sec.pos() });
             }
             other => {
-                return Err(ParseError::new(sec.pos(), format!("unknown problem section '{other}'")))
+                return Err(ParseError::new(
+                    sec.pos(),
+                    format!("unknown problem section '{other}'"),
+                ))
             }
         }
     }
     if !seen_domain {
-        return Err(ParseError::new(define_pos, "the problem has no (:domain name)"));
+        return Err(ParseError::new(
+            define_pos,
+            "the problem has no (:domain name)",
+        ));
     }
     if !seen_goal {
-        return Err(ParseError::new(define_pos, "the problem has no (:goal ...)"));
+        return Err(ParseError::new(
+            define_pos,
+            "the problem has no (:goal ...)",
+        ));
     }
     Ok(p)
 }
@@ -207,7 +246,10 @@ fn parse_init_item(item: &SExpr) -> Result<Option<InitItem>, ParseError> {
     match items.first().and_then(SExpr::as_atom) {
         Some("=") => {
             if items.len() != 3 {
-                return Err(ParseError::new(item.pos(), "expected (= (function args) value)"));
+                return Err(ParseError::new(
+                    item.pos(),
+                    "expected (= (function args) value)",
+                ));
             }
             let f = parse_func_term(&items[1])?;
             let v = parse_number(&items[2])?;
@@ -232,15 +274,20 @@ pub fn parse_streams(src: &str) -> Result<StreamFile, ParseError> {
     };
     for sec in sections {
         let items = expect_list(sec, "a stream declaration")?;
-        let key = items
-            .first()
-            .and_then(SExpr::as_atom)
-            .ok_or_else(|| ParseError::new(sec.pos(), "expected (:stream ...), (:function ...) or (:predicate ...)"))?;
+        let key = items.first().and_then(SExpr::as_atom).ok_or_else(|| {
+            ParseError::new(
+                sec.pos(),
+                "expected (:stream ...), (:function ...) or (:predicate ...)",
+            )
+        })?;
         match key {
             ":stream" => f.streams.push(parse_stream_decl(&items[1..], sec)?),
             ":function" | ":predicate" => {
                 let [head, domain] = &items[1..] else {
-                    return Err(ParseError::new(sec.pos(), format!("({key} (name ?x ...) domain) takes two parts")));
+                    return Err(ParseError::new(
+                        sec.pos(),
+                        format!("({key} (name ?x ...) domain) takes two parts"),
+                    ));
                 };
                 let head = parse_signature(head)?;
                 let domain = parse_atom_conjunction(domain)?;
@@ -254,7 +301,11 @@ pub fn parse_streams(src: &str) -> Result<StreamFile, ParseError> {
                     // An external predicate is a test certifying the atom itself.
                     let certified = vec![Atom {
                         pred: head.name.clone(),
-                        args: head.params.iter().map(|p| Term::Var(p.name.clone())).collect(),
+                        args: head
+                            .params
+                            .iter()
+                            .map(|p| Term::Var(p.name.clone()))
+                            .collect(),
                         pos: head.pos,
                     }];
                     f.streams.push(StreamDecl {
@@ -269,7 +320,10 @@ pub fn parse_streams(src: &str) -> Result<StreamFile, ParseError> {
             }
             ":rule" => return Err(ParseError::new(sec.pos(), "(:rule ...) is not supported")),
             other => {
-                return Err(ParseError::new(sec.pos(), format!("unknown stream section '{other}'")))
+                return Err(ParseError::new(
+                    sec.pos(),
+                    format!("unknown stream section '{other}'"),
+                ))
             }
         }
     }
@@ -292,12 +346,22 @@ fn parse_stream_decl(rest: &[SExpr], sec: &SExpr) -> Result<StreamDecl, ParseErr
         match key {
             ":inputs" => s.inputs = parse_typed_list(expect_list(value, "an input list")?, true)?,
             ":domain" => s.domain = parse_atom_conjunction(value)?,
-            ":outputs" => s.outputs = parse_typed_list(expect_list(value, "an output list")?, true)?,
+            ":outputs" => {
+                s.outputs = parse_typed_list(expect_list(value, "an output list")?, true)?
+            }
             ":certified" => s.certified = parse_atom_conjunction(value)?,
             ":fluents" => {
-                return Err(ParseError::new(kpos, "fluent stream inputs (:fluents) are not supported"))
+                return Err(ParseError::new(
+                    kpos,
+                    "fluent stream inputs (:fluents) are not supported",
+                ))
             }
-            other => return Err(ParseError::new(kpos, format!("unknown stream keyword '{other}'"))),
+            other => {
+                return Err(ParseError::new(
+                    kpos,
+                    format!("unknown stream keyword '{other}'"),
+                ))
+            }
         }
     }
     Ok(s)

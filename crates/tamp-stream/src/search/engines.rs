@@ -2,7 +2,9 @@
 //! queue as in Fast Downward's "boosted" dual queue) and (weighted) A* with reopening.
 
 use super::registry::{StateRegistry, SuccessorGenerator};
-use super::{Heuristic, HeuristicKind, Limit, SearchOptions, SearchResult, SearchStats, SearchStatus};
+use super::{
+    Heuristic, HeuristicKind, Limit, SearchOptions, SearchResult, SearchStats, SearchStatus,
+};
 use crate::ground::Task;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
@@ -91,7 +93,11 @@ fn stop(limit: Limit, stats: SearchStats) -> SearchResult {
     }
 }
 
-fn over_limit(stats: &SearchStats, opts: &SearchOptions, deadline: Option<Instant>) -> Option<Limit> {
+fn over_limit(
+    stats: &SearchStats,
+    opts: &SearchOptions,
+    deadline: Option<Instant>,
+) -> Option<Limit> {
     if stats.expanded >= opts.max_expansions {
         return Some(Limit::Expansions);
     }
@@ -116,7 +122,10 @@ struct DualOpen {
 
 impl DualOpen {
     fn pop(&mut self) -> Option<Item> {
-        if self.use_pref && !self.pref.is_empty() && (self.boost > 0 || self.turn || self.all.is_empty()) {
+        if self.use_pref
+            && !self.pref.is_empty()
+            && (self.boost > 0 || self.turn || self.all.is_empty())
+        {
             self.boost = self.boost.saturating_sub(1);
             self.turn = false;
             return self.pref.pop();
@@ -143,7 +152,8 @@ pub fn gbfs(task: &Task, opts: &SearchOptions, deadline: Option<Instant>) -> Sea
         turn: false,
     };
     let mut tie = 0u64;
-    let (mut applicable, mut buf, mut counters, mut helpful) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut applicable, mut buf, mut counters, mut helpful) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
 
     let (root, _) = reg.insert(&task.init);
     nodes.push(NONE, NONE, 0.0);
@@ -161,7 +171,13 @@ pub fn gbfs(task: &Task, opts: &SearchOptions, deadline: Option<Instant>) -> Sea
     let mut best_h = h0;
     if opts.lazy {
         // Lazy: entries are (parent, action), keyed by the parent's value.
-        let expand = |id: u32, hv: f64, helpful: &[u32], open: &mut DualOpen, reg: &StateRegistry, applicable: &mut Vec<u32>, tie: &mut u64| {
+        let expand = |id: u32,
+                      hv: f64,
+                      helpful: &[u32],
+                      open: &mut DualOpen,
+                      reg: &StateRegistry,
+                      applicable: &mut Vec<u32>,
+                      tie: &mut u64| {
             succ_gen.applicable(task, reg.get(id), applicable);
             for &a in applicable.iter() {
                 let preferred = helpful.binary_search(&a).is_ok();
@@ -181,7 +197,15 @@ pub fn gbfs(task: &Task, opts: &SearchOptions, deadline: Option<Instant>) -> Sea
             }
         };
         stats.expanded += 1;
-        expand(root, h0, &helpful, &mut open, &reg, &mut applicable, &mut tie);
+        expand(
+            root,
+            h0,
+            &helpful,
+            &mut open,
+            &reg,
+            &mut applicable,
+            &mut tie,
+        );
         while let Some(item) = open.pop() {
             if let Some(l) = over_limit(&stats, opts, deadline) {
                 return stop(l, stats);
@@ -281,7 +305,12 @@ pub fn gbfs(task: &Task, opts: &SearchOptions, deadline: Option<Instant>) -> Sea
 }
 
 /// A* (weight 1) or weighted A* with reopening of closed states when a cheaper path appears.
-pub fn astar(task: &Task, opts: &SearchOptions, weight: f64, deadline: Option<Instant>) -> SearchResult {
+pub fn astar(
+    task: &Task,
+    opts: &SearchOptions,
+    weight: f64,
+    deadline: Option<Instant>,
+) -> SearchResult {
     let mut h = Heuristic::new(task, opts.heuristic, false);
     let mut reg = StateRegistry::new(task.words());
     let succ_gen = SuccessorGenerator::new(task);

@@ -29,7 +29,9 @@ impl std::str::FromStr for HeuristicKind {
             "max" | "hmax" => Ok(HeuristicKind::Max),
             "add" | "hadd" => Ok(HeuristicKind::Add),
             "ff" | "hff" => Ok(HeuristicKind::FF),
-            _ => Err(format!("unknown heuristic '{s}' (expected blind, max, add or ff)")),
+            _ => Err(format!(
+                "unknown heuristic '{s}' (expected blind, max, add or ff)"
+            )),
         }
     }
 }
@@ -55,14 +57,22 @@ impl Ord for Entry {
 /// algorithm, O(1) per operation), a binary heap otherwise.
 #[derive(Clone, Debug)]
 enum Queue {
-    Buckets { buckets: Vec<Vec<FactId>>, current: usize, used: usize },
+    Buckets {
+        buckets: Vec<Vec<FactId>>,
+        current: usize,
+        used: usize,
+    },
     Heap(BinaryHeap<Entry>),
 }
 
 impl Queue {
     fn clear(&mut self) {
         match self {
-            Queue::Buckets { buckets, current, used } => {
+            Queue::Buckets {
+                buckets,
+                current,
+                used,
+            } => {
                 for b in &mut buckets[..*used] {
                     b.clear();
                 }
@@ -91,7 +101,11 @@ impl Queue {
     #[inline]
     fn pop(&mut self) -> Option<Entry> {
         match self {
-            Queue::Buckets { buckets, current, used } => {
+            Queue::Buckets {
+                buckets,
+                current,
+                used,
+            } => {
                 while *current < *used {
                     if let Some(f) = buckets[*current].pop() {
                         return Some(Entry(*current as f64, f));
@@ -145,7 +159,8 @@ impl Heuristic {
     /// greedy search with zero-cost actions).
     pub fn new(task: &Task, kind: HeuristicKind, plus_one: bool) -> Self {
         let adj = |c: f64| if plus_one { c + 1.0 } else { c };
-        let (mut pre_start, mut pre, mut add_start, mut add) = (vec![0u32], Vec::new(), vec![0u32], Vec::new());
+        let (mut pre_start, mut pre, mut add_start, mut add) =
+            (vec![0u32], Vec::new(), vec![0u32], Vec::new());
         let (mut cost, mut action) = (Vec::new(), Vec::new());
         let mut push = |p: &[FactId], a: &[FactId], c: f64, act: u32| {
             pre.extend_from_slice(p);
@@ -192,12 +207,19 @@ impl Heuristic {
                 fill[f as usize] += 1;
             }
         }
-        let free_ops = (0..n_ops as u32).filter(|&o| pre_count[o as usize] == 0).collect();
-        let min_cost = task.actions.iter().map(|a| adj(a.cost)).fold(f64::INFINITY, f64::min);
+        let free_ops = (0..n_ops as u32)
+            .filter(|&o| pre_count[o as usize] == 0)
+            .collect();
+        let min_cost = task
+            .actions
+            .iter()
+            .map(|a| adj(a.cost))
+            .fold(f64::INFINITY, f64::min);
         // Integer costs keep every h value an integer (sums and maxima of integers), so a
         // bucket queue works; cap the total to keep the bucket array small.
         let total: f64 = cost.iter().sum();
-        let integral = cost.iter().all(|c| c.fract() == 0.0 && *c >= 0.0) && total <= MAX_BUCKET_COST;
+        let integral =
+            cost.iter().all(|c| c.fract() == 0.0 && *c >= 0.0) && total <= MAX_BUCKET_COST;
         let queue = if integral {
             Queue::Buckets {
                 buckets: Vec::new(),
@@ -249,9 +271,18 @@ impl Heuristic {
     /// Heuristic value of `state` (`None` for a proven dead end). With `helpful`, the actions
     /// of the relaxed plan applicable in `state` are written to it (h_FF only; other
     /// heuristics leave it empty).
-    pub fn eval(&mut self, task: &Task, state: &[u64], helpful: Option<&mut Vec<u32>>) -> Option<f64> {
+    pub fn eval(
+        &mut self,
+        task: &Task,
+        state: &[u64],
+        helpful: Option<&mut Vec<u32>>,
+    ) -> Option<f64> {
         if self.kind == HeuristicKind::Blind {
-            return Some(if task.is_goal(state) { 0.0 } else { self.min_cost });
+            return Some(if task.is_goal(state) {
+                0.0
+            } else {
+                self.min_cost
+            });
         }
         if !task.goal_reachable {
             return None;
@@ -289,7 +320,11 @@ impl Heuristic {
             ..
         } = self;
         let _ = pre_start;
-        let trigger = |op: usize, fact_cost: &mut [f64], supporter: &mut [u32], queue: &mut Queue, op_cost: &[f64]| {
+        let trigger = |op: usize,
+                       fact_cost: &mut [f64],
+                       supporter: &mut [u32],
+                       queue: &mut Queue,
+                       op_cost: &[f64]| {
             let nc = op_cost[op] + cost[op];
             for &f in &add[add_start[op] as usize..add_start[op + 1] as usize] {
                 if nc < fact_cost[f as usize] {
@@ -305,7 +340,10 @@ impl Heuristic {
             trigger(op as usize, fact_cost, supporter, queue, op_cost);
         }
         // Stop once every goal fact is settled: later facts cannot change the value.
-        let mut goals_left = goal.iter().filter(|&&g| fact_cost[g as usize] > 0.0).count();
+        let mut goals_left = goal
+            .iter()
+            .filter(|&&g| fact_cost[g as usize] > 0.0)
+            .count();
         if goals_left == 0 {
             return Some(0.0);
         }
@@ -347,7 +385,12 @@ impl Heuristic {
     }
 
     /// Extracts the relaxed plan from the supporters; returns its cost.
-    fn relaxed_plan(&mut self, task: &Task, state: &[u64], mut helpful: Option<&mut Vec<u32>>) -> f64 {
+    fn relaxed_plan(
+        &mut self,
+        task: &Task,
+        state: &[u64],
+        mut helpful: Option<&mut Vec<u32>>,
+    ) -> f64 {
         self.marked_fact.fill(false);
         for &a in &self.touched_actions {
             self.marked_action[a as usize] = false;
@@ -373,7 +416,9 @@ impl Heuristic {
                 self.touched_actions.push(act);
                 total += self.cost[op];
                 if let Some(h) = helpful.as_deref_mut() {
-                    if pre.iter().all(|&p| bitset::get(state, p)) && task.applicable(state, act as usize) {
+                    if pre.iter().all(|&p| bitset::get(state, p))
+                        && task.applicable(state, act as usize)
+                    {
                         h.push(act);
                     }
                 }

@@ -31,12 +31,17 @@ impl std::str::FromStr for Algorithm {
             "astar" | "a*" => Ok(Algorithm::Astar),
             _ => {
                 if let Some(w) = s.strip_prefix("wastar") {
-                    let w: f64 = w.trim_start_matches([':', '=']).parse().map_err(|_| format!("bad weight in '{s}'"))?;
+                    let w: f64 = w
+                        .trim_start_matches([':', '='])
+                        .parse()
+                        .map_err(|_| format!("bad weight in '{s}'"))?;
                     if w.is_finite() && w >= 1.0 {
                         return Ok(Algorithm::WeightedAstar(w));
                     }
                 }
-                Err(format!("unknown search '{s}' (expected gbfs, astar or wastar:<w>=1..)"))
+                Err(format!(
+                    "unknown search '{s}' (expected gbfs, astar or wastar:<w>=1..)"
+                ))
             }
         }
     }

@@ -47,11 +47,19 @@ pub struct FunctionInfo {
     pub var_types: Vec<Vec<TypeId>>,
 }
 
-fn to_latom(dm: &DomainModel, universe: &Universe, a: &Atom, vars: &[String], stream: &str) -> Result<LAtom, ModelError> {
-    let pred = dm.pred(&a.pred).ok_or_else(|| ModelError::UndefinedPredicate {
-        name: a.pred.clone(),
-        pos: a.pos,
-    })?;
+fn to_latom(
+    dm: &DomainModel,
+    universe: &Universe,
+    a: &Atom,
+    vars: &[String],
+    stream: &str,
+) -> Result<LAtom, ModelError> {
+    let pred = dm
+        .pred(&a.pred)
+        .ok_or_else(|| ModelError::UndefinedPredicate {
+            name: a.pred.clone(),
+            pos: a.pos,
+        })?;
     let expected = dm.preds[pred as usize].params.len();
     if expected != a.args.len() {
         return Err(ModelError::ArityMismatch {
@@ -73,10 +81,15 @@ fn to_latom(dm: &DomainModel, universe: &Universe, a: &Atom, vars: &[String], st
                     name: format!("{v} (in stream '{stream}')"),
                     pos: a.pos,
                 }),
-            Term::Const(c) => universe.get(c).map(LTerm::Obj).ok_or_else(|| ModelError::UndefinedObject {
-                name: c.clone(),
-                pos: a.pos,
-            }),
+            Term::Const(c) => {
+                universe
+                    .get(c)
+                    .map(LTerm::Obj)
+                    .ok_or_else(|| ModelError::UndefinedObject {
+                        name: c.clone(),
+                        pos: a.pos,
+                    })
+            }
         })
         .collect::<Result<_, _>>()?;
     Ok(LAtom { pred, args })
@@ -113,7 +126,11 @@ fn effect_conditions<'f>(e: &'f Effect, out: &mut Vec<(&'f str, bool)>) {
 /// preconditions, effect conditions, the goal and stream domains count as written; an
 /// occurrence inside an axiom body counts with the polarity of the derived predicate's own uses
 /// (flipped under negation).
-pub fn effective_polarity(dm: &DomainModel, goal: &Formula, file: &StreamFile) -> Vec<(bool, bool)> {
+pub fn effective_polarity(
+    dm: &DomainModel,
+    goal: &Formula,
+    file: &StreamFile,
+) -> Vec<(bool, bool)> {
     let mut pol = vec![(false, false); dm.preds.len()];
     let mut direct = Vec::new();
     for a in &dm.ast.actions {
@@ -165,7 +182,12 @@ pub fn effective_polarity(dm: &DomainModel, goal: &Formula, file: &StreamFile) -
 }
 
 /// Checks `file` against the domain; `goal` is the problem's goal.
-pub fn check_streams(dm: &DomainModel, universe: &Universe, file: &StreamFile, goal: &Formula) -> Result<(Vec<StreamInfo>, Vec<FunctionInfo>), ModelError> {
+pub fn check_streams(
+    dm: &DomainModel,
+    universe: &Universe,
+    file: &StreamFile,
+    goal: &Formula,
+) -> Result<(Vec<StreamInfo>, Vec<FunctionInfo>), ModelError> {
     let polarity = effective_polarity(dm, goal, file);
     let mut goal_occ = Vec::new();
     occurrences(goal, true, &mut goal_occ);
@@ -200,10 +222,15 @@ pub fn check_streams(dm: &DomainModel, universe: &Universe, file: &StreamFile, g
             .map(|a| to_latom(dm, universe, a, &vars[..n_inputs], &s.name))
             .collect::<Result<Vec<_>, _>>()?;
         for (k, input) in s.inputs.iter().enumerate() {
-            let used = domain.iter().any(|a| a.args.contains(&LTerm::Var(k as u32)));
+            let used = domain
+                .iter()
+                .any(|a| a.args.contains(&LTerm::Var(k as u32)));
             if !used {
                 return Err(ModelError::UnboundVariable {
-                    name: format!("{} (stream '{}' input not constrained by :domain)", input.name, s.name),
+                    name: format!(
+                        "{} (stream '{}' input not constrained by :domain)",
+                        input.name, s.name
+                    ),
                     pos: input.pos,
                 });
             }

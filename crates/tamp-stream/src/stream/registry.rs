@@ -68,7 +68,10 @@ impl StreamRegistry {
     where
         F: Fn(&[Value]) -> Option<Vec<Value>> + Send + Sync + 'static,
     {
-        self.stream(name, ListStream::new(move |x: &[Value]| f(x).into_iter().collect()))
+        self.stream(
+            name,
+            ListStream::new(move |x: &[Value]| f(x).into_iter().collect()),
+        )
     }
 
     /// Registers a test (a stream with no outputs).

@@ -61,7 +61,11 @@ impl Value {
         match self {
             Value::Obj(s) => ValueKey::Obj(s.clone()),
             // -0.0 and 0.0 are the same pose.
-            Value::Real(v) => ValueKey::Real(v.iter().map(|x| if *x == 0.0 { 0 } else { x.to_bits() }).collect()),
+            Value::Real(v) => ValueKey::Real(
+                v.iter()
+                    .map(|x| if *x == 0.0 { 0 } else { x.to_bits() })
+                    .collect(),
+            ),
             Value::Opaque(a) => ValueKey::Opaque(Arc::as_ptr(a) as *const () as usize),
         }
     }
@@ -93,5 +97,8 @@ pub(crate) enum ValueKey {
 
 /// Formats values as `a, [1.0, 2.0], ...` for error messages.
 pub(crate) fn format_values(vs: &[Value]) -> String {
-    vs.iter().map(|v| format!("{v:?}")).collect::<Vec<_>>().join(", ")
+    vs.iter()
+        .map(|v| format!("{v:?}"))
+        .collect::<Vec<_>>()
+        .join(", ")
 }

@@ -75,6 +75,9 @@ pub enum K2dError {
         /// The names the scene does contain, comma separated.
         known: String,
     },
+    /// A second object with a name the scene already has.
+    #[error("the scene already has an object named '{0}'")]
+    DuplicateObject(String),
     /// An object id that this world never handed out.
     #[error("object id {0} is not in this world")]
     UnknownObjectId(usize),

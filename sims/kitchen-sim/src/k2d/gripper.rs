@@ -223,6 +223,7 @@ impl World {
     /// Releases what the gripper holds and opens the fingers at the motor speed for at most
     /// `timeout` seconds; returns the steps simulated.
     pub fn open_gripper(&mut self, timeout: f64) -> Result<usize, K2dError> {
+        check_timeout(timeout)?;
         self.release();
         let max_steps = (timeout / self.settings().dt).round() as usize;
         let step = FINGER_MOTOR_SPEED * self.settings().dt;
@@ -241,20 +242,21 @@ impl World {
     /// Closes the fingers at the motor speed for at most `timeout` seconds; each finger stops
     /// where it meets an object or at the centre. Returns the steps simulated.
     pub fn close_gripper(&mut self, timeout: f64) -> Result<usize, K2dError> {
+        check_timeout(timeout)?;
         let max_steps = (timeout / self.settings().dt).round() as usize;
         let step = FINGER_MOTOR_SPEED * self.settings().dt;
         let mut n = 0;
         let mut blocked = [false; 2];
         while n < max_steps && !(blocked[0] && blocked[1]) {
-            for side in 0..2 {
-                if blocked[side] {
+            for (side, done) in blocked.iter_mut().enumerate() {
+                if *done {
                     continue;
                 }
                 let want = step.min(self.gripper.offsets[side]);
                 let free = self.finger_free_travel(side, want);
                 self.gripper.offsets[side] -= free;
                 if free < want || self.gripper.offsets[side] <= 0.0 {
-                    blocked[side] = true;
+                    *done = true;
                 }
             }
             self.step()?;
@@ -399,6 +401,18 @@ pub fn linear_poses(start: Pose, target: Pose, max_speed: f64, dt: f64) -> Vec<P
     (1..=n)
         .map(|k| start.lerp(&target, k as f64 / n as f64))
         .collect()
+}
+
+fn check_timeout(timeout: f64) -> Result<(), K2dError> {
+    if !timeout.is_finite() || !(0.0..=600.0).contains(&timeout) {
+        return Err(K2dError::ParameterOutOfRange {
+            what: "gripper timeout",
+            value: timeout,
+            lo: 0.0,
+            hi: 600.0,
+        });
+    }
+    Ok(())
 }
 
 fn check_pose(what: &'static str, p: &Pose) -> Result<(), K2dError> {

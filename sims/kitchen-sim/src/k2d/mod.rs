@@ -1,4 +1,20 @@
-//! Kitchen2D on rapier2d (thesis §3.4.1; ch. 3 spec §4.1–4.4, §4.7).
+//! Kitchen2D on rapier2d (thesis §3.4.1; ch. 3 spec §4.1–4.4, §4.7; see `docs/kitchen2d.md`).
+//!
+//! * [`world`]: the rapier world — table, walls, objects ([`objects`]), liquid particles, the
+//!   faucet — and the kinematic gripper ([`gripper`]).
+//! * [`collision`] and [`rrt`]: collision checks in a static copy of the world and the
+//!   bi-directional RRT; [`dmp`]: the scoop's trajectory tracker.
+//! * [`primitives`]: move, pick, place, push, fill, pour, scoop, dump, stir.
+//! * [`scores`] and [`tasks`]: the score functions `g` and pour / scoop / push as
+//!   [`ScoreTask`]s over `(θ | α)` with the spec's layouts and ranges.
+//! * [`scene`]: the coffee task's kitchen; [`render`]: PNG strips and GIFs.
+//!
+//! ```no_run
+//! use kitchen_sim::k2d::{PourTask, ScoreTask};
+//! let pour = PourTask::default();
+//! let g = pour.score(&[0.5, 2.5, 9.0, 3.1, 5.0, 4.0, 3.5, 4.0], 0).unwrap();
+//! assert!(g > 0.0); // all 500 particles reach the target cup
+//! ```
 pub mod collision;
 pub mod consts;
 pub mod dmp;

@@ -8,6 +8,7 @@ use rand::Rng;
 
 use super::collision::CollisionChecker;
 use super::consts::*;
+use super::error::{finite, positive, K2dError};
 use super::geometry::Pose;
 
 /// Planner settings; defaults are the spec's (§4.1).
@@ -40,8 +41,29 @@ impl Default for RrtSettings {
     }
 }
 
+impl RrtSettings {
+    /// Rejects non-positive steps and an empty or non-finite sampling box.
+    pub fn validate(&self) -> Result<(), K2dError> {
+        positive("rrt step", self.step)?;
+        positive("rrt rotate step", self.rotate_step)?;
+        let (x0, x1, y0, y1) = self.region;
+        for v in [x0, x1, y0, y1] {
+            finite("rrt region", v)?;
+        }
+        if x1 <= x0 || y1 <= y0 {
+            return Err(K2dError::InvalidParameter {
+                what: "rrt region",
+                value: x1 - x0,
+                reason: "must have positive width and height",
+            });
+        }
+        Ok(())
+    }
+}
+
 /// Plans a collision-free path of gripper poses from `start` to `goal`, translating at
-/// `motion_angle`. Returns the waypoints (first = `start`, last = `goal`), or `None`.
+/// `motion_angle`. Returns the waypoints (first = `start`, last = `goal`), or `None` (also
+/// for settings that fail [`RrtSettings::validate`]).
 pub fn plan_motion<C: CollisionChecker, R: Rng>(
     checker: &C,
     start: Pose,
@@ -50,6 +72,9 @@ pub fn plan_motion<C: CollisionChecker, R: Rng>(
     settings: &RrtSettings,
     rng: &mut R,
 ) -> Option<Vec<Pose>> {
+    if settings.validate().is_err() || !motion_angle.is_finite() {
+        return None;
+    }
     if !checker.pose_free(&start) || !checker.pose_free(&goal) {
         return None;
     }

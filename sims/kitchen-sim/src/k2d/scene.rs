@@ -130,7 +130,7 @@ pub fn coffee_scene(seed: u64, cfg: &CoffeeSceneConfig) -> Result<World, K2dErro
     }
     let widths: f64 = items.iter().map(|i| i.0 + i.1).sum();
     let slack = hi - lo - widths - gaps.iter().sum::<f64>();
-    if !(slack >= 0.0) {
+    if slack.is_nan() || slack < 0.0 {
         return Err(K2dError::InvalidParameter {
             what: "coffee scene clearance",
             value: cfg.clearance,

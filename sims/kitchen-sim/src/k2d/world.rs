@@ -249,11 +249,7 @@ impl World {
             });
         }
         if self.objects.iter().any(|o| o.name == name) {
-            return Err(K2dError::InvalidParameter {
-                what: "object name (already used)",
-                value: self.objects.len() as f64,
-                reason: "names must be unique",
-            });
+            return Err(K2dError::DuplicateObject(name.to_string()));
         }
         let (density, friction) = kind.material();
         let parts = kind.parts();

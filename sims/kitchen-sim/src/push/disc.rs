@@ -480,7 +480,9 @@ pub const MAP_M2_GOAL: ([f64; 2], f64) = ([26.0, 26.0], 2.5);
 fn gaussian(rng: &mut dyn RngCore, sd: f64) -> f64 {
     if sd > 0.0 {
         // sd validated finite and positive.
-        Normal::new(0.0, sd).expect("finite positive sd").sample(rng)
+        Normal::new(0.0, sd)
+            .expect("finite positive sd")
+            .sample(rng)
     } else {
         0.0
     }

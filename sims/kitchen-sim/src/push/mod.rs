@@ -10,8 +10,8 @@ pub mod two_robot;
 pub mod world;
 
 pub use disc::{
-    DiscPushAction, DiscPushNoise, DiscPushOutcome, DiscPushParams, DiscPushSample,
-    DiscPushWorld, DISC_PUSH_BOUNDS, MAP_M2_GOAL, MAP_M2_START,
+    DiscPushAction, DiscPushNoise, DiscPushOutcome, DiscPushParams, DiscPushSample, DiscPushWorld,
+    DISC_PUSH_BOUNDS, MAP_M2_GOAL, MAP_M2_START,
 };
 pub use rollout::{simulate, Frame, HandCommand, Rollout, Scene, HAND_GAIN, SETTLE_STEPS};
 pub use single::{random_goal, Push3, Push4, SINGLE_PUSH_MAX_REWARD};

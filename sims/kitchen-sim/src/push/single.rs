@@ -16,9 +16,7 @@ use rand::{Rng, RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::rollout::{simulate, HandCommand, Rollout, Scene, HAND_GAIN, SETTLE_STEPS};
-use super::task::{
-    check_noise_sd, dist, hand_spec, noisy_velocity, object_spec, push_steps, Task,
-};
+use super::task::{check_noise_sd, dist, hand_spec, noisy_velocity, object_spec, push_steps, Task};
 use super::world::{Shape, WorldParams};
 use crate::error::{check_box, SimError};
 
@@ -55,8 +53,8 @@ fn check_goal(goal: [f64; 2]) -> Result<[f64; 2], SimError> {
     Ok(goal)
 }
 
-/// Shared rollout of push-3D and push-4D.
-fn single_push(
+/// One single-robot push, before simulation.
+struct SinglePush {
     task: &'static str,
     position: [f64; 2],
     angle: f64,
@@ -64,10 +62,24 @@ fn single_push(
     duration: f64,
     goal: [f64; 2],
     noise_sd: f64,
+}
+
+/// Shared rollout of push-3D and push-4D.
+fn single_push(
+    push: SinglePush,
     mut noise: Option<&mut dyn RngCore>,
     world: &WorldParams,
     record_every: Option<usize>,
 ) -> Result<(f64, Rollout), SimError> {
+    let SinglePush {
+        task,
+        position,
+        angle,
+        speed,
+        duration,
+        goal,
+        noise_sd,
+    } = push;
     let norm = position[0].hypot(position[1]);
     if norm < 1e-9 {
         return Err(SimError::DegenerateAction {
@@ -167,18 +179,16 @@ impl Task for Push3 {
         check_box(self.name(), x, self.bounds())?;
         // atan (not atan2), as in the thesis code; r_x = 0 gives ±π/2.
         let angle = (x[1] / x[0]).atan();
-        single_push(
-            self.name(),
-            [x[0], x[1]],
-            if angle.is_finite() { angle } else { 0.0 },
-            5.0,
-            x[2],
-            self.goal,
-            self.velocity_noise_sd,
-            noise,
-            &self.world,
-            record_every,
-        )
+        let push = SinglePush {
+            task: self.name(),
+            position: [x[0], x[1]],
+            angle: if angle.is_finite() { angle } else { 0.0 },
+            speed: 5.0,
+            duration: x[2],
+            goal: self.goal,
+            noise_sd: self.velocity_noise_sd,
+        };
+        single_push(push, noise, &self.world, record_every)
     }
 }
 
@@ -243,17 +253,15 @@ impl Task for Push4 {
         record_every: Option<usize>,
     ) -> Result<(f64, Rollout), SimError> {
         check_box(self.name(), x, self.bounds())?;
-        single_push(
-            self.name(),
-            [x[0], x[1]],
-            x[2],
-            10.0,
-            x[3],
-            self.goal,
-            self.velocity_noise_sd,
-            noise,
-            &self.world,
-            record_every,
-        )
+        let push = SinglePush {
+            task: self.name(),
+            position: [x[0], x[1]],
+            angle: x[2],
+            speed: 10.0,
+            duration: x[3],
+            goal: self.goal,
+            noise_sd: self.velocity_noise_sd,
+        };
+        single_push(push, noise, &self.world, record_every)
     }
 }

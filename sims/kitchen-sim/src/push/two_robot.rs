@@ -18,9 +18,7 @@
 use rand::RngCore;
 
 use super::rollout::{simulate, HandCommand, Rollout, Scene, HAND_GAIN, SETTLE_STEPS};
-use super::task::{
-    check_noise_sd, dist, hand_spec, noisy_velocity, object_spec, push_steps, Task,
-};
+use super::task::{check_noise_sd, dist, hand_spec, noisy_velocity, object_spec, push_steps, Task};
 use super::world::{Shape, WorldParams};
 use crate::error::{check_box, SimError};
 
@@ -94,7 +92,10 @@ impl Push14 {
     /// The thesis task.
     pub fn new() -> Self {
         let mut bounds = [(0.0, 0.0); 14];
-        for (b, (&lo, &hi)) in bounds.iter_mut().zip(PUSH14_LOWER.iter().zip(&PUSH14_UPPER)) {
+        for (b, (&lo, &hi)) in bounds
+            .iter_mut()
+            .zip(PUSH14_LOWER.iter().zip(&PUSH14_UPPER))
+        {
             *b = (lo, hi);
         }
         Push14 {

@@ -328,7 +328,10 @@ impl PushWorld {
         finite("initial angle", spec.angle)?;
 
         let body = RigidBodyBuilder::dynamic()
-            .translation(Vector::new(spec.position[0] as f32, spec.position[1] as f32))
+            .translation(Vector::new(
+                spec.position[0] as f32,
+                spec.position[1] as f32,
+            ))
             .rotation(spec.angle as f32)
             .can_sleep(false)
             .build();
@@ -498,11 +501,9 @@ impl PushWorld {
             .narrow_phase
             .contact_pair(ca, cb)
             .map(|pair| {
-                pair.manifolds().iter().any(|m| {
-                    m.points
-                        .iter()
-                        .any(|p| (p.dist as f64) <= tolerance)
-                })
+                pair.manifolds()
+                    .iter()
+                    .any(|m| m.points.iter().any(|p| (p.dist as f64) <= tolerance))
             })
             .unwrap_or(false))
     }
@@ -593,7 +594,10 @@ impl PushWorld {
                 detail,
             };
             if !(p.x.is_finite() && p.y.is_finite() && angle.is_finite()) {
-                return Err(bad(format!("has a non-finite pose ({}, {}, {angle})", p.x, p.y)));
+                return Err(bad(format!(
+                    "has a non-finite pose ({}, {}, {angle})",
+                    p.x, p.y
+                )));
             }
             if !(v.x.is_finite() && v.y.is_finite() && w.is_finite()) {
                 return Err(bad(format!(

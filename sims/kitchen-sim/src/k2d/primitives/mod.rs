@@ -119,6 +119,8 @@ pub fn go_to(
             reason: "must be finite",
         });
     }
+    cfg.rrt.validate()?;
+    super::error::positive("motion speed", cfg.speed)?;
     if start.metric(&goal) < 0.1 {
         return world.move_gripper_linear(goal, cfg.speed).map(Some);
     }
