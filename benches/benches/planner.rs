@@ -28,7 +28,10 @@ fn problems() -> Vec<(&'static str, PddlTask)> {
             "blocksworld-derived-10",
             p(BLOCKSWORLD_DERIVED, blocksworld_derived_problem(10, 1)),
         ),
-        ("briefcase-12", p(BRIEFCASE, briefcase_problem(12))),
+        // `finish` has a universal precondition over a disjunction: its DNF has 2^n + 1
+        // clauses (n portables), so n = 8 gives 257 schemas; from n = 12 the 4096-clause
+        // limit is exceeded and the quantifiers become auxiliary derived predicates.
+        ("briefcase-8", p(BRIEFCASE, briefcase_problem(8))),
     ]
 }
 

@@ -110,6 +110,45 @@ pub struct NormalTask {
     pub goal: Vec<Conj>,
     /// Types of the goal's existential variables.
     pub goal_vars: Vec<Vec<TypeId>>,
+    /// Auxiliary derived predicates introduced for universal quantifiers (their rules are in
+    /// `rules`); their ids follow the domain's predicates and the goal predicate.
+    pub n_aux: usize,
+}
+
+/// Auxiliary derived predicates being created: `forall v: g` becomes `not aux(free)` with the
+/// rule `aux(free) <- exists v: not g` (the compilation of Fast Downward's translator), which
+/// avoids the exponential DNF of a universal quantifier over a disjunction.
+#[derive(Debug, Default)]
+struct AuxCtx {
+    first: PredId,
+    count: u32,
+    rules: Vec<Rule>,
+}
+
+/// The variable names occurring in a formula.
+fn formula_vars(f: &Formula, out: &mut Vec<String>) {
+    let mut push = |t: &Term| {
+        if let Term::Var(v) = t {
+            if !out.contains(v) {
+                out.push(v.clone());
+            }
+        }
+    };
+    match f {
+        Formula::True => {}
+        Formula::Atom(a) => a.args.iter().for_each(&mut push),
+        Formula::Eq(a, b, _) => {
+            push(a);
+            push(b);
+        }
+        Formula::Not(g) => formula_vars(g, out),
+        Formula::And(gs) | Formula::Or(gs) => gs.iter().for_each(|g| formula_vars(g, out)),
+        Formula::Imply(a, b) => {
+            formula_vars(a, out);
+            formula_vars(b, out);
+        }
+        Formula::Exists(_, g) | Formula::Forall(_, g) => formula_vars(g, out),
+    }
 }
 
 /// Negation normal form with variables resolved.
@@ -129,6 +168,9 @@ struct Converter<'a> {
     name: String,
     pos: Pos,
     expansion: usize,
+    /// When set, universal quantifiers become auxiliary derived predicates instead of being
+    /// expanded over the objects.
+    aux: Option<&'a std::cell::RefCell<AuxCtx>>,
 }
 
 impl<'a> Converter<'a> {
@@ -141,6 +183,7 @@ impl<'a> Converter<'a> {
             name: name.to_string(),
             pos,
             expansion: 0,
+            aux: None,
         }
     }
 
@@ -251,11 +294,73 @@ impl<'a> Converter<'a> {
                     let r = self.nnf(g, positive)?;
                     self.env.truncate(n);
                     r
+                } else if let Some(aux) = self.aux {
+                    self.forall_as_axiom(vars, g, positive, aux)?
                 } else {
                     self.expand_forall(vars, g, positive)?
                 }
             }
         })
+    }
+
+    /// `forall vars: [g]^positive` as `not aux(free)` with `aux(free) <- exists vars:
+    /// [g]^(not positive)`, where `free` are the variables of the enclosing scope that `g` uses.
+    fn forall_as_axiom(
+        &mut self,
+        vars: &[TypedName],
+        g: &Formula,
+        positive: bool,
+        aux: &'a std::cell::RefCell<AuxCtx>,
+    ) -> Result<Nnf, ModelError> {
+        let mut names = Vec::new();
+        formula_vars(g, &mut names);
+        let mut sub = Converter::new(self.dm, self.universe, &self.name, self.pos);
+        sub.aux = Some(aux);
+        let mut head_args = Vec::new();
+        for n in names {
+            if vars.iter().any(|v| v.name == n) {
+                continue;
+            }
+            // A name unbound here is reported by the body's conversion.
+            let Some(&(_, t)) = self.env.iter().rev().find(|(m, _)| *m == n) else {
+                continue;
+            };
+            match t {
+                LTerm::Var(i) => {
+                    let k = sub.vars.len() as u32;
+                    sub.vars.push(self.vars[i as usize].clone());
+                    sub.env.push((n, LTerm::Var(k)));
+                    head_args.push(LTerm::Var(i));
+                }
+                LTerm::Obj(o) => sub.env.push((n, LTerm::Obj(o))),
+            }
+        }
+        let arity = head_args.len() as u32;
+        for v in vars {
+            sub.new_var(v)?;
+        }
+        let body = sub.nnf(g, !positive)?;
+        let clauses = sub.dnf(&body)?;
+        let mut ctx = aux.borrow_mut();
+        let pred = ctx.first + ctx.count;
+        ctx.count += 1;
+        for c in clauses {
+            ctx.rules.push(Rule {
+                head: LAtom {
+                    pred,
+                    args: (0..arity).map(LTerm::Var).collect(),
+                },
+                var_types: sub.vars.clone(),
+                body: c,
+            });
+        }
+        Ok(Nnf::Lit(LLit {
+            atom: LAtom {
+                pred,
+                args: head_args,
+            },
+            positive: false,
+        }))
     }
 
     /// Expands a universal quantifier into a conjunction over all objects of the types.
@@ -492,61 +597,126 @@ fn simplify(mut c: Conj) -> Option<Conj> {
 }
 
 /// Normalises the domain's actions and axioms and the goal for a given set of objects.
+/// Universal quantifiers are expanded over the objects; where that makes a formula's DNF
+/// exceed [`MAX_CLAUSES`], the formula is compiled again with auxiliary derived predicates
+/// instead (see [`normalize_with_axioms`]).
 pub fn normalize(
     dm: &DomainModel,
     universe: &Universe,
     goal: &Formula,
 ) -> Result<NormalTask, ModelError> {
+    normalize_impl(dm, universe, goal, false)
+}
+
+/// Like [`normalize`], but every universal quantifier in a precondition, effect condition,
+/// axiom body or goal becomes an auxiliary derived predicate: `forall v: g` is replaced by
+/// `not aux(free)` with the rule `aux(free) <- exists v: not g` (the compilation used by Fast
+/// Downward's translator). Linear in the formula size, but the delete-relaxation heuristics
+/// ignore the negated auxiliary literal.
+pub fn normalize_with_axioms(
+    dm: &DomainModel,
+    universe: &Universe,
+    goal: &Formula,
+) -> Result<NormalTask, ModelError> {
+    normalize_impl(dm, universe, goal, true)
+}
+
+type AuxRef<'r> = Option<&'r std::cell::RefCell<AuxCtx>>;
+
+/// Runs `f` with quantifier expansion (unless `always_aux`), and again with auxiliary axioms
+/// when the expansion is too large.
+fn attempt<T>(
+    always_aux: bool,
+    aux: &std::cell::RefCell<AuxCtx>,
+    f: impl Fn(AuxRef<'_>) -> Result<T, ModelError>,
+) -> Result<T, ModelError> {
+    if !always_aux {
+        match f(None) {
+            Err(ModelError::TooLarge { .. }) => {}
+            other => return other,
+        }
+    }
+    f(Some(aux))
+}
+
+fn normalize_impl(
+    dm: &DomainModel,
+    universe: &Universe,
+    goal: &Formula,
+    always_aux: bool,
+) -> Result<NormalTask, ModelError> {
+    // Auxiliary predicates are numbered after the domain's predicates and the goal predicate.
+    let aux = std::cell::RefCell::new(AuxCtx {
+        first: dm.preds.len() as PredId + 1,
+        ..AuxCtx::default()
+    });
     let mut schemas = Vec::new();
     for (ai, a) in dm.ast.actions.iter().enumerate() {
-        let mut cv = Converter::new(dm, universe, &a.name, a.pos);
-        cv.bind_params(&a.params)?;
-        let pre = cv.nnf(&a.precondition, true)?;
-        cv.env.truncate(a.params.len());
-        let clauses = cv.dnf(&pre)?;
-        let mut effects = Vec::new();
-        let mut cost = Vec::new();
-        cv.effects(&a.effect, &[], &[], &mut effects, &mut cost)?;
-        for pre in clauses {
-            schemas.push(Schema {
-                action: ai,
-                var_types: cv.vars.clone(),
-                n_params: a.params.len(),
-                pre,
-                effects: effects.clone(),
-                cost: cost.clone(),
-            });
-        }
+        let made = attempt(always_aux, &aux, |x| {
+            let mut cv = Converter::new(dm, universe, &a.name, a.pos);
+            cv.aux = x;
+            cv.bind_params(&a.params)?;
+            let pre = cv.nnf(&a.precondition, true)?;
+            cv.env.truncate(a.params.len());
+            let clauses = cv.dnf(&pre)?;
+            let mut effects = Vec::new();
+            let mut cost = Vec::new();
+            cv.effects(&a.effect, &[], &[], &mut effects, &mut cost)?;
+            Ok(clauses
+                .into_iter()
+                .map(|pre| Schema {
+                    action: ai,
+                    var_types: cv.vars.clone(),
+                    n_params: a.params.len(),
+                    pre,
+                    effects: effects.clone(),
+                    cost: cost.clone(),
+                })
+                .collect::<Vec<_>>())
+        })?;
+        schemas.extend(made);
     }
     let mut rules = Vec::new();
     for ax in &dm.ast.axioms {
-        let mut cv = Converter::new(dm, universe, &ax.head.name, ax.pos);
-        let head_vars = cv.bind_params(&ax.head.params)?;
         let pred = dm
             .pred(&ax.head.name)
             .ok_or_else(|| ModelError::UndefinedPredicate {
                 name: ax.head.name.clone(),
                 pos: ax.head.pos,
             })?;
-        let body = cv.nnf(&ax.body, true)?;
-        for clause in cv.dnf(&body)? {
-            rules.push(Rule {
-                head: LAtom {
-                    pred,
-                    args: head_vars.iter().map(|&v| LTerm::Var(v)).collect(),
-                },
-                var_types: cv.vars.clone(),
-                body: clause,
-            });
-        }
+        let made = attempt(always_aux, &aux, |x| {
+            let mut cv = Converter::new(dm, universe, &ax.head.name, ax.pos);
+            cv.aux = x;
+            let head_vars = cv.bind_params(&ax.head.params)?;
+            let body = cv.nnf(&ax.body, true)?;
+            Ok(cv
+                .dnf(&body)?
+                .into_iter()
+                .map(|clause| Rule {
+                    head: LAtom {
+                        pred,
+                        args: head_vars.iter().map(|&v| LTerm::Var(v)).collect(),
+                    },
+                    var_types: cv.vars.clone(),
+                    body: clause,
+                })
+                .collect::<Vec<_>>())
+        })?;
+        rules.extend(made);
     }
-    let mut cv = Converter::new(dm, universe, "goal", Pos::default());
-    let g = cv.nnf(goal, true)?;
-    let goal_clauses = cv.dnf(&g)?;
+    let (goal_clauses, goal_vars) = attempt(always_aux, &aux, |x| {
+        let mut cv = Converter::new(dm, universe, "goal", Pos::default());
+        cv.aux = x;
+        let g = cv.nnf(goal, true)?;
+        Ok((cv.dnf(&g)?, cv.vars))
+    })?;
+    let ctx = aux.into_inner();
+    rules.extend(ctx.rules);
     Ok(NormalTask {
         schemas,
         rules,
         goal: goal_clauses,
-        goal_vars: cv.vars,
+        goal_vars,
+        n_aux: ctx.count as usize,
     })
 }

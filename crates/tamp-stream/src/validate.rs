@@ -517,6 +517,36 @@ pub fn validate_plan(
     plan: &[PlanStep],
 ) -> Result<ValidationReport, ValidationError> {
     let v = Validator::new(input);
+    let (base, total) = run_steps(&v, input, plan)?;
+    let state = v.close(&base);
+    if !v.holds(input.goal, &state, &mut Env::new()) {
+        return Err(ValidationError::GoalFalse);
+    }
+    Ok(ValidationReport {
+        cost: total,
+        steps: plan.len(),
+    })
+}
+
+/// Simulates `plan` from `input.init` by the PDDL semantics, without checking the goal: the
+/// atoms true afterwards (derived atoms excluded, sorted) and the plan's cost. Lets a caller
+/// explore the state space independently of the planner (the tests do, by breadth-first
+/// search).
+pub fn simulate_plan(
+    input: &ValidationInput<'_>,
+    plan: &[PlanStep],
+) -> Result<(Vec<StrAtom>, f64), ValidationError> {
+    let v = Validator::new(input);
+    let (base, total) = run_steps(&v, input, plan)?;
+    Ok((base.into_iter().collect(), total))
+}
+
+/// Applies the steps of `plan` to `input.init`; returns the final base state and the cost.
+fn run_steps(
+    v: &Validator<'_>,
+    input: &ValidationInput<'_>,
+    plan: &[PlanStep],
+) -> Result<(State, f64), ValidationError> {
     let mut base: State = input.init.iter().cloned().collect();
     let mut total = 0.0;
     for (step, s) in plan.iter().enumerate() {
@@ -574,12 +604,5 @@ pub fn validate_plan(
         }
         base.extend(acc.adds);
     }
-    let state = v.close(&base);
-    if !v.holds(input.goal, &state, &mut Env::new()) {
-        return Err(ValidationError::GoalFalse);
-    }
-    Ok(ValidationReport {
-        cost: total,
-        steps: plan.len(),
-    })
+    Ok((base, total))
 }

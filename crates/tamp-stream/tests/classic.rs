@@ -248,3 +248,40 @@ fn deterministic() {
     let (_, b) = solve(LOGISTICS, &p, &SearchOptions::default());
     assert_eq!(a, b);
 }
+
+#[test]
+fn shipped_problem_files_solve() {
+    // The files `cargo xtask plan` is demonstrated on (docs/tamp-stream.md).
+    let files = [
+        (
+            BLOCKSWORLD,
+            include_str!("../domains/problems/blocksworld-sussman.pddl"),
+        ),
+        (
+            LOGISTICS,
+            include_str!("../domains/problems/logistics-2c-4pkg.pddl"),
+        ),
+        (
+            BRIEFCASE,
+            include_str!("../domains/problems/briefcase-3.pddl"),
+        ),
+    ];
+    for (domain, problem) in files {
+        let opt = solve_valid(domain, problem, &SearchOptions::optimal());
+        let blind = SearchOptions {
+            heuristic: HeuristicKind::Blind,
+            ..SearchOptions::optimal()
+        };
+        assert_eq!(opt, solve_valid(domain, problem, &blind));
+        assert!(solve_valid(domain, problem, &SearchOptions::default()) >= opt);
+    }
+    // Sussman: 6 steps; briefcase-3: put-in o1, put-in o3, move, finish.
+    assert_eq!(
+        solve_valid(BLOCKSWORLD, files[0].1, &SearchOptions::optimal()),
+        6.0
+    );
+    assert_eq!(
+        solve_valid(BRIEFCASE, files[2].1, &SearchOptions::optimal()),
+        4.0
+    );
+}

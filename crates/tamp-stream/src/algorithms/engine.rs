@@ -285,6 +285,7 @@ impl<'a> Engine<'a> {
     fn intern(&mut self, v: Value, types: &[u32], level: u32, var: &str) -> ObjId {
         let key = v.key();
         if let Some(&o) = self.value_index.get(&key) {
+            self.universe.add_types(o, types);
             return o;
         }
         self.name_counter += 1;

@@ -42,6 +42,14 @@ pub struct FocusedOptions {
     /// Adaptive only: eager evaluations per iteration, as a multiple of the iteration's
     /// skeleton evaluations (at least one per iteration).
     pub eager_ratio: f64,
+    /// The caller promises that no stream ever returns the value of an object that already
+    /// exists (PDDLStream's assumption behind its "unique" optimistic objects). Then the
+    /// algorithm may report `Unsolvable` as soon as the goal is unreachable in the delete
+    /// relaxation of the complete optimistic problem. Without the promise (the default) an
+    /// output may identify with a known object and make more facts true than the optimistic
+    /// problem shows, so `Unsolvable` is reported only once every stream instance is
+    /// exhausted and the real search space is exhausted too.
+    pub fresh_outputs: bool,
 }
 
 impl Default for FocusedOptions {
@@ -58,6 +66,7 @@ impl Default for FocusedOptions {
             initial_level: 1,
             max_optimistic: 200_000,
             eager_ratio: 1.0,
+            fresh_outputs: false,
         }
     }
 }
@@ -313,15 +322,16 @@ fn run(
             status => {
                 let exhaustive = status == SearchStatus::Unsolvable;
                 let any_disabled = eng.instances.iter().any(|i| i.disabled && !i.exhausted);
-                if exhaustive && opt.fixpoint && !any_disabled {
-                    if opt.insts.is_empty() {
-                        // Nothing optimistic is left: the real problem itself was exhausted.
-                        return Ok(finish(&eng, Outcome::Unsolvable, stats, start, level));
-                    }
-                    if !task.goal_reachable && !negated_certified {
-                        // Even assuming every stream succeeds, the goal is unreachable.
-                        return Ok(finish(&eng, Outcome::Unsolvable, stats, start, level));
-                    }
+                if exhaustive
+                    && opt.fixpoint
+                    && !any_disabled
+                    && opts.fresh_outputs
+                    && !task.goal_reachable
+                    && !negated_certified
+                {
+                    // Even assuming every stream succeeds with new values, the goal is
+                    // unreachable (sound only under the `fresh_outputs` promise).
+                    return Ok(finish(&eng, Outcome::Unsolvable, stats, start, level));
                 }
                 if any_disabled {
                     for i in eng.instances.iter_mut() {

@@ -111,7 +111,8 @@ struct Grounder<'a> {
 
 impl<'a> Grounder<'a> {
     fn kind(&self, p: PredId) -> PredKind {
-        if p == self.goal_pred {
+        if p >= self.goal_pred {
+            // The goal predicate and the auxiliary predicates of the normaliser.
             PredKind::Derived
         } else {
             self.dm.preds[p as usize].kind
@@ -403,7 +404,7 @@ pub fn ground(
     opts: &GroundOptions,
 ) -> Result<Task, Error> {
     let goal_pred = dm.preds.len() as PredId;
-    let n_preds = dm.preds.len() + 1;
+    let n_preds = dm.preds.len() + 1 + normal.n_aux;
     let mut g = Grounder {
         dm,
         universe,

@@ -159,8 +159,18 @@ impl Task {
     /// Formats fact `f`.
     pub fn fact_name(&self, f: FactId, dm: &DomainModel, universe: &Universe) -> String {
         let atom = &self.facts[f as usize];
-        if atom.pred as usize >= dm.preds.len() {
+        let n = dm.preds.len();
+        if atom.pred as usize == n {
             return format!("({GOAL_FACT_NAME})");
+        }
+        if atom.pred as usize > n {
+            let mut s = format!("(@aux{}", atom.pred as usize - n - 1);
+            for &o in atom.args.iter() {
+                s.push(' ');
+                s.push_str(universe.name(o));
+            }
+            s.push(')');
+            return s;
         }
         atom.display(dm, universe)
     }

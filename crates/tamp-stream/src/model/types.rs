@@ -214,6 +214,24 @@ impl Universe {
         id
     }
 
+    /// Gives an existing object further types: a stream output (typed) that equals the value
+    /// of a known object is that object, so it must also have the output's type.
+    pub fn add_types(&mut self, o: ObjId, types: &[TypeId]) {
+        for &t in types {
+            if !self.declared[o as usize].contains(&t) {
+                self.declared[o as usize].push(t);
+            }
+            for &a in &self.ancestors[t as usize] {
+                if !self.member[a as usize][o as usize] {
+                    self.member[a as usize][o as usize] = true;
+                    let list = &mut self.of_type[a as usize];
+                    let at = list.partition_point(|&x| x < o);
+                    list.insert(at, o);
+                }
+            }
+        }
+    }
+
     /// Looks an object up by name.
     pub fn get(&self, name: &str) -> Option<ObjId> {
         self.index.get(name).copied()
