@@ -120,7 +120,37 @@ pub fn maximize(
             seeds[i - cfg.n_random][j].clamp(bounds[j].0, bounds[j].1)
         }
     });
-    let values = f.values_many(cands.as_ref())?;
+    // Only the best `n_local_starts` candidates matter (see `values_many_top`).
+    let values = f.values_many_top(cands.as_ref(), cfg.n_local_starts.max(1))?;
+    maximize_from_candidates(f, bounds, cands.as_ref(), &values, cfg)
+}
+
+/// The local stage of [`maximize`] from a given candidate stage: `values[i]` is `f` at row `i`
+/// of `cands` (inside `bounds`; entries outside the best `n_local_starts` may be upper bounds
+/// below them, as [`Acquisition::values_many_top`] returns). Bounded L-BFGS from the best
+/// `n_local_starts` finite candidates; the best result.
+pub fn maximize_from_candidates(
+    f: &dyn Acquisition,
+    bounds: &[(f64, f64)],
+    cands: faer::MatRef<'_, f64>,
+    values: &[f64],
+    cfg: &AcqOptimizerConfig,
+) -> Result<Maximum> {
+    let d = f.dim();
+    check_bounds(bounds, d)?;
+    if cands.ncols() != d || cands.nrows() != values.len() {
+        return Err(AcqError::DimensionMismatch {
+            what: "candidate stage (d columns, one value per row)",
+            expected: d,
+            got: cands.ncols(),
+        });
+    }
+    ensure(
+        !values.is_empty() && cfg.max_evals >= 1 && cfg.memory >= 1,
+        "AcqOptimizerConfig",
+        || format!("need a candidate, max_evals ≥ 1 and memory ≥ 1; got {cfg:?}"),
+    )?;
+    let n = values.len();
     let mut order: Vec<usize> = (0..n).filter(|&i| values[i].is_finite()).collect();
     if order.is_empty() {
         return Err(AcqError::Numerical {

@@ -1,7 +1,7 @@
 //! The ask/tell loop end to end: finding optima, resuming after an interrupt bit for bit, the
 //! hyperparameter regimes, the JSONL log and every bad input of issue 3.
 
-use bo_acquisition::bo_loop::{EstTarget, RunFailure};
+use bo_acquisition::bo_loop::{AdditiveModel, EstTarget, RunFailure, StructureLearning};
 use bo_acquisition::{
     run, AcqError, AcqOptimizerConfig, BoConfig, BoOptimizer, BoState, EvalError, HyperRegime,
     Method, Objective, ProblemSpec,
@@ -281,4 +281,187 @@ fn bad_inputs_are_clear_errors() {
     let mut c = config(Method::Ei);
     c.noise_var = 0.0;
     assert!(BoOptimizer::new(spec, c).is_err());
+}
+
+/// `f(x) = g(x₀, x₁) + g(x₂ − 0.1, x₃ + 0.2)` on `[0, 1]⁴` with the non-separable
+/// `g(a, b) = −((a − 0.4)² + (b − 0.5)² + (a − 0.4)(b − 0.5))`: additive over {0, 1}, {2, 3},
+/// maximum 0 at (0.4, 0.5, 0.5, 0.3).
+struct AdditiveQuad;
+
+impl Objective for AdditiveQuad {
+    fn name(&self) -> &str {
+        "additive-quad"
+    }
+    fn dim(&self) -> usize {
+        4
+    }
+    fn bounds(&self) -> Vec<(f64, f64)> {
+        vec![(0.0, 1.0); 4]
+    }
+    fn eval(&self, x: &[f64]) -> Result<f64, EvalError> {
+        bo_acquisition::check_input(self, x)?;
+        let g = |a: f64, b: f64| {
+            let (u, v) = (a - 0.4, b - 0.5);
+            -(u * u + v * v + u * v)
+        };
+        Ok(g(x[0], x[1]) + g(x[2] - 0.1, x[3] + 0.2))
+    }
+}
+
+fn additive_config(method: Method, learning: StructureLearning, z: Vec<usize>) -> BoConfig {
+    let mut c = BoConfig::new(method, 4);
+    c.n_init = 4;
+    c.seed = 3;
+    c.n_candidates = 500;
+    c.optimizer = AcqOptimizerConfig {
+        n_random: 500,
+        ..Default::default()
+    };
+    let mut add = AdditiveModel::known(z).unwrap();
+    // Unit-cube quadratics: a long lengthscale (1/ℓ² = 2) and signal variance 1.
+    add.hypers = gp_core::StructureHypers::shared(4, 4, 2.0, 1.0, 1e-6).unwrap();
+    add.learning = learning;
+    add.rff.n_features_total = 400;
+    add.rff.optimizer.n_random = 300;
+    c.additive = Some(add);
+    c
+}
+
+#[test]
+fn add_gp_variants_optimise_an_additive_function_per_group() {
+    for method in [
+        Method::Ucb,
+        Method::Est(EstTarget::Estimate),
+        Method::MesGumbel { k: 1 },
+        Method::MesExact { k: 1 },
+        Method::MesRff { k: 1 },
+    ] {
+        let cfg = additive_config(method, StructureLearning::Known, vec![0, 0, 1, 1]);
+        let state = run(&AdditiveQuad, cfg, 25).unwrap();
+        let best = state.y.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        assert!(best > -0.01, "{method:?}: best {best}");
+        let opt = BoOptimizer::from_state(state, &ProblemSpec::of(&AdditiveQuad)).unwrap();
+        let rec = opt.recommendation().unwrap();
+        assert!(
+            AdditiveQuad.eval(&rec).unwrap() > -0.02,
+            "{method:?}: recommendation {rec:?}"
+        );
+    }
+}
+
+#[test]
+fn structure_learning_runs_on_schedule_and_resumes_bit_for_bit() {
+    let gibbs = StructureLearning::Gibbs {
+        every: 4,
+        rounds: 1,
+        gibbs: gp_core::GibbsOptions {
+            sweeps: 4,
+            burn_in: 1,
+            max_group_size: None,
+            size_cap_from_sweep: 0,
+            ..Default::default()
+        },
+    };
+    let cfg = additive_config(Method::MesGumbel { k: 1 }, gibbs, vec![0, 1, 2, 3]);
+    let spec = ProblemSpec::of(&AdditiveQuad);
+    let dir = std::env::temp_dir().join(format!("bo-acq-add-log-{}.jsonl", std::process::id()));
+    let _ = std::fs::remove_file(&dir);
+    let mut opt = BoOptimizer::new(spec.clone(), cfg.clone())
+        .unwrap()
+        .with_log(&dir);
+    opt.run(&AdditiveQuad, 6).unwrap();
+    let saved = json_round_trip(opt.state());
+    let mut opt = BoOptimizer::from_state(saved, &spec)
+        .unwrap()
+        .with_log(&dir);
+    opt.run(&AdditiveQuad, 10).unwrap();
+    let straight = run(&AdditiveQuad, cfg, 16).unwrap();
+    assert_eq!(opt.state(), &straight, "resumed additive run differs");
+    let text = std::fs::read_to_string(&dir).unwrap();
+    let refreshed: Vec<u64> = text
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .filter(|l| l["hypers_refreshed"].as_bool().unwrap())
+        .map(|l| l["n_obs"].as_u64().unwrap())
+        .collect();
+    assert_eq!(refreshed, vec![4, 8, 12, 16]);
+    let s = opt.structure().unwrap();
+    assert_eq!(s.z.len(), 4);
+    assert!(opt.state().structure.is_some());
+    let _ = std::fs::remove_file(&dir);
+
+    // S-random: learnt once, at the end of the initial design, then fixed.
+    let cfg = additive_config(
+        Method::Ucb,
+        StructureLearning::Random { n_candidates: 200 },
+        vec![0, 1, 2, 3],
+    );
+    let mut opt = BoOptimizer::new(spec.clone(), cfg).unwrap();
+    opt.run(&AdditiveQuad, 4).unwrap();
+    let learnt = opt.state().structure.clone().expect("learnt after n_init");
+    opt.run(&AdditiveQuad, 4).unwrap();
+    assert_eq!(opt.state().structure.as_ref(), Some(&learnt));
+}
+
+#[test]
+fn additive_bad_inputs_are_clear_errors() {
+    let spec = ProblemSpec::of(&AdditiveQuad);
+    let ok = additive_config(Method::Ucb, StructureLearning::Known, vec![0, 0, 1, 1]);
+    let mut c = ok.clone();
+    c.additive.as_mut().unwrap().z = vec![0, 0, 1];
+    let e = BoOptimizer::new(spec.clone(), c).unwrap_err();
+    assert!(matches!(e, AcqError::DimensionMismatch { .. }), "{e}");
+    let mut c = ok.clone();
+    c.additive.as_mut().unwrap().z = vec![0, 0, 1, 9];
+    let e = BoOptimizer::new(spec.clone(), c).unwrap_err();
+    assert!(e.to_string().contains("z[3] = 9"), "{e}");
+    for method in [Method::Ei, Method::Pi, Method::Est(EstTarget::Known(1.0))] {
+        let mut c = ok.clone();
+        c.method = method;
+        let e = BoOptimizer::new(spec.clone(), c).unwrap_err();
+        assert!(e.to_string().contains("no Add-GP variant"), "{e}");
+    }
+    let mut c = ok.clone();
+    c.method = Method::MesRff { k: 0 };
+    assert!(BoOptimizer::new(spec.clone(), c)
+        .unwrap_err()
+        .to_string()
+        .contains("K = 0"));
+    let mut c = ok.clone();
+    c.regime = HyperRegime::FitOnce { restarts: 1 };
+    assert!(BoOptimizer::new(spec.clone(), c).is_err());
+    let mut c = ok;
+    c.additive.as_mut().unwrap().learning = StructureLearning::Random { n_candidates: 0 };
+    assert!(BoOptimizer::new(spec, c).is_err());
+}
+
+#[test]
+fn entropy_baselines_are_behind_their_feature() {
+    let obj = Quadratic::new();
+    let spec = ProblemSpec::of(&obj);
+    if cfg!(feature = "entropy-baselines") {
+        let e = BoOptimizer::new(spec.clone(), config(Method::Pes { k: 0 })).unwrap_err();
+        assert!(e.to_string().contains("K = 0"), "{e}");
+        for method in [Method::Pes { k: 3 }, Method::Es] {
+            let mut cfg = config(method);
+            cfg.entropy.pes_features = 300;
+            cfg.entropy.es_samples = 300;
+            cfg.entropy.es_pool = 300;
+            cfg.entropy.es_representers = 30;
+            cfg.entropy.es_y_nodes = 6;
+            // Small candidate stages keep this dev-profile test fast.
+            cfg.optimizer.n_random = 300;
+            cfg.optimizer.max_evals = 30;
+            cfg.rff.optimizer.n_random = 200;
+            let state = run(&obj, cfg, 30).unwrap();
+            let best = state.y.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            // From −0.25 after the initial design; both explore corners now and then.
+            assert!(best > -0.03, "{method:?}: best {best}");
+        }
+    } else {
+        for method in [Method::Pes { k: 3 }, Method::Es] {
+            let e = BoOptimizer::new(spec.clone(), config(method)).unwrap_err();
+            assert!(e.to_string().contains("entropy-baselines"), "{e}");
+        }
+    }
 }

@@ -13,6 +13,7 @@ mod est;
 mod scores;
 
 pub use est::{est_equivalent_ucb_lambda, m_hat, MHatOptions};
+pub(crate) use scores::mills_and_log_cdf;
 pub use scores::{
     ei, est, mes, mes_g, mes_g_and_prime, mes_g_prime, pi, posterior_mean, ucb, ucb_lambda,
     EiScore, MeanScore, MesScore, TargetScore, UcbParams, UcbScore,
@@ -53,6 +54,17 @@ pub trait Acquisition: Send + Sync {
                 self.value(&x)
             })
             .collect()
+    }
+
+    /// Like [`Acquisition::values_many`], except that entries outside the `top` largest may be
+    /// replaced by **upper bounds** that lie strictly below the `top`-th largest exact value:
+    /// the `top` best candidates and their values are exactly those of `values_many` (up to
+    /// ties), which is all the optimiser's candidate stage needs. Implementations use it to
+    /// skip exact evaluations of candidates that cannot be among the best (MES, see
+    /// [`Score::bounds`]); the default is `values_many`.
+    fn values_many_top(&self, xs: MatRef<'_, f64>, top: usize) -> Result<Vec<f64>> {
+        let _ = top;
+        self.values_many(xs)
     }
 }
 
@@ -186,6 +198,19 @@ pub trait Score: Send + Sync {
     fn value(&self, mean: f64, sd: f64) -> f64 {
         self.score(mean, sd).0
     }
+
+    /// Cheap `(lower, upper)` bounds on `h(μ, σ)`, if the rule has them; `prep` is
+    /// [`Score::bound_prep`]'s value, computed once per rule. Used by
+    /// [`Acquisition::values_many_top`] to skip candidates that cannot be among the best.
+    fn bounds(&self, mean: f64, sd: f64, prep: (f64, f64)) -> Option<(f64, f64)> {
+        let _ = (mean, sd, prep);
+        None
+    }
+
+    /// Per-rule data for [`Score::bounds`] (e.g. the smallest and largest MES sample).
+    fn bound_prep(&self) -> (f64, f64) {
+        (0.0, 0.0)
+    }
 }
 
 /// An acquisition `α(x) = (1/|E|) Σ_η h_η(μ_η(x), σ_η(x))`: one [`Score`] per ensemble member,
@@ -285,6 +310,98 @@ impl<R: Score> Acquisition for Marginalised<'_, R> {
                     }
                 });
         }
+        Ok(out)
+    }
+
+    /// Exact values for every candidate whose upper bound (the member average of
+    /// [`Score::bounds`]) reaches the `top`-th best exact value among the `top` candidates
+    /// with the largest lower bounds; the others get their upper bound. Falls back to
+    /// [`Acquisition::values_many`] for rules without bounds.
+    fn values_many_top(&self, xs: MatRef<'_, f64>, top: usize) -> Result<Vec<f64>> {
+        self.check_len("columns of acquisition query points", xs.ncols())?;
+        let preps: Vec<(f64, f64)> = self.rules.iter().map(Score::bound_prep).collect();
+        let m = xs.nrows();
+        if top == 0 || m <= 2 * top || self.rules[0].bounds(0.0, 1.0, preps[0]).is_none() {
+            return self.values_many(xs);
+        }
+        let moments = (0..self.rules.len())
+            .map(|i| self.ensemble.moments_many(i, xs))
+            .collect::<Result<Vec<_>>>()?;
+        self.values_top_from_moments(&moments, top)
+    }
+}
+
+impl<R: Score> Marginalised<'_, R> {
+    /// [`Acquisition::values_many_top`] from the members' `(μ, σ)` at the candidates, as
+    /// [`Ensemble::moments_many`] returns them (one pair of vectors per member), so a caller
+    /// that already has them (the mean-field CDF of MES-G) skips a second prediction.
+    pub fn values_top_from_moments(
+        &self,
+        moments: &[(Vec<f64>, Vec<f64>)],
+        top: usize,
+    ) -> Result<Vec<f64>> {
+        if moments.len() != self.rules.len() {
+            return Err(AcqError::DimensionMismatch {
+                what: "candidate moments (one pair per ensemble member)",
+                expected: self.rules.len(),
+                got: moments.len(),
+            });
+        }
+        let m = moments[0].0.len();
+        for (ms, ss) in moments {
+            if ms.len() != m || ss.len() != m {
+                return Err(AcqError::DimensionMismatch {
+                    what: "candidate moments (one mean and sd per candidate)",
+                    expected: m,
+                    got: ms.len().min(ss.len()),
+                });
+            }
+        }
+        let preps: Vec<(f64, f64)> = self.rules.iter().map(Score::bound_prep).collect();
+        let w = 1.0 / self.rules.len() as f64;
+        let exact = |c: usize| -> f64 {
+            self.rules
+                .iter()
+                .zip(moments)
+                .map(|(rule, (ms, ss))| w * rule.value(ms[c], ss[c]))
+                .sum()
+        };
+        let bounded = self.rules[0].bounds(0.0, 1.0, preps[0]).is_some();
+        if top == 0 || m <= 2 * top || !bounded {
+            return Ok((0..m).map(exact).collect());
+        }
+        let mut lower = vec![0.0; m];
+        let mut upper = vec![0.0; m];
+        for ((rule, prep), (ms, ss)) in self.rules.iter().zip(&preps).zip(moments) {
+            for c in 0..m {
+                let (lo, hi) = rule
+                    .bounds(ms[c], ss[c], *prep)
+                    .unwrap_or((f64::NEG_INFINITY, f64::INFINITY));
+                lower[c] += w * lo;
+                upper[c] += w * hi;
+            }
+        }
+        let mut by_lower: Vec<usize> = (0..m).collect();
+        by_lower.sort_by(|&a, &b| lower[b].total_cmp(&lower[a]));
+        let threshold = by_lower[..top]
+            .iter()
+            .map(|&c| exact(c))
+            .fold(f64::INFINITY, f64::min);
+        let mut out = vec![0.0; m];
+        // Each candidate is independent of the others: the parallel split changes nothing.
+        out.par_chunks_mut(VALUE_CHUNK)
+            .enumerate()
+            .for_each(|(chunk, o)| {
+                for (k, v) in o.iter_mut().enumerate() {
+                    let c = chunk * VALUE_CHUNK + k;
+                    // NaN bounds fall through to the exact value.
+                    *v = if upper[c] < threshold {
+                        upper[c]
+                    } else {
+                        exact(c)
+                    };
+                }
+            });
         Ok(out)
     }
 }

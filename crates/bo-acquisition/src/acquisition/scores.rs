@@ -102,6 +102,21 @@ impl Score for MesScore {
             .sum();
         total / self.samples.len() as f64
     }
+
+    /// `g` is decreasing, so the average lies in `[g((y*_max − μ)/σ), g((y*_min − μ)/σ)]`.
+    fn bounds(&self, mean: f64, sd: f64, prep: (f64, f64)) -> Option<(f64, f64)> {
+        let (lo, hi) = prep;
+        Some((mes_g((hi - mean) / sd), mes_g((lo - mean) / sd)))
+    }
+
+    /// `(min, max)` of the samples.
+    fn bound_prep(&self) -> (f64, f64) {
+        self.samples
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &y| {
+                (a.min(y), b.max(y))
+            })
+    }
 }
 
 /// The MES entropy reduction for one sample, `g(u) = u ψ(u)/(2Ψ(u)) − log Ψ(u)` (ch. 6 §2.5,
@@ -129,7 +144,7 @@ pub fn mes_g(u: f64) -> f64 {
 
 /// `(ψ(u)/Ψ(u), log Ψ(u))` for `u ≥ −30` from one `erfc` evaluation.
 #[inline]
-fn mills_and_log_cdf(u: f64) -> (f64, f64) {
+pub(crate) fn mills_and_log_cdf(u: f64) -> (f64, f64) {
     let pdf = norm_pdf(u);
     if u > 5.0 {
         let q = norm_sf(u);

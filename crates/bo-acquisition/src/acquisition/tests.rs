@@ -390,3 +390,42 @@ fn bad_inputs_are_errors() {
     let mut g = [0.0; 3];
     assert!(acq.value_grad(&[0.1, 0.2], &mut g).is_err());
 }
+
+#[test]
+fn pruned_candidate_scoring_keeps_the_best_exact() {
+    // Two hyperparameter samples, K = 60 spread-out max-value samples each.
+    let (a, b) = (
+        random_gp(21, 30, 3, 0.25, 1e-3),
+        random_gp(22, 30, 3, 0.35, 1e-2),
+    );
+    let ensemble = Ensemble::new(vec![&a, &b], VarianceMode::Noisy).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let samples: Vec<Vec<f64>> = (0..2)
+        .map(|_| (0..60).map(|_| 3.2 + 1.5 * rng.random::<f64>()).collect())
+        .collect();
+    let acq = mes(ensemble, samples).unwrap();
+    let xs = random_points(23, 5000, 3);
+    let exact = acq.values_many(xs.as_ref()).unwrap();
+    for top in [1, 3, 10] {
+        let fast = acq.values_many_top(xs.as_ref(), top).unwrap();
+        let mut order: Vec<usize> = (0..exact.len()).collect();
+        order.sort_by(|&i, &j| exact[j].total_cmp(&exact[i]));
+        let kth = exact[order[top - 1]];
+        let mut pruned = 0;
+        for (i, (&f, &e)) in fast.iter().zip(&exact).enumerate() {
+            if f == e {
+                continue;
+            }
+            // A replaced entry is an upper bound below the top-th best exact value.
+            pruned += 1;
+            assert!(
+                f >= e - 1e-12 && f < kth,
+                "candidate {i}: {f} vs exact {e}, kth {kth}"
+            );
+        }
+        for &i in &order[..top] {
+            assert!((fast[i] - exact[i]).abs() <= 1e-12 * exact[i].abs().max(1.0));
+        }
+        assert!(pruned > exact.len() / 2, "only {pruned} pruned (top {top})");
+    }
+}

@@ -1,9 +1,10 @@
 //! Configuration and serialisable state of the BO loop (thesis ch. 6 §6.1, §1.4).
 
 use crate::acquisition::{MHatOptions, UcbParams};
+use crate::additive::{AddGumbelSampler, AddRffSampler};
 use crate::max_value::{GumbelSampler, RffMaxSampler};
 use crate::optimize::AcqOptimizerConfig;
-use gp_core::{SeArd, VarianceMode};
+use gp_core::{GibbsOptions, SeArd, StructureHypers, VarianceMode};
 use serde::{Deserialize, Serialize};
 
 /// Where EST takes its target `θ` (ch. 6 §2.4).
@@ -41,6 +42,120 @@ pub enum Method {
         /// `K`.
         k: usize,
     },
+    /// Predictive entropy search with `k` argmax samples (§2.7; needs the cargo feature
+    /// `entropy-baselines`, otherwise [`super::BoOptimizer::new`] returns an error).
+    Pes {
+        /// Number of `x*` samples.
+        k: usize,
+    },
+    /// Entropy search over representer points (§2.7; needs the cargo feature
+    /// `entropy-baselines`).
+    Es,
+}
+
+impl Method {
+    /// Whether this method needs the cargo feature `entropy-baselines`.
+    pub fn is_entropy_baseline(&self) -> bool {
+        matches!(self, Method::Pes { .. } | Method::Es)
+    }
+}
+
+/// Settings of the PES and ES baselines (§2.7), used only with the feature `entropy-baselines`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EntropySettings {
+    /// Random features of each RFF sample whose argmax is an `x*` of PES (1000).
+    pub pes_features: usize,
+    /// ES representer points (50).
+    pub es_representers: usize,
+    /// Uniform pool the representer points are drawn from ∝ EI (1000).
+    pub es_pool: usize,
+    /// ES joint posterior draws for `p_max` (500).
+    pub es_samples: usize,
+    /// ES quadrature nodes over `y` (10).
+    pub es_y_nodes: usize,
+}
+
+impl Default for EntropySettings {
+    /// 1000 features; 50 representers from 1000 points, 500 draws, 10 nodes.
+    fn default() -> Self {
+        Self {
+            pes_features: 1000,
+            es_representers: 50,
+            es_pool: 1000,
+            es_samples: 500,
+            es_y_nodes: 10,
+        }
+    }
+}
+
+/// How the additive decomposition is obtained (ch. 6 §5.3; P18 for the timing).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum StructureLearning {
+    /// The structure and hyperparameters of [`AdditiveModel`] are known and kept (E5).
+    Known,
+    /// S-gibbs as the [C] MES code runs it: gp-core's alternation of per-group ML-II and
+    /// collapsed Gibbs ([`gp_core::learn_structure_and_hypers`]), re-learnt after the initial
+    /// design and then after every `every`-th observation, warm-started at the current
+    /// structure.
+    Gibbs {
+        /// Re-learning period in observations (10).
+        every: usize,
+        /// Alternation rounds (2, [C]).
+        rounds: usize,
+        /// The Gibbs schedule (gp-core's [C] default).
+        gibbs: GibbsOptions,
+    },
+    /// S-random: the best of `n_candidates` random (structure, hyperparameter) pairs by
+    /// marginal likelihood on the observations at the end of the initial design, then fixed
+    /// ([`gp_core::learn_structure_random`]; the thesis scores on 500 random points, i.e. an
+    /// initial design of 500).
+    Random {
+        /// Candidates (10⁴ in the thesis).
+        n_candidates: usize,
+    },
+}
+
+/// An additive surrogate for the Add-GP methods (ch. 6 §5): with it, [`Method::Ucb`] is
+/// Add-GP-UCB, [`Method::Est`] with [`EstTarget::Estimate`] is Add-EST, [`Method::MesGumbel`]
+/// is Add-MES-G, [`Method::MesExact`] is Add-MES-G with exact per-group sampling (P12) and
+/// [`Method::MesRff`] is Add-MES-R, each optimised per group with `k` samples per group; the
+/// other methods are rejected. The recommendation maximises each component mean.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AdditiveModel {
+    /// Labels `z_j` of the known or initial structure (group `A_m = {j : z_j = m}`).
+    pub z: Vec<usize>,
+    /// Its hyperparameters (per-dimension `1/ℓ²`, per-label `s_m²`, `σ_m²`).
+    pub hypers: StructureHypers,
+    /// How the structure is learnt.
+    pub learning: StructureLearning,
+    /// Add-MES-G per-group sampler settings.
+    pub gumbel: AddGumbelSampler,
+    /// Add-MES-R settings.
+    pub rff: AddRffSampler,
+}
+
+impl AdditiveModel {
+    /// A known structure `z` with the SKL component settings of gp-core
+    /// ([`StructureHypers::skl`]: `1/ℓ² = 50`, `s² = 5`, noise `1e-4` per group).
+    pub fn known(z: Vec<usize>) -> gp_core::Result<Self> {
+        let hypers = StructureHypers::skl(z.len())?;
+        Ok(Self {
+            z,
+            hypers,
+            learning: StructureLearning::Known,
+            gumbel: AddGumbelSampler::default(),
+            rff: AddRffSampler::default(),
+        })
+    }
+}
+
+/// The structure in force in a run with an [`AdditiveModel`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LearnedStructure {
+    /// Labels.
+    pub z: Vec<usize>,
+    /// Hyperparameters.
+    pub hypers: StructureHypers,
 }
 
 /// How the GP hyperparameters are set (ch. 6 §1.4; P18 for the refresh timing).
@@ -95,6 +210,12 @@ pub struct BoConfig {
     pub gumbel: GumbelSampler,
     /// MES-R settings.
     pub rff: RffMaxSampler,
+    /// PES/ES settings (feature `entropy-baselines`).
+    #[serde(default)]
+    pub entropy: EntropySettings,
+    /// `Some`: an additive surrogate and the Add-GP methods (ch. 6 §5); `None`: one SE-ARD GP.
+    #[serde(default)]
+    pub additive: Option<AdditiveModel>,
 }
 
 impl BoConfig {
@@ -115,6 +236,8 @@ impl BoConfig {
             m_hat: MHatOptions::default(),
             gumbel: GumbelSampler::default(),
             rff: RffMaxSampler::default(),
+            entropy: EntropySettings::default(),
+            additive: None,
         }
     }
 }
@@ -167,4 +290,7 @@ pub struct BoState {
     pub recommendations: Vec<Vec<f64>>,
     /// Number of `ask` calls that produced a new point (the random-stream counter).
     pub asks: u64,
+    /// The additive structure in force (runs with [`BoConfig::additive`] only).
+    #[serde(default)]
+    pub structure: Option<LearnedStructure>,
 }

@@ -8,10 +8,14 @@
 //! random choice comes from a ChaCha8 stream keyed by the seed and a counter kept in the state,
 //! so a resumed run continues bit for bit like an uninterrupted one.
 
+mod additive;
 mod config;
 mod select;
 
-pub use config::{BoConfig, BoState, EstTarget, Hyper, HyperRegime, Method, ProblemSpec};
+pub use config::{
+    AdditiveModel, BoConfig, BoState, EntropySettings, EstTarget, Hyper, HyperRegime,
+    LearnedStructure, Method, ProblemSpec, StructureLearning,
+};
 
 use crate::acquisition::{posterior_mean, Ensemble};
 use crate::error::{ensure, AcqError, Result};
@@ -48,7 +52,8 @@ pub struct LogLine {
     pub best_y: f64,
     /// The recommendation `x̃_t` (objective units), once past the initial design.
     pub recommendation: Option<Vec<f64>>,
-    /// Whether the hyperparameters were refreshed after this observation.
+    /// Whether the hyperparameters (with an additive model: the structure and its
+    /// hyperparameters) were refreshed after this observation.
     pub hypers_refreshed: bool,
     /// Seconds spent selecting `x` (acquisition preparation + optimisation, §6.4), when it was
     /// selected in this session.
@@ -99,12 +104,27 @@ fn validate(problem: &ProblemSpec, config: &BoConfig) -> Result<()> {
     ensure(config.n_candidates >= 1, "BoConfig::n_candidates", || {
         "must be at least 1".into()
     })?;
+    if config.method.is_entropy_baseline() && !cfg!(feature = "entropy-baselines") {
+        return Err(AcqError::InvalidArgument {
+            what: "BoConfig::method",
+            reason: format!(
+                "{:?} needs bo-acquisition's cargo feature `entropy-baselines`",
+                config.method
+            ),
+        });
+    }
+    if let Some(add) = &config.additive {
+        additive::validate(config, add, d)?;
+    }
     match config.method {
         Method::MesGumbel { k } | Method::MesExact { k } | Method::MesRff { k } => {
             ensure(k >= 1, "MES number of max-value samples K", || {
                 "K = 0: need at least one sample".into()
             })?
         }
+        Method::Pes { k } => ensure(k >= 1, "PES number of x* samples K", || {
+            "K = 0: need at least one sample".into()
+        })?,
         Method::Est(EstTarget::Known(t)) => {
             crate::error::ensure_finite("EST known target", t).map(|_| ())?
         }
@@ -139,6 +159,7 @@ impl BoOptimizer {
                 hypers,
                 recommendations: Vec::new(),
                 asks: 0,
+                structure: None,
             },
             log_path: None,
             last_select_time: None,
@@ -178,6 +199,22 @@ impl BoOptimizer {
         ensure(!state.hypers.is_empty(), "BoState::hypers", || {
             "empty ensemble".into()
         })?;
+        if let Some(s) = &state.structure {
+            ensure(
+                state.config.additive.is_some(),
+                "BoState::structure",
+                || "a learnt structure in a state without an additive model".into(),
+            )?;
+            let probe = BoConfig {
+                additive: state.config.additive.clone().map(|a| AdditiveModel {
+                    z: s.z.clone(),
+                    hypers: s.hypers.clone(),
+                    ..a
+                }),
+                ..state.config.clone()
+            };
+            validate(problem, &probe)?;
+        }
         Ok(Self {
             state,
             log_path: None,
@@ -243,6 +280,9 @@ impl BoOptimizer {
             let unit = vec![(0.0, 1.0); d];
             let p = crate::optimize::uniform_points(&unit, 1, &mut rng);
             (0..d).map(|j| p[(0, j)]).collect()
+        } else if self.state.config.additive.is_some() {
+            let model = additive::fit(&self.state)?;
+            additive::select(&self.state, &model, &mut rng)?
         } else {
             let models = self.models()?;
             select::select(&self.state, &models, &mut rng)?
@@ -296,7 +336,7 @@ impl BoOptimizer {
         };
         self.state.x_unit.push(u);
         self.state.y.push(y);
-        let refreshed = self.refresh_hypers();
+        let refreshed = self.refresh_hypers() | self.refresh_structure();
         let recommendation = self.refresh_recommendation();
         let line = LogLine {
             n_obs: self.state.y.len(),
@@ -381,6 +421,38 @@ impl BoOptimizer {
         }
     }
 
+    /// Learns the additive structure when due (§5.3, [`StructureLearning`]); a failure keeps
+    /// the previous structure (with a `tracing::warn`): the observation is never lost.
+    fn refresh_structure(&mut self) -> bool {
+        let n = self.state.y.len();
+        if !additive::due(&self.state.config, n) {
+            return false;
+        }
+        let seed = {
+            use rand::RngCore;
+            self.rng(n as u64, STREAM_HYPERS).next_u64()
+        };
+        match additive::learn(&self.state, seed) {
+            Ok(s) => {
+                self.state.structure = Some(s);
+                true
+            }
+            Err(e) => {
+                tracing::warn!(error = %e, "structure learning failed; keeping the previous structure");
+                false
+            }
+        }
+    }
+
+    /// The additive structure in force (runs with [`BoConfig::additive`] only).
+    pub fn structure(&self) -> Option<LearnedStructure> {
+        self.state
+            .config
+            .additive
+            .as_ref()
+            .map(|_| additive::current(&self.state))
+    }
+
     /// `x̃_t = argmax μ_t` seeded with the previous recommendations (§6.1), once past the
     /// initial design; returns it in objective units.
     fn refresh_recommendation(&mut self) -> Option<Vec<f64>> {
@@ -388,22 +460,16 @@ impl BoOptimizer {
             return None;
         }
         let mut rng = self.rng(self.state.y.len() as u64, STREAM_RECOMMEND);
-        let r = self.models().and_then(|models| {
-            let members: Vec<&dyn Surrogate> = models.iter().map(|m| m as &dyn Surrogate).collect();
-            let mean = posterior_mean(Ensemble::new(members, self.state.config.mode)?)?;
-            let unit = vec![(0.0, 1.0); self.bounds().len()];
-            maximize(
-                &mean,
-                &unit,
-                &self.state.recommendations,
-                &self.state.config.optimizer,
-                &mut rng,
-            )
-        });
+        let r = if self.state.config.additive.is_some() {
+            additive::fit(&self.state)
+                .and_then(|model| additive::recommend(&self.state, &model, &mut rng))
+        } else {
+            self.recommend_full(&mut rng)
+        };
         match r {
-            Ok(m) => {
-                let x = from_unit(self.bounds(), &m.x);
-                self.state.recommendations.push(m.x);
+            Ok(u) => {
+                let x = from_unit(self.bounds(), &u);
+                self.state.recommendations.push(u);
                 Some(x)
             }
             Err(e) => {
@@ -411,6 +477,22 @@ impl BoOptimizer {
                 None
             }
         }
+    }
+
+    /// `argmax` of the ensemble-averaged posterior mean of the full GP (unit cube).
+    fn recommend_full(&self, rng: &mut ChaCha8Rng) -> Result<Vec<f64>> {
+        let models = self.models()?;
+        let members: Vec<&dyn Surrogate> = models.iter().map(|m| m as &dyn Surrogate).collect();
+        let mean = posterior_mean(Ensemble::new(members, self.state.config.mode)?)?;
+        let unit = vec![(0.0, 1.0); self.bounds().len()];
+        Ok(maximize(
+            &mean,
+            &unit,
+            &self.state.recommendations,
+            &self.state.config.optimizer,
+            rng,
+        )?
+        .x)
     }
 
     fn write_log(&self, line: &LogLine) -> Result<()> {
@@ -516,6 +598,7 @@ pub fn run(
                     hypers: vec![],
                     recommendations: vec![],
                     asks: 0,
+                    structure: None,
                 }),
             }
         })?;

@@ -5,14 +5,16 @@ use super::config::{BoState, EstTarget, Method};
 use crate::acquisition::{ei, est, m_hat, mes, pi, ucb, ucb_lambda, Acquisition, Ensemble};
 use crate::error::Result;
 use crate::max_value::{ExactCdfSampler, MaxValueSampler, MeanFieldCdf, SampleContext};
-use crate::optimize::{maximize, uniform_points};
+use crate::optimize::{maximize, maximize_from_candidates, uniform_points};
 use faer::Mat;
 use gp_core::{ExactGp, SeArd, Surrogate};
 use rand_chacha::ChaCha8Rng;
 
 /// The next point (unit cube) for the state's method under `models` (one per hyperparameter
 /// sample). `X̂` = `n_candidates` uniform points ∪ recommendations ∪ observed inputs ([C]);
-/// the optimiser is seeded with recommendations ∪ observed inputs.
+/// the optimiser is seeded with recommendations ∪ observed inputs. For MES-G and exact MES
+/// the optimiser's candidate stage is `X̂` itself (scored from the moments the mean-field CDF
+/// already holds); the other methods draw `optimizer.n_random` fresh candidates.
 pub(super) fn select(
     state: &BoState,
     models: &[ExactGp<SeArd>],
@@ -76,23 +78,35 @@ pub(super) fn select(
                 .collect::<Result<Vec<f64>>>()?;
             Box::new(est(ensemble, &thetas)?)
         }
-        Method::MesGumbel { k } => {
-            let s = models
-                .iter()
-                .map(|m| cfg.gumbel.sample(m, &ctx, k, rng))
-                .collect::<Result<Vec<_>>>()?;
-            Box::new(mes(ensemble, s)?)
-        }
-        Method::MesExact { k } => {
-            let sampler = ExactCdfSampler {
+        Method::MesGumbel { k } | Method::MesExact { k } => {
+            // One prediction over X̂ serves both the max-value samples and the optimiser's
+            // candidate stage: X̂ (n_candidates uniform points ∪ recommendations ∪ observed
+            // inputs) *is* the candidate set, scored from the same moments.
+            let exact = ExactCdfSampler {
                 floor_epsilon: Some(cfg.gumbel.epsilon),
                 ..Default::default()
             };
-            let s = models
-                .iter()
-                .map(|m| sampler.sample(m, &ctx, k, rng))
-                .collect::<Result<Vec<_>>>()?;
-            Box::new(mes(ensemble, s)?)
+            let mut samples = Vec::with_capacity(ensemble.len());
+            let mut moments = Vec::with_capacity(ensemble.len());
+            for i in 0..ensemble.len() {
+                let cdf = MeanFieldCdf::from_member(&ensemble, i, candidates.as_ref())?;
+                samples.push(match cfg.method {
+                    Method::MesGumbel { .. } => cfg.gumbel.sample_cdf(&cdf, y_max, k, rng)?,
+                    _ => exact.sample_cdf(&cdf, y_max, k, rng)?,
+                });
+                moments.push(cdf.into_parts());
+            }
+            let acq = mes(ensemble, samples)?;
+            let top = cfg.optimizer.n_local_starts.max(1);
+            let values = acq.values_top_from_moments(&moments, top)?;
+            return Ok(maximize_from_candidates(
+                &acq,
+                &unit,
+                candidates.as_ref(),
+                &values,
+                &cfg.optimizer,
+            )?
+            .x);
         }
         Method::MesRff { k } => {
             let s = models
@@ -100,6 +114,47 @@ pub(super) fn select(
                 .map(|m| cfg.rff.sample(m, &ctx, k, rng))
                 .collect::<Result<Vec<_>>>()?;
             Box::new(mes(ensemble, s)?)
+        }
+        #[cfg(feature = "entropy-baselines")]
+        Method::Pes { k } => {
+            use crate::entropy::{Pes, PesConfig};
+            let pcfg = PesConfig {
+                sampler: crate::max_value::RffMaxSampler {
+                    n_features: cfg.entropy.pes_features,
+                    ..cfg.rff
+                },
+                ..PesConfig::default()
+            };
+            let stars = models
+                .iter()
+                .map(|m| Pes::sample_x_stars(m, &ctx, k, &pcfg, rng))
+                .collect::<Result<Vec<_>>>()?;
+            let refs: Vec<&ExactGp<SeArd>> = models.iter().collect();
+            Box::new(Pes::new(&refs, stars, y_max, &pcfg)?)
+        }
+        #[cfg(feature = "entropy-baselines")]
+        Method::Es => {
+            use crate::entropy::{Es, EsConfig};
+            let e = &cfg.entropy;
+            let ecfg = EsConfig {
+                n_representers: e.es_representers,
+                n_pool: e.es_pool,
+                n_samples: e.es_samples,
+                n_y: e.es_y_nodes,
+                ..EsConfig::default()
+            };
+            let refs: Vec<&ExactGp<SeArd>> = models.iter().collect();
+            Box::new(Es::new(&refs, y_max, &unit, &ecfg, rng)?)
+        }
+        #[cfg(not(feature = "entropy-baselines"))]
+        Method::Pes { .. } | Method::Es => {
+            return Err(crate::error::AcqError::InvalidArgument {
+                what: "BoConfig::method",
+                reason: format!(
+                    "{:?} needs bo-acquisition's cargo feature `entropy-baselines`",
+                    cfg.method
+                ),
+            })
         }
     };
     Ok(maximize(acq.as_ref(), &unit, &seeds, &cfg.optimizer, rng)?.x)

@@ -87,6 +87,19 @@ pub enum GumbelLocation {
     Median,
 }
 
+/// How [`GumbelSampler`] locates the quartiles of `F̂` (both stop once `|F̂(z) − r| < tol`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum QuartileSearch {
+    /// Newton's method on the concave `log F̂(z) − log r` from a Gumbel-linear interpolation
+    /// of the bracket, with the analytic slope (a few CDF evaluations per quartile; the
+    /// default, for speed). Falls back to `Grid` if the slope vanishes.
+    #[default]
+    Newton,
+    /// The [C] procedure: bracket each target on the 100-point grid of `[left, right]`, then
+    /// bisect inside the bracketing cell.
+    Grid,
+}
+
 /// The MES-G sampler (ch. 6 §2.6(c)): fit `G(z) = exp(−exp(−(z − a)/b))` to `F̂` by its
 /// quartiles and draw `y* = a − b log(−log r)`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -103,6 +116,9 @@ pub struct GumbelSampler {
     pub grid: usize,
     /// Apply the floor `y* ≥ y_max + ε` (step 5, [R]).
     pub floor: bool,
+    /// How the quartiles are located.
+    #[serde(default)]
+    pub search: QuartileSearch,
 }
 
 impl Default for GumbelSampler {
@@ -115,6 +131,7 @@ impl Default for GumbelSampler {
             max_doublings: 60,
             grid: 100,
             floor: true,
+            search: QuartileSearch::Newton,
         }
     }
 }
@@ -165,7 +182,8 @@ impl GumbelSampler {
         ensure_finite("Gumbel y_max", y_max)?;
         let left = y_max;
         let cdf = &cdf.restricted_above(left);
-        if cdf.cdf(left) >= 0.25 {
+        let f_left = cdf.cdf(left);
+        if f_left >= 0.25 {
             return Ok(GumbelOutcome::Degenerate);
         }
         let mut right = cdf.max_upper(5.0);
@@ -173,32 +191,81 @@ impl GumbelSampler {
             right = left + cdf.max_sd();
         }
         let mut doublings = 0;
-        while cdf.cdf(right) < 0.75 {
+        let mut f_right = cdf.cdf(right);
+        while f_right < 0.75 {
             if doublings == self.max_doublings {
                 return Ok(GumbelOutcome::BracketFailed);
             }
             right = 2.0 * right - left;
             doublings += 1;
+            f_right = cdf.cdf(right);
+        }
+        let newton = match self.search {
+            QuartileSearch::Newton => {
+                self.newton_quartiles(cdf, left, right, f_left.ln(), f_right.ln())
+            }
+            QuartileSearch::Grid => None,
+        };
+        if let Some(q) = newton {
+            return self.finish(q);
         }
         // The [C] bracket of each target r is [z_{i−1}, z_i] with i the first point of the
-        // equispaced grid where F̂ ≥ r. F̂ is increasing, so a binary search over the grid finds
-        // the same i with O(log grid) evaluations instead of one per grid point.
+        // equispaced grid where F̂ ≥ r. F̂ is increasing, so a search over the grid finds the
+        // same i with a few evaluations instead of one per grid point: an interpolation search
+        // on `G(z) = −log(−log F̂(z))`, which is linear in z when F̂ is a Gumbel CDF (and
+        // nearly so in practice), with grid values cached across the three targets. The
+        // bracket, and hence the fit, is the same as with a full grid scan.
         let n = self.grid;
         let z_at = |i: usize| left + (right - left) * i as f64 / (n - 1) as f64;
+        let mut cache: Vec<Option<f64>> = vec![None; n];
+        cache[0] = Some(f_left);
+        cache[n - 1] = Some(f_right);
+        let f_at = |i: usize, cache: &mut [Option<f64>]| -> f64 {
+            *cache[i].get_or_insert_with(|| cdf.cdf(z_at(i)))
+        };
+        let gumbel_lin = |f: f64| -(-f.max(f64::MIN_POSITIVE).ln()).max(f64::MIN_POSITIVE).ln();
         let mut q = [0.0; 3];
+        let mut start = 0;
         for (slot, r) in q.iter_mut().zip([0.25, 0.5, 0.75]) {
             // Invariant: F̂(z_lo) < r ≤ F̂(z_hi) (F̂(z_0) < 0.25, F̂(z_{n−1}) ≥ 0.75).
-            let (mut lo, mut hi) = (0, n - 1);
+            let (mut lo, mut hi) = (start, n - 1);
+            let target = gumbel_lin(r);
+            // Safeguard: after an interpolation step that did not halve the range, bisect.
+            let mut bisect_next = false;
             while hi - lo > 1 {
-                let mid = (lo + hi) / 2;
-                if cdf.cdf(z_at(mid)) >= r {
+                let width = hi - lo;
+                let mid = if bisect_next {
+                    (lo + hi) / 2
+                } else {
+                    let (g_lo, g_hi) = (
+                        gumbel_lin(f_at(lo, &mut cache)),
+                        gumbel_lin(f_at(hi, &mut cache)),
+                    );
+                    let frac = if g_hi > g_lo {
+                        ((target - g_lo) / (g_hi - g_lo)).clamp(0.0, 1.0)
+                    } else {
+                        0.5
+                    };
+                    let guess = lo as f64 + frac * width as f64;
+                    (guess.round() as usize).clamp(lo + 1, hi - 1)
+                };
+                if f_at(mid, &mut cache) >= r {
                     hi = mid;
                 } else {
                     lo = mid;
                 }
+                bisect_next = !bisect_next && 2 * (hi - lo) > width;
             }
+            start = lo;
+            let (f_lo, f_hi) = (f_at(hi - 1, &mut cache), f_at(hi, &mut cache));
+            debug_assert!(f_lo < r && r <= f_hi);
             *slot = self.bisect(cdf, r, z_at(hi - 1), z_at(hi));
         }
+        self.finish(q)
+    }
+
+    /// Steps 4 of §2.6(c): scale and location from the quartiles `q`.
+    fn finish(&self, q: [f64; 3]) -> Result<GumbelOutcome> {
         let b = (q[2] - q[0]) / quartile_denominator();
         ensure(b > 0.0 && b.is_finite(), "Gumbel scale b", || {
             format!("quartiles {q:?} give scale {b}")
@@ -208,6 +275,49 @@ impl GumbelSampler {
             GumbelLocation::Median => q[1] + b * 2f64.ln().ln(),
         };
         Ok(GumbelOutcome::Fitted(GumbelFit { a, b }))
+    }
+
+    /// The quartiles by Newton's method on `log F̂(z) − log r` inside `[left, right]`
+    /// (`F̂(left) < 0.25`, `F̂(right) ≥ 0.75`), each started from the interpolation of
+    /// `−log(−log F̂)` (linear for a Gumbel) between the bracket ends; `None` if the slope is
+    /// not positive and finite or 50 steps do not reach the tolerance.
+    fn newton_quartiles(
+        &self,
+        cdf: &MeanFieldCdf,
+        left: f64,
+        right: f64,
+        log_f_left: f64,
+        log_f_right: f64,
+    ) -> Option<[f64; 3]> {
+        let lin = |log_f: f64| -(-log_f).max(1e-300).ln();
+        let (g_left, g_right) = (lin(log_f_left), lin(log_f_right));
+        let mut q = [0.0; 3];
+        for (slot, r) in q.iter_mut().zip([0.25f64, 0.5, 0.75]) {
+            let log_r = r.ln();
+            let frac = ((lin(log_r) - g_left) / (g_right - g_left)).clamp(0.0, 1.0);
+            let mut z = if frac.is_finite() {
+                left + frac * (right - left)
+            } else {
+                0.5 * (left + right)
+            };
+            let mut done = false;
+            for _ in 0..50 {
+                let (log_f, slope) = cdf.log_cdf_and_slope(z);
+                if (log_f.exp() - r).abs() < self.quantile_tol {
+                    done = true;
+                    break;
+                }
+                if !(slope > 0.0 && slope.is_finite() && log_f.is_finite()) {
+                    return None;
+                }
+                z = (z - (log_f - log_r) / slope).clamp(left, right);
+            }
+            if !done {
+                return None;
+            }
+            *slot = z;
+        }
+        Some(q)
     }
 
     fn bisect(&self, cdf: &MeanFieldCdf, r: f64, mut lo: f64, mut hi: f64) -> f64 {

@@ -1,9 +1,10 @@
 //! The mean-field CDF of the maximum over a finite set (thesis ch. 6 §2.6(a)).
 
+use crate::acquisition::mills_and_log_cdf;
 use crate::acquisition::{sd_for, Ensemble};
 use crate::error::{ensure, AcqError, Result};
 use faer::MatRef;
-use gp_core::stats::log_norm_cdf;
+use gp_core::stats::{inv_mills, log_norm_cdf};
 use gp_core::{Surrogate, VarianceMode};
 use rayon::prelude::*;
 
@@ -88,6 +89,11 @@ impl MeanFieldCdf {
         }
     }
 
+    /// The means and standard deviations over `X̂`.
+    pub fn into_parts(self) -> (Vec<f64>, Vec<f64>) {
+        (self.means, self.sds)
+    }
+
     /// Means over `X̂`.
     pub fn means(&self) -> &[f64] {
         &self.means
@@ -113,6 +119,32 @@ impl MeanFieldCdf {
             })
             .collect();
         partial.iter().sum()
+    }
+
+    /// `(log F̂(z), d log F̂/dz)` with `d log F̂/dz = Σ_x r(γ_z(x))/σ(x)`, `r = ψ/Ψ` the inverse
+    /// Mills ratio; chunked like [`MeanFieldCdf::log_cdf`] (same value, thread-count
+    /// independent). `log F̂` is concave in `z`, so Newton's method on it converges from any
+    /// start inside a bracket.
+    pub fn log_cdf_and_slope(&self, z: f64) -> (f64, f64) {
+        let partial: Vec<(f64, f64)> = self
+            .means
+            .par_chunks(CDF_CHUNK)
+            .zip(self.sds.par_chunks(CDF_CHUNK))
+            .map(|(ms, ss)| {
+                ms.iter().zip(ss).fold((0.0, 0.0), |(lf, sl), (&m, &s)| {
+                    let u = (z - m) / s;
+                    let (r, l) = if u < -30.0 {
+                        (inv_mills(u), log_norm_cdf(u))
+                    } else {
+                        mills_and_log_cdf(u)
+                    };
+                    (lf + l, sl + r / s)
+                })
+            })
+            .collect();
+        partial
+            .iter()
+            .fold((0.0, 0.0), |(a, b), &(c, d)| (a + c, b + d))
     }
 
     /// `F̂(z)`.

@@ -6,7 +6,9 @@ mod gumbel;
 mod mean_field;
 mod rff;
 
-pub use gumbel::{ExactCdfSampler, GumbelFit, GumbelLocation, GumbelOutcome, GumbelSampler};
+pub use gumbel::{
+    ExactCdfSampler, GumbelFit, GumbelLocation, GumbelOutcome, GumbelSampler, QuartileSearch,
+};
 pub use mean_field::MeanFieldCdf;
 pub use rff::{RffMaxSampler, RffSampleFn};
 

@@ -248,3 +248,117 @@ fn mes_r_samples_match_the_expected_posterior_maximum() {
     .unwrap();
     assert!(floored.iter().all(|&v| v == exact_mean + 10.1));
 }
+
+/// The [C] procedure of §2.6(c) literally: F̂ on the whole 100-point grid, the first grid point
+/// with F̂ ≥ r, bisection inside that cell until |F̂ − r| < tol.
+fn reference_quartiles(s: &GumbelSampler, cdf: &MeanFieldCdf, y_max: f64) -> Option<[f64; 3]> {
+    let cdf = cdf.restricted_above(y_max);
+    let left = y_max;
+    if cdf.cdf(left) >= 0.25 {
+        return None;
+    }
+    let mut right = cdf.max_upper(5.0);
+    if right <= left {
+        right = left + cdf.max_sd();
+    }
+    while cdf.cdf(right) < 0.75 {
+        right = 2.0 * right - left;
+    }
+    let n = s.grid;
+    let z: Vec<f64> = (0..n)
+        .map(|i| left + (right - left) * i as f64 / (n - 1) as f64)
+        .collect();
+    let f: Vec<f64> = z.iter().map(|&z| cdf.cdf(z)).collect();
+    let mut q = [0.0; 3];
+    for (slot, r) in q.iter_mut().zip([0.25, 0.5, 0.75]) {
+        let i = f.iter().position(|&v| v >= r).unwrap();
+        let (mut lo, mut hi) = (z[i - 1], z[i]);
+        let mut mid = 0.5 * (lo + hi);
+        for _ in 0..200 {
+            let v = cdf.cdf(mid);
+            if (v - r).abs() < s.quantile_tol {
+                break;
+            }
+            if v < r {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+            mid = 0.5 * (lo + hi);
+        }
+        *slot = mid;
+    }
+    Some(q)
+}
+
+#[test]
+fn gumbel_grid_search_finds_the_full_scan_brackets() {
+    let s = GumbelSampler {
+        search: QuartileSearch::Grid,
+        ..Default::default()
+    };
+    let newton = GumbelSampler::default();
+    let denom = 4f64.ln().ln() - (4.0f64 / 3.0).ln().ln();
+    let mut checked = 0;
+    for seed in 0..12 {
+        let gp = random_gp(
+            100 + seed,
+            8 + seed as usize,
+            2,
+            0.2 + 0.02 * seed as f64,
+            1e-3,
+        );
+        let c = cands(200 + seed, 2000, 2);
+        let cdf = MeanFieldCdf::from_model(&gp, gp_core::VarianceMode::Noisy, c.as_ref()).unwrap();
+        let y_max = gp.y().iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let Some(q) = reference_quartiles(&s, &cdf, y_max) else {
+            continue;
+        };
+        let GumbelOutcome::Fitted(fit) = s.fit(&cdf, y_max).unwrap() else {
+            panic!("seed {seed}: no fit");
+        };
+        let b = (q[2] - q[0]) / denom;
+        assert_eq!(fit.b, b, "seed {seed}");
+        assert_eq!(fit.a, q[0] + b * 4f64.ln().ln(), "seed {seed}");
+        // Newton meets the same tolerance on F̂ at its quartiles (a different point inside it).
+        let GumbelOutcome::Fitted(nf) = newton.fit(&cdf, y_max).unwrap() else {
+            panic!("seed {seed}: no Newton fit");
+        };
+        let cut = cdf.restricted_above(y_max);
+        let nq = [
+            nf.a - nf.b * 4f64.ln().ln(),
+            nf.a - nf.b * (4.0f64 / 3.0).ln().ln(),
+        ];
+        for (z, r) in nq.iter().zip([0.25, 0.75]) {
+            assert!(
+                (cut.cdf(*z) - r).abs() < s.quantile_tol,
+                "seed {seed}: F̂({z}) vs {r}"
+            );
+        }
+        checked += 1;
+    }
+    assert!(checked >= 8, "only {checked} non-degenerate cases");
+}
+
+#[test]
+fn log_cdf_slope_matches_finite_differences() {
+    let (cdf, y_max) = test_cdf();
+    for z in [y_max - 3.0, y_max, y_max + 0.7, y_max + 4.0] {
+        let (lf, slope) = cdf.log_cdf_and_slope(z);
+        assert_eq!(lf, cdf.log_cdf(z));
+        let h = 1e-5;
+        let fd = (cdf.log_cdf(z + h) - cdf.log_cdf(z - h)) / (2.0 * h);
+        assert!(
+            (slope - fd).abs() < 1e-6 * (1.0 + fd.abs()),
+            "z {z}: {slope} vs {fd}"
+        );
+    }
+    // Far below every mean (γ < −30 for all candidates) the tail branch is used.
+    let far = MeanFieldCdf::new(vec![0.0, 1.0], vec![0.01, 0.02]).unwrap();
+    let (lf, slope) = far.log_cdf_and_slope(-2.0);
+    let fd = (far.log_cdf(-2.0 + 1e-7) - far.log_cdf(-2.0 - 1e-7)) / 2e-7;
+    assert!(
+        lf.is_finite() && (slope - fd).abs() < 1e-5 * fd.abs(),
+        "{slope} vs {fd}"
+    );
+}

@@ -1,0 +1,590 @@
+//! Baselines of ch. 8 §7: the cross-entropy method (CEM) and TuRBO-1 (Eriksson et al. 2019,
+//! the modern reference). PBO is [`crate::EboConfig::pbo`]; SKL is [`crate::skl`].
+
+use crate::ebo::{BatchOptimizer, Failure};
+use crate::error::{check_finite, ensure, EboError, Result};
+use crate::laplace::cholesky_lower;
+use crate::rng::{stream, Purpose};
+use bo_acquisition::{from_unit, to_unit};
+use faer::Mat;
+use gp_core::fit::{fit_ml2, Ml2Options};
+use gp_core::{FitOptions, Kernel, Matern52Ard};
+use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+/// The best observation mapped back to objective units.
+pub(crate) fn best_of(bounds: &[(f64, f64)], x: &[Vec<f64>], y: &[f64]) -> Option<(Vec<f64>, f64)> {
+    let i = (0..y.len()).max_by(|&a, &b| y[a].total_cmp(&y[b]))?;
+    Some((from_unit(bounds, &x[i]), y[i]))
+}
+
+fn check_told(bounds: &[(f64, f64)], x: &[f64], y: f64) -> Result<Vec<f64>> {
+    if x.len() != bounds.len() {
+        return Err(EboError::DimensionMismatch {
+            what: "told point",
+            expected: bounds.len(),
+            got: x.len(),
+        });
+    }
+    check_finite("told point x", x)?;
+    check_finite("observation y", &[y])?;
+    Ok(to_unit(bounds, x)
+        .into_iter()
+        .map(|v| v.clamp(0.0, 1.0))
+        .collect())
+}
+
+/// A batch being evaluated: points (objective units) and which are told.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct Pending {
+    points: Vec<Vec<f64>>,
+    done: Vec<bool>,
+    ys: Vec<Option<f64>>,
+}
+
+impl Pending {
+    fn mark(&mut self, x: &[f64], y: Option<f64>) -> bool {
+        if let Some(i) = (0..self.points.len()).find(|&i| !self.done[i] && self.points[i] == x) {
+            self.done[i] = true;
+            self.ys[i] = y;
+        }
+        self.done.iter().all(|&d| d)
+    }
+}
+
+/// CEM settings (§7).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CemConfig {
+    /// Elite fraction (0.3).
+    pub elite_frac: f64,
+    /// Ridge added to the covariance (1e-6).
+    pub ridge: f64,
+    /// Seed.
+    pub seed: u64,
+}
+
+impl Default for CemConfig {
+    fn default() -> Self {
+        Self {
+            elite_frac: 0.3,
+            ridge: 1e-6,
+            seed: 0,
+        }
+    }
+}
+
+/// CEM (§7): a full-covariance Gaussian fitted by maximum likelihood (+ ridge) to the top 30 %
+/// of the initial points; every iteration samples B points, clips them to the box, and refits
+/// to the top 30 % of the new batch.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Cem {
+    config: CemConfig,
+    bounds: Vec<(f64, f64)>,
+    x: Vec<Vec<f64>>,
+    y: Vec<f64>,
+    mean: Option<Vec<f64>>,
+    cov: Option<Vec<f64>>,
+    iteration: u64,
+    pending: Option<Pending>,
+    failures: Vec<Failure>,
+}
+
+/// Mean and covariance (row-major) of the top `frac` of `(x, y)`, plus `ridge · I`.
+pub fn fit_elite(x: &[Vec<f64>], y: &[f64], frac: f64, ridge: f64) -> (Vec<f64>, Vec<f64>) {
+    let d = x[0].len();
+    let mut idx: Vec<usize> = (0..y.len()).collect();
+    idx.sort_by(|&a, &b| y[b].total_cmp(&y[a]).then(a.cmp(&b)));
+    let ne = ((y.len() as f64 * frac).ceil() as usize).clamp(1, y.len());
+    let elite = &idx[..ne];
+    let mean: Vec<f64> = (0..d)
+        .map(|j| elite.iter().map(|&i| x[i][j]).sum::<f64>() / ne as f64)
+        .collect();
+    let mut cov = vec![0.0; d * d];
+    for &i in elite {
+        for a in 0..d {
+            for b in 0..d {
+                cov[a * d + b] += (x[i][a] - mean[a]) * (x[i][b] - mean[b]) / ne as f64;
+            }
+        }
+    }
+    for a in 0..d {
+        cov[a * d + a] += ridge;
+    }
+    (mean, cov)
+}
+
+impl Cem {
+    /// A fresh run on `bounds`.
+    pub fn new(bounds: Vec<(f64, f64)>, config: CemConfig) -> Result<Self> {
+        ensure(
+            config.elite_frac > 0.0 && config.elite_frac <= 1.0,
+            "CemConfig::elite_frac",
+            || format!("{} must lie in (0, 1]", config.elite_frac),
+        )?;
+        ensure(
+            config.ridge > 0.0 && config.ridge.is_finite(),
+            "CemConfig::ridge",
+            || format!("{} must be positive", config.ridge),
+        )?;
+        Ok(Self {
+            config,
+            bounds,
+            x: Vec::new(),
+            y: Vec::new(),
+            mean: None,
+            cov: None,
+            iteration: 0,
+            pending: None,
+            failures: Vec::new(),
+        })
+    }
+
+    /// The current search distribution (mean, row-major covariance), unit cube.
+    pub fn distribution(&self) -> Option<(&[f64], &[f64])> {
+        Some((self.mean.as_deref()?, self.cov.as_deref()?))
+    }
+
+    fn finish_batch(&mut self, p: Pending) {
+        let (xs, ys): (Vec<Vec<f64>>, Vec<f64>) = p
+            .points
+            .iter()
+            .zip(&p.ys)
+            .filter_map(|(x, y)| y.map(|y| (to_unit(&self.bounds, x), y)))
+            .unzip();
+        if !ys.is_empty() {
+            let (m, c) = fit_elite(&xs, &ys, self.config.elite_frac, self.config.ridge);
+            self.mean = Some(m);
+            self.cov = Some(c);
+        }
+        self.iteration += 1;
+    }
+}
+
+impl BatchOptimizer for Cem {
+    fn ask(&mut self, n: usize) -> Result<Vec<Vec<f64>>> {
+        ensure(n >= 1, "batch size", || {
+            "0: ask for at least one point".into()
+        })?;
+        if let Some(p) = &self.pending {
+            return Ok(p
+                .points
+                .iter()
+                .zip(&p.done)
+                .filter(|(_, &d)| !d)
+                .map(|(x, _)| x.clone())
+                .collect());
+        }
+        let d = self.bounds.len();
+        if self.mean.is_none() && !self.y.is_empty() {
+            let (m, c) = fit_elite(&self.x, &self.y, self.config.elite_frac, self.config.ridge);
+            self.mean = Some(m);
+            self.cov = Some(c);
+        }
+        let mut rng = stream(self.config.seed, self.iteration + 1, 0, Purpose::Baseline);
+        let pts: Vec<Vec<f64>> = match (&self.mean, &self.cov) {
+            (Some(m), Some(c)) => {
+                let mut l = Mat::from_fn(d, d, |i, j| c[i * d + j]);
+                cholesky_lower(&mut l).ok_or_else(|| EboError::Numerical {
+                    what: "CEM covariance",
+                    reason: "not positive definite".into(),
+                })?;
+                (0..n)
+                    .map(|_| {
+                        let e: Vec<f64> = (0..d).map(|_| StandardNormal.sample(&mut rng)).collect();
+                        (0..d)
+                            .map(|i| {
+                                let v = m[i] + (0..=i).map(|j| l[(i, j)] * e[j]).sum::<f64>();
+                                v.clamp(0.0, 1.0)
+                            })
+                            .collect()
+                    })
+                    .collect()
+            }
+            _ => (0..n)
+                .map(|_| (0..d).map(|_| rng.random()).collect())
+                .collect(),
+        };
+        let points: Vec<Vec<f64>> = pts.iter().map(|u| from_unit(&self.bounds, u)).collect();
+        self.pending = Some(Pending {
+            done: vec![false; n],
+            ys: vec![None; n],
+            points: points.clone(),
+        });
+        Ok(points)
+    }
+
+    fn tell(&mut self, x: &[f64], y: f64) -> Result<()> {
+        let u = check_told(&self.bounds, x, y)?;
+        self.x.push(u);
+        self.y.push(y);
+        if let Some(mut p) = self.pending.take() {
+            if p.mark(x, Some(y)) {
+                self.finish_batch(p);
+            } else {
+                self.pending = Some(p);
+            }
+        }
+        Ok(())
+    }
+
+    fn tell_failure(&mut self, x: &[f64], reason: &str) -> Result<()> {
+        tracing::warn!(reason, "CEM evaluation failed; point kept as a failure");
+        self.failures.push(Failure {
+            x: x.to_vec(),
+            iteration: self.iteration + 1,
+            reason: reason.into(),
+        });
+        if let Some(mut p) = self.pending.take() {
+            if p.mark(x, None) {
+                self.finish_batch(p);
+            } else {
+                self.pending = Some(p);
+            }
+        }
+        Ok(())
+    }
+
+    fn n_obs(&self) -> usize {
+        self.y.len()
+    }
+
+    fn best(&self) -> Option<(Vec<f64>, f64)> {
+        best_of(&self.bounds, &self.x, &self.y)
+    }
+}
+
+/// TuRBO-1 settings (Eriksson et al. 2019 defaults).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TurboConfig {
+    /// Initial design size per (re)start (`2D` if `None`).
+    pub n_init: Option<usize>,
+    /// Initial side length (0.8).
+    pub length_init: f64,
+    /// Restart below this (0.5⁷).
+    pub length_min: f64,
+    /// Largest side length (1.6).
+    pub length_max: f64,
+    /// Successes before expanding (3).
+    pub success_tolerance: usize,
+    /// Candidates per Thompson draw (`min(100 D, 5000)` if `None`).
+    pub n_candidates: Option<usize>,
+    /// The GP is fitted to at most this many points nearest to the centre [I] (exact GP cost).
+    pub max_gp_points: usize,
+    /// Seed.
+    pub seed: u64,
+}
+
+impl Default for TurboConfig {
+    fn default() -> Self {
+        Self {
+            n_init: None,
+            length_init: 0.8,
+            length_min: 0.5f64.powi(7),
+            length_max: 1.6,
+            success_tolerance: 3,
+            n_candidates: None,
+            max_gp_points: 500,
+            seed: 0,
+        }
+    }
+}
+
+/// The `i`-th point (from 1) of the Halton sequence in `d` dims.
+fn halton(i: u64, d: usize) -> Vec<f64> {
+    let mut primes = Vec::with_capacity(d);
+    let mut c = 2u64;
+    while primes.len() < d {
+        if primes.iter().all(|p| c % p != 0) {
+            primes.push(c);
+        }
+        c += 1;
+    }
+    primes
+        .iter()
+        .map(|&b| {
+            let (mut f, mut r, mut k) = (1.0, 0.0, i);
+            while k > 0 {
+                f /= b as f64;
+                r += f * (k % b) as f64;
+                k /= b;
+            }
+            r
+        })
+        .collect()
+}
+
+/// TuRBO-1: one trust region centred at the best point, side lengths `L · w_i` with
+/// `w = ℓ / (Π ℓ)^{1/D}` from an ARD Matérn-5/2 GP, Thompson sampling over quasi-random
+/// candidates in the region (each coordinate perturbed with probability `min(1, 20/D)`),
+/// success/failure counters (expand ×2 after `τ_s` successes, halve after
+/// `τ_f = ceil(max(4/B, D/B))` failures) and a restart when `L < L_min`.
+///
+/// Gap: the candidates are a randomly shifted Halton sequence, not the scrambled Sobol
+/// sequence of the paper.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Turbo {
+    config: TurboConfig,
+    bounds: Vec<(f64, f64)>,
+    x: Vec<Vec<f64>>,
+    y: Vec<f64>,
+    /// Index of the first observation of the current restart.
+    start: usize,
+    length: f64,
+    successes: usize,
+    failures_count: usize,
+    iteration: u64,
+    pending: Option<Pending>,
+    failures: Vec<Failure>,
+    restarts: usize,
+}
+
+impl Turbo {
+    /// A fresh run on `bounds`.
+    pub fn new(bounds: Vec<(f64, f64)>, config: TurboConfig) -> Result<Self> {
+        ensure(
+            config.length_min > 0.0
+                && config.length_min < config.length_init
+                && config.length_init <= config.length_max,
+            "TurboConfig lengths",
+            || {
+                format!(
+                    "need 0 < min {} < init {} ≤ max {}",
+                    config.length_min, config.length_init, config.length_max
+                )
+            },
+        )?;
+        Ok(Self {
+            length: config.length_init,
+            config,
+            bounds,
+            x: Vec::new(),
+            y: Vec::new(),
+            start: 0,
+            successes: 0,
+            failures_count: 0,
+            iteration: 0,
+            pending: None,
+            failures: Vec::new(),
+            restarts: 0,
+        })
+    }
+
+    /// Current trust-region side length `L`.
+    pub fn length(&self) -> f64 {
+        self.length
+    }
+
+    /// Number of restarts so far.
+    pub fn restarts(&self) -> usize {
+        self.restarts
+    }
+
+    fn n_init(&self) -> usize {
+        self.config.n_init.unwrap_or(2 * self.bounds.len()).max(1)
+    }
+
+    fn propose(&mut self, n: usize) -> Result<Vec<Vec<f64>>> {
+        let d = self.bounds.len();
+        let mut rng = stream(self.config.seed, self.iteration + 1, 0, Purpose::Baseline);
+        let local_n = self.y.len() - self.start;
+        if local_n < self.n_init() {
+            return Ok((0..n)
+                .map(|_| (0..d).map(|_| rng.random()).collect())
+                .collect());
+        }
+        let (xs, ys) = (&self.x[self.start..], &self.y[self.start..]);
+        let ib = (0..ys.len())
+            .max_by(|&a, &b| ys[a].total_cmp(&ys[b]))
+            .expect("data");
+        let center = xs[ib].clone();
+        let mut idx: Vec<usize> = (0..ys.len()).collect();
+        let dist = |i: usize| -> f64 {
+            xs[i]
+                .iter()
+                .zip(&center)
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum()
+        };
+        idx.sort_by(|&a, &b| dist(a).total_cmp(&dist(b)).then(a.cmp(&b)));
+        idx.truncate(self.config.max_gp_points);
+        let xm = Mat::from_fn(idx.len(), d, |i, j| xs[idx[i]][j]);
+        let yv: Vec<f64> = idx.iter().map(|&i| ys[i]).collect();
+        let kernel = Matern52Ard::new(1.0, vec![0.5; d])?;
+        let gp = fit_ml2(
+            kernel,
+            xm.as_ref(),
+            &yv,
+            1e-3,
+            FitOptions::standardized(),
+            &Ml2Options {
+                restarts: 0,
+                max_iters: 50,
+                seed: self.config.seed,
+                ..Ml2Options::default()
+            },
+        )?;
+        let ls: Vec<f64> = gp.kernel().log_params()[1..]
+            .iter()
+            .map(|v| v.exp())
+            .collect();
+        let gmean = (ls.iter().map(|v| v.ln()).sum::<f64>() / d as f64).exp();
+        let w: Vec<f64> = ls.iter().map(|v| v / gmean).collect();
+        let lo: Vec<f64> = (0..d)
+            .map(|j| (center[j] - w[j] * self.length / 2.0).max(0.0))
+            .collect();
+        let hi: Vec<f64> = (0..d)
+            .map(|j| (center[j] + w[j] * self.length / 2.0).min(1.0))
+            .collect();
+        let n_cand = self
+            .config
+            .n_candidates
+            .unwrap_or((100 * d).min(5000))
+            .max(n);
+        let shift: Vec<f64> = (0..d).map(|_| rng.random()).collect();
+        let p_perturb = (20.0 / d as f64).min(1.0);
+        let offset = rng.random_range(0..1_000_000u64);
+        let cands: Vec<Vec<f64>> = (0..n_cand)
+            .map(|i| {
+                let h = halton(offset + i as u64 + 1, d);
+                let mut mask: Vec<bool> = (0..d).map(|_| rng.random::<f64>() < p_perturb).collect();
+                if !mask.iter().any(|&m| m) {
+                    mask[rng.random_range(0..d)] = true;
+                }
+                (0..d)
+                    .map(|j| {
+                        if mask[j] {
+                            let u = (h[j] + shift[j]).fract();
+                            lo[j] + u * (hi[j] - lo[j])
+                        } else {
+                            center[j]
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        let cm = Mat::from_fn(n_cand, d, |i, j| cands[i][j]);
+        let samples = gp.sample_posterior(cm.as_ref(), n, &mut rng)?;
+        let mut taken = vec![false; n_cand];
+        let mut out = Vec::with_capacity(n);
+        for s in 0..n {
+            let best = (0..n_cand)
+                .filter(|&i| !taken[i])
+                .max_by(|&a, &b| samples[(a, s)].total_cmp(&samples[(b, s)]))
+                .expect("n_cand ≥ n");
+            taken[best] = true;
+            out.push(cands[best].clone());
+        }
+        Ok(out)
+    }
+
+    fn finish_batch(&mut self, p: Pending, best_before: f64) {
+        let d = self.bounds.len();
+        let b = p.points.len();
+        let batch_best =
+            p.ys.iter()
+                .flatten()
+                .copied()
+                .fold(f64::NEG_INFINITY, f64::max);
+        let local_before = self.y.len() - self.start - p.ys.iter().flatten().count();
+        if local_before >= self.n_init() {
+            let tau_fail = ((4.0 / b as f64).max(d as f64 / b as f64)).ceil() as usize;
+            if batch_best > best_before + 1e-3 * best_before.abs() {
+                self.successes += 1;
+                self.failures_count = 0;
+            } else {
+                self.successes = 0;
+                self.failures_count += 1;
+            }
+            if self.successes >= self.config.success_tolerance {
+                self.length = (2.0 * self.length).min(self.config.length_max);
+                self.successes = 0;
+            } else if self.failures_count >= tau_fail {
+                self.length /= 2.0;
+                self.failures_count = 0;
+            }
+            if self.length < self.config.length_min {
+                tracing::info!(
+                    restart = self.restarts + 1,
+                    "TuRBO trust region collapsed; restarting"
+                );
+                self.restarts += 1;
+                self.length = self.config.length_init;
+                self.start = self.y.len();
+            }
+        }
+        self.iteration += 1;
+    }
+
+    fn local_best(&self, skip_last: usize) -> f64 {
+        let end = self.y.len() - skip_last;
+        self.y[self.start.min(end)..end]
+            .iter()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max)
+    }
+
+    fn told(&mut self, x: &[f64], y: Option<f64>) {
+        if let Some(mut p) = self.pending.take() {
+            if p.mark(x, y) {
+                let k = p.ys.iter().flatten().count();
+                let before = self.local_best(k);
+                self.finish_batch(p, before);
+            } else {
+                self.pending = Some(p);
+            }
+        }
+    }
+}
+
+impl BatchOptimizer for Turbo {
+    fn ask(&mut self, n: usize) -> Result<Vec<Vec<f64>>> {
+        ensure(n >= 1, "batch size", || {
+            "0: ask for at least one point".into()
+        })?;
+        if let Some(p) = &self.pending {
+            return Ok(p
+                .points
+                .iter()
+                .zip(&p.done)
+                .filter(|(_, &d)| !d)
+                .map(|(x, _)| x.clone())
+                .collect());
+        }
+        let pts = self.propose(n)?;
+        let points: Vec<Vec<f64>> = pts.iter().map(|u| from_unit(&self.bounds, u)).collect();
+        self.pending = Some(Pending {
+            done: vec![false; n],
+            ys: vec![None; n],
+            points: points.clone(),
+        });
+        Ok(points)
+    }
+
+    fn tell(&mut self, x: &[f64], y: f64) -> Result<()> {
+        let u = check_told(&self.bounds, x, y)?;
+        self.x.push(u);
+        self.y.push(y);
+        self.told(x, Some(y));
+        Ok(())
+    }
+
+    fn tell_failure(&mut self, x: &[f64], reason: &str) -> Result<()> {
+        tracing::warn!(reason, "TuRBO evaluation failed; point kept as a failure");
+        self.failures.push(Failure {
+            x: x.to_vec(),
+            iteration: self.iteration + 1,
+            reason: reason.into(),
+        });
+        self.told(x, None);
+        Ok(())
+    }
+
+    fn n_obs(&self) -> usize {
+        self.y.len()
+    }
+
+    fn best(&self) -> Option<(Vec<f64>, f64)> {
+        best_of(&self.bounds, &self.x, &self.y)
+    }
+}

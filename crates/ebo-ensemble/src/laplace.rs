@@ -1,0 +1,387 @@
+//! The per-leaf model of EBO: the additive Laplace kernel ("ExactLaplace", ch. 8 §3.3 back-end
+//! 1, the `L → ∞` limit of the Mondrian-grid TileGP by the Lemma of §4) and its exact GP on a
+//! faer Cholesky (§1.1).
+//!
+//! `κ(x, x') = (1/K_g) Σ_m exp(−Σ_{d∈A_m} k_d |x_d − x'_d|)` (L1 form) or
+//! `(1/K_g) Σ_m exp(−‖(k ⊙ Δ)_{A_m}‖₂)` (L2, [C]), unit prior variance, observation noise
+//! `σ²` on the diagonal. `y` has zero prior mean (no standardisation unless asked, §9 item 15).
+
+use crate::config::GroupNorm;
+use crate::error::{EboError, Result};
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt::factor::{cholesky_in_place, cholesky_in_place_scratch};
+use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
+use faer::{Mat, Par};
+use serde::{Deserialize, Serialize};
+
+/// `ln 2π`.
+pub(crate) const LN_2PI: f64 = 1.837_877_066_409_345_5;
+
+/// Groups `A_m` of a label vector `z`, in ascending order of their smallest dimension's label
+/// (non-empty groups only, dims ascending).
+pub fn groups_of(z: &[usize]) -> Vec<Vec<usize>> {
+    let mut labels: Vec<usize> = z.to_vec();
+    labels.sort_unstable();
+    labels.dedup();
+    labels
+        .iter()
+        .map(|&m| (0..z.len()).filter(|&d| z[d] == m).collect())
+        .collect()
+}
+
+/// The additive Laplace kernel of a grouping and per-dimension cut rates (ch. 8 §3.3, §4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AdditiveLaplace {
+    /// Non-empty groups `A_m`.
+    pub groups: Vec<Vec<usize>>,
+    /// Rates `k_d` (one per input dimension, unit-cube coordinates).
+    pub rates: Vec<f64>,
+    /// Norm inside a group.
+    pub norm: GroupNorm,
+}
+
+impl AdditiveLaplace {
+    /// The kernel of labels `z` and integer cut rates `k`.
+    pub fn new(z: &[usize], k: &[u32], norm: GroupNorm) -> Self {
+        Self {
+            groups: groups_of(z),
+            rates: k.iter().map(|&v| f64::from(v)).collect(),
+            norm,
+        }
+    }
+
+    /// `exp(−dist)` of group `m` between `a` and `b` (full-length points).
+    pub fn component(&self, m: usize, a: &[f64], b: &[f64]) -> f64 {
+        let g = &self.groups[m];
+        match self.norm {
+            GroupNorm::L1 => {
+                let s: f64 = g.iter().map(|&d| self.rates[d] * (a[d] - b[d]).abs()).sum();
+                (-s).exp()
+            }
+            GroupNorm::L2 => {
+                let s: f64 = g
+                    .iter()
+                    .map(|&d| {
+                        let t = self.rates[d] * (a[d] - b[d]);
+                        t * t
+                    })
+                    .sum();
+                (-s.sqrt()).exp()
+            }
+        }
+    }
+
+    /// `κ(a, b)` (unit prior variance).
+    pub fn eval(&self, a: &[f64], b: &[f64]) -> f64 {
+        let kg = self.groups.len() as f64;
+        (0..self.groups.len())
+            .map(|m| self.component(m, a, b))
+            .sum::<f64>()
+            / kg
+    }
+}
+
+/// Factorises the lower triangle of `a` in place (Par::Seq, deterministic). `None` if it is
+/// not positive definite.
+pub(crate) fn cholesky_lower(a: &mut Mat<f64>) -> Option<()> {
+    let mut buffer = MemBuffer::new(cholesky_in_place_scratch::<f64>(
+        a.nrows(),
+        Par::Seq,
+        Default::default(),
+    ));
+    cholesky_lower_with(a, &mut buffer)
+}
+
+/// Below this size a plain left-looking Cholesky beats faer's blocked one (measured 3× at
+/// n = 30, 1.7× at n = 50, even at n = 100; leaves hold ≤ S ≈ 100 points).
+const SMALL_CHOLESKY: usize = 96;
+
+/// Left-looking column Cholesky `A = LLᵀ` on the lower triangle (column-major, contiguous
+/// columns); zeroes the strict upper triangle. `None` at a non-positive pivot.
+fn cholesky_small(a: &mut Mat<f64>) -> Option<()> {
+    use faer::prelude::{Reborrow, ReborrowMut};
+    let n = a.nrows();
+    for j in 0..n {
+        let (left, mut right) = a.as_mut().split_at_col_mut(j);
+        let colj = right
+            .rb_mut()
+            .col_mut(0)
+            .try_as_col_major_mut()
+            .expect("owned faer matrices are column-contiguous")
+            .as_slice_mut();
+        for k in 0..j {
+            let colk = left
+                .rb()
+                .col(k)
+                .try_as_col_major()
+                .expect("owned faer matrices are column-contiguous")
+                .as_slice();
+            let ljk = colk[j];
+            if ljk != 0.0 {
+                for (c, &l) in colj[j..].iter_mut().zip(&colk[j..]) {
+                    *c -= ljk * l;
+                }
+            }
+        }
+        let d = colj[j];
+        if !(d > 0.0 && d.is_finite()) {
+            return None;
+        }
+        let sq = d.sqrt();
+        colj[j] = sq;
+        let inv = 1.0 / sq;
+        for v in &mut colj[j + 1..] {
+            *v *= inv;
+        }
+        for v in &mut colj[..j] {
+            *v = 0.0;
+        }
+    }
+    Some(())
+}
+
+/// Scratch memory for [`cholesky_lower_with`] on `n × n` matrices.
+pub(crate) fn cholesky_scratch(n: usize) -> MemBuffer {
+    MemBuffer::new(cholesky_in_place_scratch::<f64>(
+        n,
+        Par::Seq,
+        Default::default(),
+    ))
+}
+
+/// [`cholesky_lower`] with caller-provided scratch (from [`cholesky_scratch`]).
+pub(crate) fn cholesky_lower_with(a: &mut Mat<f64>, buffer: &mut MemBuffer) -> Option<()> {
+    let n = a.nrows();
+    if n == 0 {
+        return Some(());
+    }
+    if n <= SMALL_CHOLESKY {
+        return cholesky_small(a);
+    }
+    cholesky_in_place(
+        a.as_mut(),
+        Default::default(),
+        Par::Seq,
+        MemStack::new(buffer),
+        Default::default(),
+    )
+    .ok()?;
+    for j in 0..n {
+        for i in 0..j {
+            a[(i, j)] = 0.0;
+        }
+    }
+    Some(())
+}
+
+/// `log p(y) = −½ yᵀK⁻¹y − Σ log L_ii − (n/2) log 2π` of the factored `chol`; writes `L⁻¹y`
+/// into `rhs`.
+pub(crate) fn loglik_from_chol(chol: &Mat<f64>, y: &[f64], rhs: &mut Mat<f64>) -> f64 {
+    let n = y.len();
+    rhs.col_as_slice_mut(0).copy_from_slice(y);
+    solve_lower_triangular_in_place(chol.as_ref(), rhs.as_mut(), Par::Seq);
+    let quad: f64 = rhs.col_as_slice(0).iter().map(|v| v * v).sum();
+    let half_logdet: f64 = (0..n).map(|i| chol[(i, i)].ln()).sum();
+    -0.5 * quad - half_logdet - 0.5 * n as f64 * LN_2PI
+}
+
+/// The exact GP of one leaf with the additive Laplace kernel (ch. 8 §3.3–3.5).
+#[derive(Debug, Clone)]
+pub struct LeafGp {
+    kernel: AdditiveLaplace,
+    /// Inputs, row-major `n × d`.
+    x: Vec<f64>,
+    d: usize,
+    noise_var: f64,
+    chol: Mat<f64>,
+    alpha: Vec<f64>,
+    loglik: f64,
+    y_shift: f64,
+    y_scale: f64,
+}
+
+impl LeafGp {
+    /// Fits the GP to `x` (row-major `n × d`) and `y`; `standardize` rescales `y` to zero mean
+    /// and unit variance inside the model (predictions are returned in `y` units).
+    pub fn fit(
+        x: Vec<f64>,
+        d: usize,
+        y: &[f64],
+        kernel: AdditiveLaplace,
+        noise_var: f64,
+        standardize: bool,
+    ) -> Result<Self> {
+        let n = y.len();
+        if x.len() != n * d {
+            return Err(EboError::DimensionMismatch {
+                what: "leaf inputs (n × d)",
+                expected: n * d,
+                got: x.len(),
+            });
+        }
+        let (y_shift, y_scale) = scaling(y, standardize);
+        let ys: Vec<f64> = y.iter().map(|v| (v - y_shift) / y_scale).collect();
+        let nv = noise_var / (y_scale * y_scale);
+        let mut chol = Mat::<f64>::zeros(n, n);
+        for c in 0..n {
+            for r in c..n {
+                chol[(r, c)] = kernel.eval(&x[r * d..(r + 1) * d], &x[c * d..(c + 1) * d]);
+            }
+            chol[(c, c)] += nv;
+        }
+        cholesky_lower(&mut chol).ok_or_else(|| EboError::Numerical {
+            what: "leaf GP",
+            reason: format!(
+                "Gram of {n} points with noise variance {noise_var} is not positive definite"
+            ),
+        })?;
+        Self::from_chol(x, d, &ys, kernel, nv, chol, y_shift, y_scale)
+    }
+
+    /// Builds the GP from an already factored `K + σ²I` (in model units).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn from_chol(
+        x: Vec<f64>,
+        d: usize,
+        ys: &[f64],
+        kernel: AdditiveLaplace,
+        model_noise_var: f64,
+        chol: Mat<f64>,
+        y_shift: f64,
+        y_scale: f64,
+    ) -> Result<Self> {
+        let n = ys.len();
+        let mut rhs = Mat::<f64>::zeros(n, 1);
+        let loglik = loglik_from_chol(&chol, ys, &mut rhs);
+        // alpha = L^-T (L^-1 y)
+        faer::linalg::triangular_solve::solve_upper_triangular_in_place(
+            chol.as_ref().transpose(),
+            rhs.as_mut(),
+            Par::Seq,
+        );
+        let alpha = rhs.col_as_slice(0).to_vec();
+        Ok(Self {
+            kernel,
+            x,
+            d,
+            noise_var: model_noise_var,
+            chol,
+            alpha,
+            loglik,
+            y_shift,
+            y_scale,
+        })
+    }
+
+    /// Number of observations.
+    pub fn n(&self) -> usize {
+        self.alpha.len()
+    }
+
+    /// The kernel.
+    pub fn kernel(&self) -> &AdditiveLaplace {
+        &self.kernel
+    }
+
+    /// `log p(y | X, z, k)` in model units (§1.1).
+    pub fn loglik(&self) -> f64 {
+        self.loglik
+    }
+
+    /// Posterior mean and predictive standard deviation of `y` (latent variance plus the
+    /// observation noise, §9 item 14) at `x`.
+    pub fn predict(&self, x: &[f64]) -> (f64, f64) {
+        let (mu, var) = self.predict_from_k(
+            (0..self.n())
+                .map(|i| self.kernel.eval(x, &self.x[i * self.d..(i + 1) * self.d]))
+                .collect(),
+        );
+        (mu, var.sqrt())
+    }
+
+    fn predict_from_k(&self, k: Vec<f64>) -> (f64, f64) {
+        let n = self.n();
+        let mu: f64 = k.iter().zip(&self.alpha).map(|(a, b)| a * b).sum();
+        let mut rhs = Mat::from_fn(n, 1, |i, _| k[i]);
+        solve_lower_triangular_in_place(self.chol.as_ref(), rhs.as_mut(), Par::Seq);
+        let q: f64 = rhs.col_as_slice(0).iter().map(|v| v * v).sum();
+        let var = (1.0 - q).max(0.0) + self.noise_var;
+        (
+            self.y_shift + self.y_scale * mu,
+            var * self.y_scale * self.y_scale,
+        )
+    }
+
+    /// `η(x) = (f* − μ(x))/σ(x)` (ch. 8 §3.5), minimised.
+    pub fn eta(&self, x: &[f64], f_star: f64) -> f64 {
+        let (mu, sd) = self.predict(x);
+        (f_star - mu) / sd
+    }
+
+    /// The other groups' kernel terms `Σ_{g≠m} exp(−dist_g(anchor, x_i))` for every
+    /// observation `i` (shared by all points that only change group `m`'s coordinates).
+    pub fn block_rest(&self, anchor: &[f64], m: usize) -> Vec<f64> {
+        (0..self.n())
+            .map(|i| {
+                let xi = &self.x[i * self.d..(i + 1) * self.d];
+                (0..self.kernel.groups.len())
+                    .filter(|&g| g != m)
+                    .map(|g| self.kernel.component(g, anchor, xi))
+                    .sum()
+            })
+            .collect()
+    }
+
+    /// `η` at the points `anchor` with the coordinates of group `m` replaced by each row of
+    /// `us` (`|A_m|` values per row): one blocked triangular solve for all of them; `rest` is
+    /// [`LeafGp::block_rest`] of `(anchor, m)`.
+    pub fn eta_block(
+        &self,
+        anchor: &[f64],
+        m: usize,
+        rest: &[f64],
+        us: &[Vec<f64>],
+        f_star: f64,
+    ) -> Vec<f64> {
+        let n = self.n();
+        let p = us.len();
+        let kg = self.kernel.groups.len() as f64;
+        let dims = &self.kernel.groups[m];
+        let mut pt = anchor.to_vec();
+        let mut kmat = Mat::<f64>::zeros(n, p);
+        for (c, u) in us.iter().enumerate() {
+            for (j, &dd) in dims.iter().enumerate() {
+                pt[dd] = u[j];
+            }
+            for i in 0..n {
+                let xi = &self.x[i * self.d..(i + 1) * self.d];
+                kmat[(i, c)] = (rest[i] + self.kernel.component(m, &pt, xi)) / kg;
+            }
+        }
+        let means: Vec<f64> = (0..p)
+            .map(|c| (0..n).map(|i| kmat[(i, c)] * self.alpha[i]).sum())
+            .collect();
+        if n > 0 {
+            solve_lower_triangular_in_place(self.chol.as_ref(), kmat.as_mut(), Par::Seq);
+        }
+        (0..p)
+            .map(|c| {
+                let q: f64 = kmat.col_as_slice(c).iter().map(|v| v * v).sum();
+                let var = ((1.0 - q).max(0.0) + self.noise_var) * self.y_scale * self.y_scale;
+                let mu = self.y_shift + self.y_scale * means[c];
+                (f_star - mu) / var.sqrt()
+            })
+            .collect()
+    }
+}
+
+/// `(shift, scale)` of `y`: `(0, 1)` unless standardising (then mean and sd, sd ≥ 1e-12).
+pub(crate) fn scaling(y: &[f64], standardize: bool) -> (f64, f64) {
+    if !standardize || y.len() < 2 {
+        return (0.0, 1.0);
+    }
+    let n = y.len() as f64;
+    let mean = y.iter().sum::<f64>() / n;
+    let var = y.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n;
+    (mean, var.sqrt().max(1e-12))
+}

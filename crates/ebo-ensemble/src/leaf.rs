@@ -1,0 +1,125 @@
+//! The leaf worker (ch. 8 §3.1 `leaf_worker`) and its serialisable task/result types (§8
+//! "Distributed"): Gibbs over `(z, k)` on the leaf's data (§3.4), then the block-coordinate
+//! batch of `quota` candidates (§3.5) with their `η`. An empty leaf returns uniform points of
+//! its box with `η = f*` (§9 item 23).
+
+use crate::acquisition::block_coordinate_batch;
+use crate::config::EboConfig;
+use crate::error::Result;
+use crate::gibbs::{leaf_gibbs, prior_draw};
+use crate::laplace::{AdditiveLaplace, LeafGp};
+use crate::rng::{stream, Purpose};
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// Everything one leaf worker needs (shipped to an MPI rank as is).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LeafTask {
+    /// Leaf index in this iteration's partition (part of the worker's seed).
+    pub leaf: usize,
+    /// Iteration `t` (part of the seed).
+    pub iteration: u64,
+    /// Lower corner of the box.
+    pub lo: Vec<f64>,
+    /// Upper corner of the box.
+    pub hi: Vec<f64>,
+    /// Leaf inputs, row-major `n × d` (unit cube).
+    pub x: Vec<f64>,
+    /// Leaf observations.
+    pub y: Vec<f64>,
+    /// Number of candidates to return.
+    pub quota: usize,
+    /// Starting grouping (the synchronised one of the previous iteration).
+    pub z0: Vec<usize>,
+    /// Starting cut rates.
+    pub k0: Vec<u32>,
+    /// The acquisition target `f*`.
+    pub f_star: f64,
+}
+
+/// What a leaf worker returns (ch. 8 §8 `LeafResult`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LeafResult {
+    /// Leaf index.
+    pub leaf: usize,
+    /// Candidates (unit cube).
+    pub cands: Vec<Vec<f64>>,
+    /// Their `η` under the leaf GP.
+    pub eta: Vec<f64>,
+    /// Final grouping of the leaf chain (`None` for an empty leaf: it does not vote).
+    pub z: Option<Vec<usize>>,
+    /// Final cut rates (`None` for an empty leaf).
+    pub k: Option<Vec<u32>>,
+    /// Seconds spent in the Gibbs sampler.
+    pub gibbs_secs: f64,
+    /// Seconds spent in the acquisition.
+    pub acq_secs: f64,
+}
+
+/// Runs one leaf (§3.1). Deterministic given the task, the configuration and `seed`: its
+/// random stream is keyed by `(seed, iteration, leaf)`.
+pub fn leaf_worker(task: &LeafTask, cfg: &EboConfig, d: usize) -> Result<LeafResult> {
+    let mut rng = stream(cfg.seed, task.iteration, task.leaf as u64, Purpose::Leaf);
+    let n = task.y.len();
+    if n == 0 {
+        let cands = (0..task.quota)
+            .map(|_| {
+                (0..d)
+                    .map(|j| task.lo[j] + rng.random::<f64>() * (task.hi[j] - task.lo[j]))
+                    .collect()
+            })
+            .collect();
+        return Ok(LeafResult {
+            leaf: task.leaf,
+            cands,
+            eta: vec![task.f_star; task.quota],
+            z: None,
+            k: None,
+            gibbs_secs: 0.0,
+            acq_secs: 0.0,
+        });
+    }
+    let t0 = Instant::now();
+    let (gp, z, k) = if cfg.gibbs_sweeps > 0 {
+        let (z0, k0) = if cfg.warm_start {
+            (task.z0.clone(), task.k0.clone())
+        } else {
+            prior_draw(d, cfg, &mut rng)
+        };
+        let fit = leaf_gibbs(&task.x, d, &task.y, &z0, &k0, cfg, &mut rng)?;
+        (fit.gp, fit.z, fit.k)
+    } else {
+        let kernel = AdditiveLaplace::new(&task.z0, &task.k0, cfg.group_norm);
+        let gp = LeafGp::fit(
+            task.x.clone(),
+            d,
+            &task.y,
+            kernel,
+            cfg.noise_sd * cfg.noise_sd,
+            cfg.standardize_y,
+        )?;
+        (gp, task.z0.clone(), task.k0.clone())
+    };
+    let gibbs_secs = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let cands = block_coordinate_batch(
+        &gp,
+        &task.lo,
+        &task.hi,
+        task.quota,
+        task.f_star,
+        cfg,
+        &mut rng,
+    )?;
+    let eta = cands.iter().map(|c| gp.eta(c, task.f_star)).collect();
+    Ok(LeafResult {
+        leaf: task.leaf,
+        cands,
+        eta,
+        z: Some(z),
+        k: Some(k),
+        gibbs_secs,
+        acq_secs: t1.elapsed().as_secs_f64(),
+    })
+}

@@ -1,0 +1,49 @@
+//! # ebo-ensemble
+//!
+//! Scaling Bayesian optimisation to tens of thousands of observations (thesis ch. 8):
+//!
+//! - [`ebo`]: Ensemble Bayesian Optimization (§3) as an ask/tell [`BatchOptimizer`] with a
+//!   serde checkpoint: [`mondrian`] partitions (§3.2), per-leaf additive Laplace GPs
+//!   ([`laplace`]) with the joint Gibbs sampler over grouping and cut rates ([`gibbs`],
+//!   §3.3–3.4), the block-coordinate acquisition ([`acquisition`], §3.5), quotas ([`budget`],
+//!   §3.6), the log-det batch filter ([`filter`], §3.7) and the synchronisation of `(z, k)`
+//!   ([`sync`], §3.8); PBO (§3.9) is [`EboConfig::pbo`].
+//! - [`executor`]: leaf workers on rayon (results independent of the thread count); with the
+//!   `mpi` feature, `mpi_exec` runs them across MPI ranks.
+//! - [`config`]: every hyperparameter of the §3.10 table.
+//! - [`skl`]: structural kernel learning with Add-GP-UCB (§2); [`baselines`]: CEM and TuRBO-1
+//!   (§7).
+//!
+//! Everything works on the unit cube; asked and told points are in the objective's units.
+//!
+//! Not implemented yet: the sparse tile back-ends of §3.3 (`TileCoding`, `MondrianGrid`; the
+//! exact Laplace back-end, their `L → ∞` limit and the default, is), per-layer cut counts,
+//! BO-SVI / BO-Add-SVI (§7), the JSONL history and `cargo xtask reproduce ch8`.
+
+#![warn(missing_docs)]
+
+pub mod acquisition;
+pub mod baselines;
+pub mod budget;
+pub mod config;
+pub mod ebo;
+pub mod error;
+pub mod executor;
+pub mod filter;
+pub mod gibbs;
+pub mod laplace;
+pub mod leaf;
+pub mod mondrian;
+#[cfg(feature = "mpi")]
+pub mod mpi_exec;
+pub mod rng;
+pub mod skl;
+pub mod sync;
+
+pub use baselines::{Cem, CemConfig, Turbo, TurboConfig};
+pub use config::{EboConfig, FStar, FilterKind, GroupNorm, NewGroupPrior, PartitionKind};
+pub use ebo::{BatchOptimizer, EboOptimizer, EboState, Failure, IterationTimings, PendingBatch};
+pub use error::{EboError, Result};
+pub use executor::{simulated_makespan, Executor, Local};
+pub use leaf::{leaf_worker, LeafResult, LeafTask};
+pub use skl::{SklConfig, SklOptimizer};

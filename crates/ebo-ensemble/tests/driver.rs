@@ -1,0 +1,362 @@
+//! EBO driver: determinism across thread counts, checkpoint/resume, bad input, and that it
+//! optimises.
+
+use bo_acquisition::{check_input, EvalError, Objective};
+use ebo_ensemble::{BatchOptimizer, EboConfig, EboError, EboOptimizer, FStar, Local};
+
+/// `f(x) = −Σ (x_j − c_j)²` on `[−1, 2]^d` (max 0 at c), optionally failing on a region.
+struct Bowl {
+    d: usize,
+    fail_above: Option<f64>,
+    nan_above: Option<f64>,
+}
+
+impl Objective for Bowl {
+    fn name(&self) -> &str {
+        "bowl"
+    }
+    fn dim(&self) -> usize {
+        self.d
+    }
+    fn bounds(&self) -> Vec<(f64, f64)> {
+        vec![(-1.0, 2.0); self.d]
+    }
+    fn eval(&self, x: &[f64]) -> Result<f64, EvalError> {
+        check_input(self, x)?;
+        if self.fail_above.is_some_and(|t| x[0] > t) {
+            return Err(EvalError::Failed {
+                name: "bowl".into(),
+                reason: "simulated crash".into(),
+            });
+        }
+        if self.nan_above.is_some_and(|t| x[0] > t) {
+            return Ok(f64::NAN);
+        }
+        Ok(-x
+            .iter()
+            .enumerate()
+            .map(|(j, v)| (v - 0.3 - 0.1 * j as f64).powi(2))
+            .sum::<f64>())
+    }
+    fn optimum(&self) -> Option<f64> {
+        Some(0.0)
+    }
+}
+
+fn small_cfg(seed: u64) -> EboConfig {
+    EboConfig {
+        batch_size: 6,
+        max_leaves: 8,
+        split_threshold: 12,
+        leaf_overlap: 0.02,
+        noise_sd: 0.05,
+        f_star: FStar::Known(0.2),
+        opt_n: 60,
+        local_max_evals: 15,
+        gibbs_sweeps: 2,
+        min_candidates_per_leaf: 4,
+        seed,
+        ..EboConfig::push14()
+    }
+}
+
+fn seeded(opt: &mut EboOptimizer, obj: &Bowl, n: usize) {
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(77);
+    for _ in 0..n {
+        let x: Vec<f64> = (0..obj.d)
+            .map(|_| -1.0 + 3.0 * rand::Rng::random::<f64>(&mut rng))
+            .collect();
+        let plain = Bowl {
+            d: obj.d,
+            fail_above: None,
+            nan_above: None,
+        };
+        let y = plain.eval(&x).unwrap();
+        opt.tell(&x, y).unwrap();
+    }
+}
+
+#[test]
+fn batch_is_identical_for_one_and_two_threads() {
+    let obj = Bowl {
+        d: 3,
+        fail_above: None,
+        nan_above: None,
+    };
+    let mut batches = Vec::new();
+    for threads in [1, 2] {
+        let mut opt = EboOptimizer::for_objective(&obj, small_cfg(1)).unwrap();
+        seeded(&mut opt, &obj, 60);
+        let exec = Local::with_threads(threads).unwrap();
+        let mut all = Vec::new();
+        for _ in 0..2 {
+            let b = opt.ask_with(6, &exec).unwrap();
+            for x in &b {
+                opt.tell(x, obj.eval(x).unwrap()).unwrap();
+            }
+            all.push(b);
+        }
+        assert!(opt.state().timings.last().unwrap().n_leaves > 1);
+        batches.push((all, opt.state().z.clone(), opt.state().k.clone()));
+    }
+    assert_eq!(batches[0], batches[1]);
+}
+
+#[test]
+fn resume_continues_identically_and_keeps_every_observation() {
+    let obj = Bowl {
+        d: 2,
+        fail_above: None,
+        nan_above: None,
+    };
+    let dir = std::env::temp_dir().join(format!("ebo-ckpt-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let ckpt = dir.join("state.json");
+    let cfg = small_cfg(2);
+    // Uninterrupted: 4 iterations.
+    let mut a = EboOptimizer::for_objective(&obj, cfg.clone()).unwrap();
+    seeded(&mut a, &obj, 30);
+    a.run(&obj, 4, 6, None, &mut |_| {}).unwrap();
+    // Interrupted after 2 iterations and again in the middle of the 3rd batch.
+    let mut b = EboOptimizer::for_objective(&obj, cfg.clone()).unwrap();
+    seeded(&mut b, &obj, 30);
+    let mut seen = Vec::new();
+    b.run(&obj, 2, 6, Some(&ckpt), &mut |s| seen.push(s.iteration))
+        .unwrap();
+    assert_eq!(seen, vec![1, 2]);
+    drop(b);
+    let mut c = EboOptimizer::resume(&ckpt, &cfg, &obj.bounds()).unwrap();
+    assert_eq!(c.state().iteration, 2);
+    let batch = c.ask(6).unwrap();
+    for x in &batch[..3] {
+        c.tell(x, obj.eval(x).unwrap()).unwrap();
+    }
+    c.save(&ckpt).unwrap();
+    drop(c);
+    let mut d = EboOptimizer::resume(&ckpt, &cfg, &obj.bounds()).unwrap();
+    let rest = d.ask(6).unwrap();
+    assert_eq!(
+        rest,
+        batch[3..].to_vec(),
+        "asking again returns the outstanding points"
+    );
+    assert_eq!(d.n_obs(), 30 + 12 + 3);
+    d.run(&obj, 2, 6, Some(&ckpt), &mut |_| {}).unwrap();
+    assert_eq!(d.state().iteration, 4);
+    assert_eq!(d.state().x, a.state().x);
+    assert_eq!(d.state().y, a.state().y);
+    assert_eq!(d.n_obs(), 30 + 24);
+    // A checkpoint from another configuration is refused, naming the field.
+    let other = EboConfig {
+        split_threshold: 13,
+        ..cfg.clone()
+    };
+    let err = EboOptimizer::resume(&ckpt, &other, &obj.bounds()).unwrap_err();
+    assert!(
+        matches!(&err, EboError::CheckpointMismatch { field, .. } if field == "config.split_threshold"),
+        "{err}"
+    );
+    let err = EboOptimizer::resume(&ckpt, &cfg, &[(0.0, 1.0); 2]).unwrap_err();
+    assert!(matches!(err, EboError::CheckpointMismatch { .. }));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn bad_input_is_an_error_or_a_documented_recovery() {
+    let obj = Bowl {
+        d: 2,
+        fail_above: Some(1.2),
+        nan_above: None,
+    };
+    // Batch size 0.
+    let mut opt = EboOptimizer::for_objective(&obj, small_cfg(3)).unwrap();
+    let e = opt.ask(0).unwrap_err();
+    assert!(e.to_string().contains("batch size"), "{e}");
+    let e = EboOptimizer::for_objective(
+        &obj,
+        EboConfig {
+            batch_size: 0,
+            ..small_cfg(3)
+        },
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("batch_size"), "{e}");
+    // More leaves than points: the tree stops early (no leaf above S), every candidate is fine.
+    let mut opt = EboOptimizer::for_objective(
+        &obj,
+        EboConfig {
+            max_leaves: 500,
+            split_threshold: 2,
+            ..small_cfg(3)
+        },
+    )
+    .unwrap();
+    seeded(&mut opt, &obj, 10);
+    let b = opt.ask(6).unwrap();
+    assert_eq!(b.len(), 6);
+    assert!(opt.state().timings[0].n_leaves <= 10);
+    // PBO with more leaves than points: empty leaves propose uniform candidates.
+    let mut pbo = EboOptimizer::for_objective(
+        &obj,
+        EboConfig {
+            max_leaves: 40,
+            ..small_cfg(3)
+        }
+        .pbo(),
+    )
+    .unwrap();
+    seeded(&mut pbo, &obj, 10);
+    let b = pbo.ask(6).unwrap();
+    assert_eq!(b.len(), 6);
+    assert_eq!(pbo.state().timings[0].n_leaves, 40);
+    assert!(pbo.state().timings[0].leaf_sizes.contains(&0));
+    let boxes = pbo.state().fixed_boxes.clone().unwrap();
+    for x in &b {
+        pbo.tell(x, 0.0).unwrap();
+    }
+    pbo.ask(6).unwrap();
+    assert_eq!(
+        pbo.state().fixed_boxes.as_ref(),
+        Some(&boxes),
+        "PBO keeps its partition"
+    );
+    // An objective that fails on part of the batch: the rest is kept, failures recorded.
+    let mut opt = EboOptimizer::for_objective(&obj, small_cfg(4)).unwrap();
+    seeded(&mut opt, &obj, 20);
+    opt.run(&obj, 3, 6, None, &mut |_| {}).unwrap();
+    let st = opt.state();
+    assert_eq!(st.iteration, 3);
+    assert_eq!(
+        st.y.len() + st.failures.len(),
+        20 + 18,
+        "no evaluation lost"
+    );
+    assert!(st
+        .failures
+        .iter()
+        .all(|f| f.x[0] > 1.2 && f.reason.contains("simulated crash")));
+    // NaN rewards: tell refuses them (nothing recorded), run records them as failures.
+    let nan_obj = Bowl {
+        d: 2,
+        fail_above: None,
+        nan_above: Some(0.5),
+    };
+    let mut opt = EboOptimizer::for_objective(&nan_obj, small_cfg(5)).unwrap();
+    let e = opt.tell(&[0.0, 0.0], f64::NAN).unwrap_err();
+    assert!(matches!(e, EboError::NonFinite { .. }), "{e}");
+    assert_eq!(opt.n_obs(), 0);
+    let e = opt.tell(&[0.0], 1.0).unwrap_err();
+    assert!(matches!(e, EboError::DimensionMismatch { .. }));
+    seeded(&mut opt, &obj, 20);
+    opt.run(&nan_obj, 2, 6, None, &mut |_| {}).unwrap();
+    let st = opt.state();
+    assert!(st.y.iter().all(|v| v.is_finite()));
+    assert_eq!(st.y.len() + st.failures.len(), 20 + 12);
+    // Invalid settings name themselves.
+    for (cfg, name) in [
+        (
+            EboConfig {
+                leaf_overlap: -0.1,
+                ..small_cfg(0)
+            },
+            "leaf_overlap",
+        ),
+        (
+            EboConfig {
+                noise_sd: f64::NAN,
+                ..small_cfg(0)
+            },
+            "noise_sd",
+        ),
+        (
+            EboConfig {
+                initial_z: Some(vec![0, 0, 0]),
+                ..small_cfg(0)
+            },
+            "z",
+        ),
+        (
+            EboConfig {
+                gibbs_sweeps: 0,
+                ..small_cfg(0)
+            },
+            "gibbs_sweeps",
+        ),
+    ] {
+        let e = EboOptimizer::for_objective(&obj, cfg).unwrap_err();
+        assert!(e.to_string().contains(name), "{e}");
+    }
+    let e = EboOptimizer::new(vec![(0.0, 0.0)], small_cfg(0)).unwrap_err();
+    assert!(e.to_string().contains("dimension 0"), "{e}");
+}
+
+#[test]
+fn parity_flags_run_and_known_structure_is_kept_without_gibbs() {
+    let obj = Bowl {
+        d: 3,
+        fail_above: None,
+        nan_above: None,
+    };
+    for cfg in [
+        EboConfig {
+            warm_start: false,
+            ..small_cfg(8)
+        },
+        EboConfig {
+            filter: ebo_ensemble::FilterKind::Heuristic,
+            ..small_cfg(8)
+        },
+        EboConfig {
+            new_group_prior: ebo_ensemble::NewGroupPrior::Single,
+            standardize_y: true,
+            ..small_cfg(8)
+        },
+        EboConfig {
+            gibbs_sweeps: 0,
+            initial_z: Some(vec![0, 1, 1]),
+            initial_k: Some(vec![4, 6, 8]),
+            ..small_cfg(8)
+        },
+    ] {
+        let mut opt = EboOptimizer::for_objective(&obj, cfg.clone()).unwrap();
+        seeded(&mut opt, &obj, 40);
+        opt.run(&obj, 2, 6, None, &mut |_| {}).unwrap();
+        assert_eq!(opt.n_obs(), 52);
+        if cfg.gibbs_sweeps == 0 {
+            assert_eq!(opt.state().z.as_deref(), Some(&[0, 1, 1][..]));
+            assert_eq!(opt.state().k.as_deref(), Some(&[4, 6, 8][..]));
+        }
+    }
+}
+
+#[test]
+fn ebo_beats_random_search_on_a_bowl() {
+    let obj = Bowl {
+        d: 3,
+        fail_above: None,
+        nan_above: None,
+    };
+    let mut opt = EboOptimizer::for_objective(&obj, small_cfg(6)).unwrap();
+    seeded(&mut opt, &obj, 40);
+    let init_best = opt.best().unwrap().1;
+    opt.run(&obj, 6, 6, None, &mut |_| {}).unwrap();
+    let ebo_best = opt.best().unwrap().1;
+    // Random search with the same 36 extra evaluations, averaged over 20 seeds.
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(5);
+    let mut rs = 0.0;
+    for _ in 0..20 {
+        let mut b = f64::NEG_INFINITY;
+        for _ in 0..36 {
+            let x: Vec<f64> = (0..3)
+                .map(|_| -1.0 + 3.0 * rand::Rng::random::<f64>(&mut rng))
+                .collect();
+            b = b.max(obj.eval(&x).unwrap());
+        }
+        rs += b.max(init_best) / 20.0;
+    }
+    assert!(
+        ebo_best > rs,
+        "EBO {ebo_best} vs random {rs} (init {init_best})"
+    );
+    assert!(ebo_best > -0.1, "EBO best {ebo_best}");
+}
