@@ -1,6 +1,6 @@
 //! Kitchen2D evaluation speed (issue 6 "Speed"): one pour (500 particles), one scoop (1000
 //! particles) and one top-down push, each a full score-function evaluation from a fresh
-//! world. Results feed `docs/performance-kitchen2d.md` (evaluations per minute).
+//! world. Results feed `docs/performance-sims.md` (evaluations per minute).
 //!
 //! The inputs are fixed legal points that simulate the whole primitive (an illegal point
 //! returns −1 without simulating and would time nothing): a pour that tilts by 3 rad, a scoop

@@ -2,7 +2,7 @@
 //! push-14D evaluated with rayon on 1 and 2 threads (EBO evaluates batches of 100).
 //!
 //! Inputs are seeded uniform points of each box, drawn once, so every run times the same
-//! actions. Results feed `docs/performance-objectives.md`.
+//! actions. Results feed `docs/performance-sims.md`.
 
 use bo_acquisition::objective::{from_unit, Objective};
 use bo_benchmarks::prelude::*;

@@ -6,9 +6,11 @@ use clap::{Parser, Subcommand};
 
 mod bench_report;
 mod plan;
+mod pr2_urdf;
 mod reproduce;
 mod sim;
 mod sim_kitchen2d;
+mod sim_kitchen3d;
 
 #[derive(Parser)]
 #[command(name = "xtask", about = "Strong Priors reproduction and tooling")]
@@ -29,6 +31,8 @@ enum Cmd {
     BenchReport(bench_report::BenchReportArgs),
     /// Solve plain PDDL and print the plan: `cargo xtask plan --domain d.pddl --problem p.pddl`.
     Plan(plan::PlanArgs),
+    /// Derive the shipped PR2 URDF from the reference facts: `cargo xtask pr2-urdf`.
+    Pr2Urdf(pr2_urdf::Pr2UrdfArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -38,6 +42,7 @@ fn main() -> anyhow::Result<()> {
         Cmd::Sim(args) => sim::run(&args),
         Cmd::BenchReport(args) => bench_report::run(&args),
         Cmd::Plan(args) => plan::run(&args),
+        Cmd::Pr2Urdf(args) => pr2_urdf::run(&args),
         Cmd::List => {
             for (chapter, what) in reproduce::CHAPTERS {
                 println!("{chapter:6} {what}");

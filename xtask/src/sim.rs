@@ -22,6 +22,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
+#[path = "sim_speed.rs"]
+mod speed;
+
 /// Arguments of `cargo xtask sim`.
 #[derive(Args, Debug)]
 pub struct SimArgs {
@@ -41,13 +44,19 @@ pub enum SimTask {
     Push4(SingleArgs),
     /// Kitchen2D (ch. 3): pour, scoop, top-down push or the coffee scene.
     Kitchen2d(crate::sim_kitchen2d::Kitchen2dArgs),
+    /// Kitchen3D (ch. 3): the PR2 pouring, scooping or picking, rendered from a fixed camera.
+    Kitchen3d(crate::sim_kitchen3d::Kitchen3dArgs),
+    /// Measure evaluation speed (push-3D/14D, rover-60D, Kitchen2D, particles) and print it.
+    Speed(speed::SpeedArgs),
 }
 
 /// How to choose the action and where to draw it.
 #[derive(Args, Debug)]
 pub struct ActionArgs {
-    /// The action: numbers separated by commas or spaces, or a file holding them.
-    #[arg(long, num_args = 1.., allow_hyphen_values = true, conflicts_with_all = ["random", "best_of"])]
+    /// The action: one argument holding the numbers separated by commas (or spaces, quoted),
+    /// or a file holding them. Exactly one value, so that a leading minus sign is read as a
+    /// number and the flags after it (`--out`) stay flags.
+    #[arg(long, num_args = 1, allow_hyphen_values = true, conflicts_with_all = ["random", "best_of"])]
     pub x: Option<Vec<String>>,
     /// Use one uniformly random action drawn from `--seed`.
     #[arg(long)]
@@ -105,6 +114,8 @@ pub fn run(args: &SimArgs) -> Result<()> {
             render_task(&task, &s.action)
         }
         SimTask::Kitchen2d(k) => crate::sim_kitchen2d::run(k),
+        SimTask::Kitchen3d(k) => crate::sim_kitchen3d::run(k),
+        SimTask::Speed(a) => speed::run(a),
     }
 }
 

@@ -9,20 +9,24 @@
 //!   push-14D) `Objective`s;
 //! * [`synthetic`]: the ch. 6 §7 test functions (Branin, Hartmann 3/6, Eggholder, Shekel,
 //!   Michalewicz) and seeded GP / additive-GP prior draws with exact maxima;
-//! * [`datasets`]: the Boston housing and breast-cancer (WDBC) CSVs of the ch. 6 E3 NN-tuning
-//!   tasks.
+//! * [`datasets`]: the Boston housing and breast-cancer CSVs of the ch. 6 E3 NN-tuning tasks;
+//! * [`nn_tuning`]: those tasks as objectives (a `tanh` network trained by Levenberg–Marquardt
+//!   with candle, scored on validation data).
 
 pub mod datasets;
+pub mod nn_tuning;
 pub mod push;
 pub mod rover;
 pub mod rover_obstacles;
 pub mod synthetic;
 
+pub use nn_tuning::{NnTask, NnTuning};
 pub use push::{push14, push3, push3_random_goal, push4, push4_random_goal, PushObjective};
 pub use rover::{EndpointMode, Rover60};
 
 /// The names most users need: `use bo_benchmarks::prelude::*;`.
 pub mod prelude {
+    pub use crate::nn_tuning::{NnTask, NnTuning};
     pub use crate::push::{
         push14, push3, push3_random_goal, push4, push4_random_goal, PushObjective,
     };

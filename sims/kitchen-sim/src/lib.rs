@@ -23,6 +23,7 @@
 
 pub mod error;
 pub mod k2d;
+pub mod k3d;
 pub mod push;
 
 pub use error::{check_box, SimError};

@@ -150,6 +150,14 @@ fn bad_states_and_actions_are_errors() {
         ..DiscPushParams::default()
     };
     assert!(DiscPushWorld::free_space(p).is_err());
+    // Parameters changed after construction (a public field) are re-checked per transition.
+    let mut w2 = DiscPushWorld::map_m2(DiscPushParams::default()).unwrap();
+    w2.params.noise.offset_sd = f64::NAN;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let e = w2
+        .transition([3.0, 3.0], &a, Some(&mut rng), None)
+        .unwrap_err();
+    assert!(e.to_string().contains("offset noise sd"), "{e}");
 }
 
 #[test]

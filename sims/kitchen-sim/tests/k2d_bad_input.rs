@@ -253,3 +253,28 @@ fn primitives_reject_nan_and_wrong_holdings() {
     };
     assert!(World::new(bad, 0).is_err());
 }
+
+#[test]
+fn bad_task_settings_are_errors_not_silent_defaults() {
+    // The settings are public fields: NaN or negative noise, or a NaN speed, must be reported,
+    // not turned into "no noise" or a NaN score.
+    let x = [-3.0, 0.0, 0.0, 0.5, 3.0, 0.0];
+    for noise in [f64::NAN, -0.01, f64::INFINITY] {
+        let task = PushTask {
+            velocity_noise: noise,
+            ..PushTask::default()
+        };
+        let e = task.score(&x, 0).unwrap_err();
+        assert!(e.to_string().contains("push velocity noise"), "{e}");
+    }
+    let task = PushTask {
+        speed: f64::NAN,
+        ..PushTask::default()
+    };
+    let e = task.score(&x, 0).unwrap_err();
+    assert!(e.to_string().contains("push speed"), "{e}");
+    // A pour settings object with an invalid world is rejected before simulating.
+    let mut pour = PourTask::default();
+    pour.world.dt = f64::NAN;
+    assert!(pour.score(&GOOD_POUR, 0).is_err());
+}

@@ -179,6 +179,20 @@ fn bad_input_is_an_error_naming_the_value() {
     assert!(p3.reward(&[0.0, 2.0, 5.0], None).is_ok(), "r_x = 0 is fine");
     assert!(Push3::new([f64::NAN, 0.0]).is_err());
     assert!(Push14::new().with_noise_sd(-0.1).is_err());
+    // Public fields set after construction are re-checked at evaluation time, so a NaN noise
+    // level or goal is an error (not a panic in the noise sampler, not a NaN reward).
+    let mut bad = Push14::new();
+    bad.velocity_noise_sd = f64::NAN;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let e = bad.reward(&aimed_push14(), Some(&mut rng)).unwrap_err();
+    assert!(e.to_string().contains("velocity noise sd"), "{e}");
+    let mut bad3 = Push3::new([1.0, 1.0]).unwrap();
+    bad3.goal = [f64::NAN, 0.0];
+    let e = bad3.reward(&[-3.0, -1.0, 5.0], None).unwrap_err();
+    assert!(e.to_string().contains("goal x"), "{e}");
+    let mut bad4 = Push4::new([1.0, 1.0]).unwrap();
+    bad4.velocity_noise_sd = -1.0;
+    assert!(bad4.reward(&[-3.0, -1.0, 0.3, 5.0], None).is_err());
     // Hands starting inside an object are not rejected (position correction separates them).
     let mut inside = aimed_push14();
     inside[0] = 0.0;

@@ -7,9 +7,13 @@ use serde::Serialize;
 use std::path::{Path, PathBuf};
 
 pub mod ch2;
+pub mod ch6;
 
 /// Every chapter `reproduce` knows, with a one-line description.
-pub const CHAPTERS: &[(&str, &str)] = &[("ch2", "GP prior and posterior (thesis Fig. 2-1)")];
+pub const CHAPTERS: &[(&str, &str)] = &[
+    ("ch2", "GP prior and posterior (thesis Fig. 2-1)"),
+    ("ch6", "max-value BO: MES, EST, Add-MES (experiments E0-E6)"),
+];
 
 /// How much compute a reproduction spends.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
@@ -56,6 +60,7 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
     for chapter in chapters {
         let outcome = match chapter {
             "ch2" => ch2::run(args)?,
+            "ch6" => ch6::run(args)?,
             other => bail!("unknown chapter {other:?}; `cargo xtask list` shows the known ones"),
         };
         if !outcome.all_pass() {

@@ -408,13 +408,26 @@ impl ScoreTask for PushTask {
 
     fn evaluate(&self, x: &[f64], seed: u64, record_every: u64) -> Result<Evaluation, K2dError> {
         check_ranges("push", x, &PUSH_NAMES, &self.bounds)?;
-        let noise = Normal::new(0.0, self.velocity_noise.max(0.0)).map_err(|_| {
-            K2dError::InvalidParameter {
+        if !(self.velocity_noise.is_finite() && self.velocity_noise >= 0.0) {
+            return Err(K2dError::InvalidParameter {
                 what: "push velocity noise",
                 value: self.velocity_noise,
                 reason: "must be a finite non-negative standard deviation",
-            }
-        })?;
+            });
+        }
+        if !(self.speed.is_finite() && self.speed >= 0.0) {
+            return Err(K2dError::InvalidParameter {
+                what: "push speed",
+                value: self.speed,
+                reason: "must be finite and non-negative",
+            });
+        }
+        let noise =
+            Normal::new(0.0, self.velocity_noise).map_err(|_| K2dError::InvalidParameter {
+                what: "push velocity noise",
+                value: self.velocity_noise,
+                reason: "must be a finite non-negative standard deviation",
+            })?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let (s, c) = x[2].sin_cos();
         let vel = [

@@ -296,6 +296,9 @@ impl DiscPushWorld {
         record_every: Option<usize>,
     ) -> Result<DiscPushOutcome, SimError> {
         check_box(TASK, &action.to_vec(), &DISC_PUSH_BOUNDS)?;
+        // `params` is a public field: re-check it, so that a NaN noise level is an error and
+        // not a panic in the noise sampler.
+        self.params.validate()?;
         let bad_state = |reason| SimError::InvalidState {
             task: TASK,
             x: state[0],

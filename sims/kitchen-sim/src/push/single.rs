@@ -80,6 +80,9 @@ fn single_push(
         goal,
         noise_sd,
     } = push;
+    // The fields are public: re-check what a caller may have set after construction.
+    check_goal(goal)?;
+    check_noise_sd(noise_sd)?;
     let norm = position[0].hypot(position[1]);
     if norm < 1e-9 {
         return Err(SimError::DegenerateAction {

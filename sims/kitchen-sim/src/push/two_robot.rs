@@ -136,6 +136,8 @@ impl Task for Push14 {
         record_every: Option<usize>,
     ) -> Result<(f64, Rollout), SimError> {
         check_box(self.name(), x, self.bounds())?;
+        // The field is public: re-check what a caller may have set after construction.
+        check_noise_sd(self.velocity_noise_sd)?;
         // Noise order as in the thesis code: hand 1's (vx, vy), then hand 2's.
         let v1 = noisy_velocity([x[2], x[3]], self.velocity_noise_sd, &mut noise);
         let v2 = noisy_velocity([x[8], x[9]], self.velocity_noise_sd, &mut noise);

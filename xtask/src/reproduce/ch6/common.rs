@@ -1,0 +1,736 @@
+//! Shared plumbing of the ch. 6 experiments: the method list, one BO run with its regret trace
+//! (spec ch. 6 §6.1, §6.3), statistics over repeats, CSV/JSONL writers and the regret-curve
+//! figures with ±1 SD bands.
+
+use anyhow::Context;
+use bo_acquisition::prelude::*;
+use plotters::prelude::*;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::io::Write;
+use std::path::Path;
+use std::sync::Mutex;
+use std::time::Instant;
+
+/// A method of a ch. 6 table: a BO acquisition that runs, or one reported as not run.
+#[derive(Debug, Clone)]
+pub enum MethodSpec {
+    /// Runs through `bo_acquisition::BoOptimizer`.
+    Run {
+        /// Table label (`"MES-G 100"`).
+        label: String,
+        /// The acquisition.
+        method: Method,
+    },
+    /// Listed in the thesis table but not available here; reported as "not run".
+    NotRun {
+        /// Table label.
+        label: String,
+        /// Why.
+        reason: String,
+    },
+}
+
+impl MethodSpec {
+    pub fn label(&self) -> &str {
+        match self {
+            MethodSpec::Run { label, .. } | MethodSpec::NotRun { label, .. } => label,
+        }
+    }
+}
+
+/// Why PES and ES do not run: bo-acquisition does not provide them (yet).
+pub const ENTROPY_NOT_RUN: &str =
+    "PES/ES (§2.7, feature `entropy-baselines`) are not implemented in bo-acquisition yet";
+
+pub fn run_spec(label: &str, method: Method) -> MethodSpec {
+    MethodSpec::Run {
+        label: label.into(),
+        method,
+    }
+}
+
+pub fn not_run(label: &str) -> MethodSpec {
+    MethodSpec::NotRun {
+        label: label.into(),
+        reason: ENTROPY_NOT_RUN.into(),
+    }
+}
+
+/// Budgets that every BO run of an experiment shares.
+#[derive(Debug, Clone, Copy)]
+pub struct Budget {
+    /// BO iterations `T` after the initial design.
+    pub iterations: usize,
+    /// `|X̂|` and the optimiser's random candidates.
+    pub candidates: usize,
+    /// Evaluate the recommendation `f(x̃_t)` every this many iterations (and at `T`).
+    pub rec_every: usize,
+}
+
+/// A BoConfig for one run: the method, the kernel/noise (fixed or start), the regime and seed,
+/// with the budget's candidate counts applied to every inner optimiser (and MES-R's random
+/// features set to `min(candidates, 1000)`: 1000 as [C] except in the smoke profile).
+pub fn bo_config(
+    method: Method,
+    kernel: gp_core::SeArd,
+    noise_var: f64,
+    regime: HyperRegime,
+    n_init: usize,
+    seed: u64,
+    budget: &Budget,
+) -> BoConfig {
+    let d = kernel.lengthscales.len();
+    let mut c = BoConfig::new(method, d);
+    c.kernel = kernel;
+    c.noise_var = noise_var;
+    c.regime = regime;
+    c.n_init = n_init;
+    c.seed = seed;
+    c.n_candidates = budget.candidates;
+    c.optimizer.n_random = budget.candidates;
+    c.rff.optimizer.n_random = budget.candidates;
+    // MES-R random features per sample: the [C] 1000, fewer only in the smoke profile.
+    c.rff.n_features = budget.candidates.min(1000);
+    c
+}
+
+/// The trace of one BO run: noise-free values of the queried points and of the
+/// recommendations, and the selection times (§6.4).
+#[derive(Debug, Clone, Default)]
+pub struct Trace {
+    /// Best noise-free value of the initial design.
+    pub best_init: f64,
+    /// `f(x_t)`, `t = 1..T`.
+    pub f_x: Vec<f64>,
+    /// `f(x̃_t)` where evaluated.
+    pub f_rec: Vec<Option<f64>>,
+    /// Seconds per `ask` (acquisition preparation + optimisation + GP refit).
+    pub select_s: Vec<f64>,
+}
+
+impl Trace {
+    /// Best-sample simple regret `r_t = f* − max_{τ≤t} f(x_τ)` (initial design included).
+    pub fn simple_regret(&self, f_star: f64) -> Vec<f64> {
+        let mut best = self.best_init;
+        self.f_x
+            .iter()
+            .map(|&f| {
+                best = best.max(f);
+                f_star - best
+            })
+            .collect()
+    }
+
+    /// Inference regret `R_t = f* − f(x̃_t)`, carried forward between evaluations.
+    pub fn inference_regret(&self, f_star: f64) -> Vec<f64> {
+        let mut last = f_star - self.best_init;
+        self.f_rec
+            .iter()
+            .map(|r| {
+                if let Some(v) = r {
+                    last = f_star - v;
+                }
+                last
+            })
+            .collect()
+    }
+
+    /// The largest noise-free value seen anywhere in the run.
+    pub fn best_seen(&self) -> f64 {
+        self.f_x
+            .iter()
+            .chain(self.f_rec.iter().flatten())
+            .fold(self.best_init, |a, &b| a.max(b))
+    }
+}
+
+/// Appends JSON lines to one file from many threads.
+pub struct JsonlSink {
+    file: Mutex<std::fs::File>,
+}
+
+impl JsonlSink {
+    pub fn create(path: &Path) -> anyhow::Result<Self> {
+        let file =
+            std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+        Ok(Self {
+            file: Mutex::new(file),
+        })
+    }
+
+    pub fn write(&self, value: &serde_json::Value) -> anyhow::Result<()> {
+        let mut f = self.file.lock().expect("log lock");
+        writeln!(f, "{value}")?;
+        Ok(())
+    }
+}
+
+/// What identifies a run in the JSONL log.
+pub struct RunTag<'a> {
+    pub problem: &'a str,
+    pub method: &'a str,
+    pub repeat: usize,
+}
+
+/// One BO run of `budget.iterations` iterations after telling the shared initial design
+/// `init` (objective units). Observations are `eval_noisy` with a noise stream that depends on
+/// `(noise_seed, t)` only, so every method sees the same noise at the same iteration; for a
+/// `noise_free` objective the observation is also the noise-free value (evaluated once).
+#[allow(clippy::too_many_arguments)]
+pub fn run_bo(
+    obj: &dyn Objective,
+    config: BoConfig,
+    init: &[Vec<f64>],
+    budget: &Budget,
+    noise_seed: u64,
+    noise_free: bool,
+    tag: &RunTag<'_>,
+    log: &JsonlSink,
+) -> anyhow::Result<Trace> {
+    let mut opt = BoOptimizer::new(ProblemSpec::of(obj), config)?;
+    let observe = |x: &[f64], t: usize| -> anyhow::Result<(f64, f64)> {
+        if noise_free {
+            let y = obj.eval(x)?;
+            Ok((y, y))
+        } else {
+            let mut rng = ChaCha8Rng::seed_from_u64(noise_seed);
+            rng.set_stream(t as u64);
+            Ok((obj.eval_noisy(x, &mut rng)?, obj.eval(x)?))
+        }
+    };
+    let mut trace = Trace {
+        best_init: f64::NEG_INFINITY,
+        ..Default::default()
+    };
+    for (i, x) in init.iter().enumerate() {
+        let (y, f) = observe(x, i)?;
+        trace.best_init = trace.best_init.max(f);
+        opt.tell(x, y)?;
+    }
+    for t in 1..=budget.iterations {
+        let start = Instant::now();
+        let x = opt.ask()?;
+        let select = start.elapsed().as_secs_f64();
+        let (y, f) = observe(&x, init.len() + t)?;
+        opt.tell(&x, y)?;
+        let rec_f = if t % budget.rec_every == 0 || t == budget.iterations {
+            match opt.recommendation() {
+                Some(r) => Some(obj.eval(&r)?),
+                None => None,
+            }
+        } else {
+            None
+        };
+        trace.f_x.push(f);
+        trace.f_rec.push(rec_f);
+        trace.select_s.push(select);
+        log.write(&serde_json::json!({
+            "problem": tag.problem, "method": tag.method, "repeat": tag.repeat, "t": t,
+            "x": x, "y": y, "f_x": f, "f_rec": rec_f, "select_s": select,
+        }))?;
+    }
+    Ok(trace)
+}
+
+/// Mean and sample standard deviation (0 for one value).
+pub fn mean_sd(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    if v.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let m = v.iter().sum::<f64>() / n;
+    if v.len() < 2 {
+        return (m, 0.0);
+    }
+    let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1.0);
+    (m, var.sqrt())
+}
+
+/// Per-iteration mean and SD over runs of equal length.
+pub fn curve_stats(curves: &[Vec<f64>]) -> (Vec<f64>, Vec<f64>) {
+    let t = curves.iter().map(|c| c.len()).min().unwrap_or(0);
+    (0..t)
+        .map(|i| mean_sd(&curves.iter().map(|c| c[i]).collect::<Vec<_>>()))
+        .unzip()
+}
+
+/// One regret curve of a figure panel.
+pub struct Curve {
+    pub label: String,
+    pub mean: Vec<f64>,
+    pub sd: Vec<f64>,
+}
+
+const PALETTE: [RGBColor; 10] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+];
+
+/// A PNG with one panel per `(title, y label, curves)`, each curve with its ±1 SD band.
+pub fn plot_panels(
+    path: &Path,
+    panels: &[(String, String, Vec<Curve>)],
+    cols: usize,
+) -> anyhow::Result<()> {
+    let cols = cols.max(1).min(panels.len().max(1));
+    let rows = panels.len().div_ceil(cols).max(1);
+    let root = BitMapBackend::new(path, (560 * cols as u32, 420 * rows as u32)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let areas = root.split_evenly((rows, cols));
+    for (area, (title, ylabel, curves)) in areas.iter().zip(panels) {
+        let t_max = curves
+            .iter()
+            .map(|c| c.mean.len())
+            .max()
+            .unwrap_or(1)
+            .max(2);
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for c in curves {
+            for (m, s) in c.mean.iter().zip(&c.sd) {
+                if m.is_finite() && s.is_finite() {
+                    lo = lo.min(m - s);
+                    hi = hi.max(m + s);
+                }
+            }
+        }
+        if !(lo.is_finite() && hi.is_finite()) {
+            lo = 0.0;
+            hi = 1.0;
+        }
+        if hi - lo < 1e-12 {
+            hi = lo + 1.0;
+        }
+        let pad = 0.05 * (hi - lo);
+        let mut chart = ChartBuilder::on(area)
+            .caption(title, ("sans-serif", 20))
+            .margin(10)
+            .x_label_area_size(32)
+            .y_label_area_size(56)
+            .build_cartesian_2d(1.0..t_max as f64, (lo - pad)..(hi + pad))?;
+        chart
+            .configure_mesh()
+            .x_desc("iteration t")
+            .y_desc(ylabel.as_str())
+            .draw()?;
+        for (i, c) in curves.iter().enumerate() {
+            let color = PALETTE[i % PALETTE.len()];
+            let xs: Vec<f64> = (1..=c.mean.len()).map(|t| t as f64).collect();
+            let band: Vec<(f64, f64)> = xs
+                .iter()
+                .zip(c.mean.iter().zip(&c.sd))
+                .map(|(&x, (&m, &s))| (x, m + s))
+                .chain(
+                    xs.iter()
+                        .zip(c.mean.iter().zip(&c.sd))
+                        .rev()
+                        .map(|(&x, (&m, &s))| (x, m - s)),
+                )
+                .collect();
+            chart.draw_series(std::iter::once(Polygon::new(band, color.mix(0.15))))?;
+            chart
+                .draw_series(LineSeries::new(
+                    xs.iter().cloned().zip(c.mean.iter().cloned()),
+                    color.stroke_width(2),
+                ))?
+                .label(c.label.clone())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
+                });
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 13))
+            .draw()?;
+    }
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// `mean±sd` with a precision that suits the magnitude.
+pub fn pm(m: f64, s: f64) -> String {
+    let digits = if m.abs() >= 100.0 {
+        1
+    } else if m.abs() >= 1.0 {
+        2
+    } else {
+        3
+    };
+    format!("{m:.digits$}±{s:.digits$}")
+}
+
+/// Writes `curves.csv`: problem, method, t, mean/SD of `r_t` and `R_t`.
+pub fn write_curves_csv(path: &Path, rows: &[CurveRow]) -> anyhow::Result<()> {
+    let mut s = String::from("problem,method,t,r_mean,r_sd,R_mean,R_sd\n");
+    for (problem, method, rm, rs, im, is) in rows {
+        for t in 0..rm.len() {
+            s.push_str(&format!(
+                "{problem},{method},{},{},{},{},{}\n",
+                t + 1,
+                rm[t],
+                rs[t],
+                im[t],
+                is[t]
+            ));
+        }
+    }
+    std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// A markdown table from a header and rows.
+pub fn md_table(header: &[String], rows: &[Vec<String>]) -> String {
+    let mut s = format!(
+        "| {} |\n|{}\n",
+        header.join(" | "),
+        "---|".repeat(header.len())
+    );
+    for r in rows {
+        s.push_str(&format!("| {} |\n", r.join(" | ")));
+    }
+    s
+}
+
+/// The same table as CSV (commas in cells replaced by semicolons).
+pub fn csv_table(header: &[String], rows: &[Vec<String>]) -> String {
+    let clean = |c: &String| c.replace(',', ";");
+    let mut s = header.iter().map(clean).collect::<Vec<_>>().join(",");
+    s.push('\n');
+    for r in rows {
+        s.push_str(&r.iter().map(clean).collect::<Vec<_>>().join(","));
+        s.push('\n');
+    }
+    s
+}
+
+/// Uniform random points of a box from one seed.
+pub fn random_points(bounds: &[(f64, f64)], n: usize, seed: u64) -> Vec<Vec<f64>> {
+    use rand::Rng;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..n)
+        .map(|_| {
+            bounds
+                .iter()
+                .map(|&(lo, hi)| lo + (hi - lo) * rng.random::<f64>())
+                .collect()
+        })
+        .collect()
+}
+
+/// One run's trace, or why it failed.
+pub type RunResult = Result<Trace, String>;
+/// `[problem][method][repeat]` runs (`None`: not run).
+pub type Cells = Vec<Vec<Vec<Option<RunResult>>>>;
+/// A finished job keyed by (problem, method, repeat).
+pub type Keyed = ((usize, usize, usize), RunResult);
+/// A `curves.csv` row: problem, method, mean/SD of `r_t`, mean/SD of `R_t`.
+pub type CurveRow = (String, String, Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>);
+/// The thesis cell of (method label, problem index).
+pub type ThesisCell<'a> = &'a dyn Fn(&str, usize) -> Option<String>;
+
+/// A set of BO runs: problems × repeats × methods, run in parallel over jobs (never inside a
+/// run), with the regret statistics the tables and figures need.
+pub struct Suite {
+    /// Problem names (table columns).
+    pub problems: Vec<String>,
+    /// Methods (table rows).
+    pub methods: Vec<MethodSpec>,
+    /// `traces[p][m][r]`: the run, or why it failed (`None` for a not-run method).
+    pub traces: Cells,
+    /// `f*` of problem `p`, repeat `r` (known optimum, or the best noise-free value seen by any
+    /// method in any run of that problem when none is known, spec P9).
+    pub f_star: Vec<Vec<f64>>,
+}
+
+/// Per-(problem, method) statistics of a [`Suite`].
+#[derive(Debug, Clone, Default)]
+pub struct CellStats {
+    /// Successful runs.
+    pub n: usize,
+    /// Failed runs with their errors.
+    pub failures: Vec<String>,
+    /// Mean/SD of `r_t` per `t`.
+    pub r_curve: (Vec<f64>, Vec<f64>),
+    /// Mean/SD of `R_t` per `t`.
+    pub big_r_curve: (Vec<f64>, Vec<f64>),
+    /// Mean/SD of the final `r_T`.
+    pub r_final: (f64, f64),
+    /// Mean/SD of the final `R_T`.
+    pub big_r_final: (f64, f64),
+    /// Mean/SD of the seconds per selection over all iterations of all runs.
+    pub select: (f64, f64),
+}
+
+/// Everything [`run_suite`] needs.
+pub struct SuiteSpec<'a> {
+    pub problems: Vec<String>,
+    pub methods: Vec<MethodSpec>,
+    pub repeats: usize,
+    pub budget: Budget,
+    /// `objectives[p][r]`.
+    pub objectives: Vec<Vec<std::sync::Arc<dyn Objective>>>,
+    /// `init[p][r]`: the shared initial design.
+    pub init: Vec<Vec<Vec<Vec<f64>>>>,
+    /// Whether problem `p` is observed without noise.
+    pub noise_free: Vec<bool>,
+    /// The BoConfig of (problem, repeat, method).
+    pub config: &'a (dyn Fn(usize, usize, &Method) -> BoConfig + Sync),
+    /// Seed of the observation-noise stream of (problem, repeat).
+    pub noise_seed: &'a (dyn Fn(usize, usize) -> u64 + Sync),
+}
+
+/// Runs every (problem, repeat, method) job of `spec` on the rayon pool.
+#[allow(clippy::needless_range_loop)]
+pub fn run_suite(
+    spec: SuiteSpec<'_>,
+    log: &JsonlSink,
+    bar: &indicatif::ProgressBar,
+) -> anyhow::Result<Suite> {
+    use rayon::prelude::*;
+    let np = spec.problems.len();
+    let nm = spec.methods.len();
+    let mut jobs = Vec::new();
+    for p in 0..np {
+        for r in 0..spec.repeats {
+            for (m, ms) in spec.methods.iter().enumerate() {
+                if let MethodSpec::Run { method, .. } = ms {
+                    jobs.push((p, r, m, *method));
+                }
+            }
+        }
+    }
+    let results: Vec<Keyed> = jobs
+        .par_iter()
+        .map(|&(p, r, m, method)| {
+            let cfg = (spec.config)(p, r, &method);
+            let tag = RunTag {
+                problem: &spec.problems[p],
+                method: spec.methods[m].label(),
+                repeat: r,
+            };
+            let out = run_bo(
+                spec.objectives[p][r].as_ref(),
+                cfg,
+                &spec.init[p][r],
+                &spec.budget,
+                (spec.noise_seed)(p, r),
+                spec.noise_free[p],
+                &tag,
+                log,
+            )
+            .map_err(|e| format!("{e:#}"));
+            bar.inc(1);
+            ((p, m, r), out)
+        })
+        .collect();
+    let mut traces: Cells = vec![vec![vec![None; spec.repeats]; nm]; np];
+    for ((p, m, r), t) in results {
+        traces[p][m][r] = Some(t);
+    }
+    let mut f_star = vec![vec![f64::NAN; spec.repeats]; np];
+    for p in 0..np {
+        for r in 0..spec.repeats {
+            f_star[p][r] = match spec.objectives[p][r].optimum() {
+                Some(v) => v,
+                None => {
+                    // Best noise-free value seen by any method in any repeat of problem p.
+                    traces[p]
+                        .iter()
+                        .flatten()
+                        .flatten()
+                        .filter_map(|t| t.as_ref().ok())
+                        .map(Trace::best_seen)
+                        .fold(f64::NEG_INFINITY, f64::max)
+                }
+            };
+        }
+    }
+    Ok(Suite {
+        problems: spec.problems,
+        methods: spec.methods,
+        traces,
+        f_star,
+    })
+}
+
+impl Suite {
+    /// Statistics of problem `p`, method `m` (`None` for a not-run method).
+    pub fn stats(&self, p: usize, m: usize) -> Option<CellStats> {
+        if matches!(self.methods[m], MethodSpec::NotRun { .. }) {
+            return None;
+        }
+        let mut s = CellStats::default();
+        let (mut rs, mut bigs, mut times) = (vec![], vec![], vec![]);
+        for (r, t) in self.traces[p][m].iter().enumerate() {
+            match t {
+                Some(Ok(t)) => {
+                    rs.push(t.simple_regret(self.f_star[p][r]));
+                    bigs.push(t.inference_regret(self.f_star[p][r]));
+                    times.extend(t.select_s.iter().copied());
+                }
+                Some(Err(e)) => s.failures.push(e.clone()),
+                None => {}
+            }
+        }
+        s.n = rs.len();
+        s.r_curve = curve_stats(&rs);
+        s.big_r_curve = curve_stats(&bigs);
+        let last =
+            |c: &[Vec<f64>]| -> Vec<f64> { c.iter().filter_map(|v| v.last().copied()).collect() };
+        s.r_final = mean_sd(&last(&rs));
+        s.big_r_final = mean_sd(&last(&bigs));
+        s.select = mean_sd(&times);
+        Some(s)
+    }
+
+    /// Index of a method by label.
+    pub fn method(&self, label: &str) -> Option<usize> {
+        self.methods.iter().position(|m| m.label() == label)
+    }
+
+    /// Final mean `R_T` (inference) or `r_T` (simple) of (problem, method label), if it ran.
+    pub fn final_mean(&self, p: usize, label: &str, inference: bool) -> Option<f64> {
+        let s = self.stats(p, self.method(label)?)?;
+        if s.n == 0 {
+            return None;
+        }
+        Some(if inference {
+            s.big_r_final.0
+        } else {
+            s.r_final.0
+        })
+    }
+
+    /// `curves.csv` rows.
+    pub fn curve_rows(&self) -> Vec<CurveRow> {
+        let mut rows = Vec::new();
+        for p in 0..self.problems.len() {
+            for m in 0..self.methods.len() {
+                if let Some(s) = self.stats(p, m) {
+                    rows.push((
+                        self.problems[p].clone(),
+                        self.methods[m].label().to_string(),
+                        s.r_curve.0,
+                        s.r_curve.1,
+                        s.big_r_curve.0,
+                        s.big_r_curve.1,
+                    ));
+                }
+            }
+        }
+        rows
+    }
+
+    /// Figure panels: for each problem, simple and inference regret of the methods that ran.
+    pub fn panels(&self, labels: Option<&[&str]>) -> Vec<(String, String, Vec<Curve>)> {
+        let mut panels = Vec::new();
+        for p in 0..self.problems.len() {
+            for (inference, ylabel) in
+                [(false, "simple regret r_t"), (true, "inference regret R_t")]
+            {
+                let curves = (0..self.methods.len())
+                    .filter(|&m| labels.is_none_or(|l| l.contains(&self.methods[m].label())))
+                    .filter_map(|m| {
+                        let s = self.stats(p, m)?;
+                        if s.n == 0 {
+                            return None;
+                        }
+                        let (mean, sd) = if inference { s.big_r_curve } else { s.r_curve };
+                        Some(Curve {
+                            label: self.methods[m].label().to_string(),
+                            mean,
+                            sd,
+                        })
+                    })
+                    .collect();
+                panels.push((self.problems[p].clone(), ylabel.to_string(), curves));
+            }
+        }
+        panels
+    }
+
+    /// A table of final regrets (`mean±sd`, "not run", or "failed") with one column per
+    /// problem, and an optional thesis value beside each.
+    pub fn regret_table(
+        &self,
+        inference: bool,
+        thesis: Option<ThesisCell<'_>>,
+    ) -> (Vec<String>, Vec<Vec<String>>) {
+        let mut header = vec!["method".to_string()];
+        for p in &self.problems {
+            header.push(format!("{p} (ours)"));
+            if thesis.is_some() {
+                header.push(format!("{p} (thesis)"));
+            }
+        }
+        let mut rows = Vec::new();
+        for (m, ms) in self.methods.iter().enumerate() {
+            let mut row = vec![ms.label().to_string()];
+            for p in 0..self.problems.len() {
+                row.push(match self.stats(p, m) {
+                    None => "not run".into(),
+                    Some(s) if s.n == 0 => format!("failed ({} runs)", s.failures.len()),
+                    Some(s) => {
+                        let (mu, sd) = if inference { s.big_r_final } else { s.r_final };
+                        let mut c = pm(mu, sd);
+                        if !s.failures.is_empty() {
+                            c.push_str(&format!(" ({} failed)", s.failures.len()));
+                        }
+                        c
+                    }
+                });
+                if let Some(th) = thesis {
+                    row.push(th(ms.label(), p).unwrap_or_else(|| "–".into()));
+                }
+            }
+            rows.push(row);
+        }
+        (header, rows)
+    }
+
+    /// Every failure message, for the report.
+    pub fn failure_notes(&self) -> String {
+        let mut s = String::new();
+        for p in 0..self.problems.len() {
+            for m in 0..self.methods.len() {
+                if let Some(st) = self.stats(p, m) {
+                    for e in st.failures.iter().take(3) {
+                        s.push_str(&format!(
+                            "* {} / {}: run failed: {e}\n",
+                            self.problems[p],
+                            self.methods[m].label()
+                        ));
+                    }
+                }
+            }
+        }
+        s
+    }
+}
+
+/// The "not run" list of a suite, for the report.
+pub fn not_run_notes(methods: &[MethodSpec]) -> String {
+    let nr: Vec<String> = methods
+        .iter()
+        .filter_map(|m| match m {
+            MethodSpec::NotRun { label, reason } => Some(format!("{label} ({reason})")),
+            _ => None,
+        })
+        .collect();
+    if nr.is_empty() {
+        String::new()
+    } else {
+        format!("**Not run:** {}.\n", nr.join("; "))
+    }
+}
