@@ -1,11 +1,13 @@
 //! `cargo xtask pr2-urdf`: derive the project's own PR2 model from the reference facts.
 //!
 //! ```text
-//! cargo xtask pr2-urdf --reference ../shared/data/pr2 --out sims/kitchen-sim/data/pr2/pr2.urdf
+//! cargo xtask pr2-urdf --reference <folder> --out sims/kitchen-sim/data/pr2/pr2.urdf
 //! ```
 //!
-//! The reference (`data/pr2/README.md`: Willow Garage's `pr2_description`, as edited for Drake)
-//! is read with `urdf-rs`. The tool keeps the links on the kinematic chains that matter for
+//! The reference folder (Willow Garage's `pr2_description`, as edited for Drake: a
+//! `urdf/pr2_simplified.urdf` and its `meshes/`) is not part of the repository; only the derived
+//! model is shipped, so this tool runs only when the model is regenerated. It is read with
+//! `urdf-rs`. The tool keeps the links on the kinematic chains that matter for
 //! Kitchen3D (thesis ch. 3, §3.4.2): planar base (x, y, theta), torso lift, head pan/tilt, two
 //! 7-DOF arms down to the gripper palm and tool frame. Joint origins, axes, limits and link
 //! masses are copied unchanged. Every collision mesh is replaced by boxes fitted to the mesh's
@@ -27,8 +29,9 @@ use clap::Args;
 /// Arguments of `cargo xtask pr2-urdf`.
 #[derive(Args, Debug)]
 pub struct Pr2UrdfArgs {
-    /// Folder of the reference data (holds `urdf/pr2_simplified.urdf` and `meshes/`).
-    #[arg(long, default_value = "../shared/data/pr2")]
+    /// Folder of the reference data (holds `urdf/pr2_simplified.urdf` and `meshes/`); not
+    /// shipped with the project, so it has no default.
+    #[arg(long)]
     pub reference: PathBuf,
     /// Where to write the derived model.
     #[arg(long, default_value = "sims/kitchen-sim/data/pr2/pr2.urdf")]

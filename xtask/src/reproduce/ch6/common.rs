@@ -39,9 +39,10 @@ impl MethodSpec {
     }
 }
 
-/// Why PES and ES do not run: bo-acquisition does not provide them (yet).
+/// Why PES and ES do not run here: bo-acquisition has them behind its `entropy-baselines`
+/// feature, which this reproduction does not enable or wire in yet.
 pub const ENTROPY_NOT_RUN: &str =
-    "PES/ES (§2.7, feature `entropy-baselines`) are not implemented in bo-acquisition yet";
+    "PES/ES (§2.7) exist in bo-acquisition behind feature `entropy-baselines`, not yet wired into this reproduction";
 
 pub fn run_spec(label: &str, method: Method) -> MethodSpec {
     MethodSpec::Run {
@@ -55,6 +56,22 @@ pub fn not_run(label: &str) -> MethodSpec {
         label: label.into(),
         reason: ENTROPY_NOT_RUN.into(),
     }
+}
+
+/// The columns of Tables 6.2-6.4 (spec ch. 6 §8): UCB, PI, EI, EST (with the given max-value
+/// target), ES, PES, MES-R and MES-G with K = 100. ES and PES are listed as not run: the
+/// reproduction is built without the `entropy-baselines` feature.
+pub fn table_methods(est: EstTarget) -> Vec<MethodSpec> {
+    vec![
+        run_spec("UCB", Method::Ucb),
+        run_spec("PI", Method::Pi),
+        run_spec("EI", Method::Ei),
+        run_spec("EST", Method::Est(est)),
+        not_run("ES"),
+        not_run("PES"),
+        run_spec("MES-R", Method::MesRff { k: 100 }),
+        run_spec("MES-G", Method::MesGumbel { k: 100 }),
+    ]
 }
 
 /// Budgets that every BO run of an experiment shares.

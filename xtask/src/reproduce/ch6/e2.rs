@@ -213,16 +213,7 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<Claim>> {
             })
             .collect::<anyhow::Result<_>>()?
     };
-    let methods = vec![
-        run_spec("UCB", Method::Ucb),
-        run_spec("PI", Method::Pi),
-        run_spec("EI", Method::Ei),
-        run_spec("EST", Method::Est(EstTarget::Estimate)),
-        not_run("ES"),
-        not_run("PES"),
-        run_spec("MES-R", Method::MesRff { k: 100 }),
-        run_spec("MES-G", Method::MesGumbel { k: 100 }),
-    ];
+    let methods = table_methods(EstTarget::Estimate);
     let init: Vec<Vec<Vec<Vec<f64>>>> = objs
         .iter()
         .enumerate()

@@ -78,16 +78,7 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<Claim>> {
             })
             .collect(),
     ];
-    let methods = vec![
-        run_spec("UCB", Method::Ucb),
-        run_spec("PI", Method::Pi),
-        run_spec("EI", Method::Ei),
-        run_spec("EST", Method::Est(EstTarget::Known(5.0))),
-        not_run("ES"),
-        not_run("PES"),
-        run_spec("MES-R", Method::MesRff { k: 100 }),
-        run_spec("MES-G", Method::MesGumbel { k: 100 }),
-    ];
+    let methods = table_methods(EstTarget::Known(5.0));
     let init: Vec<Vec<Vec<Vec<f64>>>> = objectives
         .iter()
         .enumerate()
