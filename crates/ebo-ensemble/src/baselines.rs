@@ -44,6 +44,16 @@ struct Pending {
 }
 
 impl Pending {
+    /// The points of the batch not told yet: a repeated `ask` hands them out again.
+    fn outstanding(&self) -> Vec<Vec<f64>> {
+        self.points
+            .iter()
+            .zip(&self.done)
+            .filter(|(_, &d)| !d)
+            .map(|(x, _)| x.clone())
+            .collect()
+    }
+
     fn mark(&mut self, x: &[f64], y: Option<f64>) -> bool {
         if let Some(i) = (0..self.points.len()).find(|&i| !self.done[i] && self.points[i] == x) {
             self.done[i] = true;
@@ -167,13 +177,7 @@ impl BatchOptimizer for Cem {
             "0: ask for at least one point".into()
         })?;
         if let Some(p) = &self.pending {
-            return Ok(p
-                .points
-                .iter()
-                .zip(&p.done)
-                .filter(|(_, &d)| !d)
-                .map(|(x, _)| x.clone())
-                .collect());
+            return Ok(p.outstanding());
         }
         let d = self.bounds.len();
         if self.mean.is_none() && !self.y.is_empty() {
@@ -543,13 +547,7 @@ impl BatchOptimizer for Turbo {
             "0: ask for at least one point".into()
         })?;
         if let Some(p) = &self.pending {
-            return Ok(p
-                .points
-                .iter()
-                .zip(&p.done)
-                .filter(|(_, &d)| !d)
-                .map(|(x, _)| x.clone())
-                .collect());
+            return Ok(p.outstanding());
         }
         let pts = self.propose(n)?;
         let points: Vec<Vec<f64>> = pts.iter().map(|u| from_unit(&self.bounds, u)).collect();

@@ -432,6 +432,19 @@ impl World {
                 .ccd_enabled(false)
                 .angular_damping(0.5),
         );
+        self.push_object(name, kind, body, None);
+        Ok(self.objects.len() - 1)
+    }
+
+    /// Gives `body` the collision parts of `kind` (density 600 kg/m³, the scene's friction)
+    /// and records the object.
+    fn push_object(
+        &mut self,
+        name: &str,
+        kind: ObjectKind,
+        body: RigidBodyHandle,
+        held: Option<(Arm, Iso)>,
+    ) {
         let (parts, _) = kind.parts();
         for (p, s) in parts {
             self.phys.insert_collider(
@@ -446,9 +459,8 @@ impl World {
             name: name.into(),
             kind,
             body,
-            held: None,
+            held,
         });
-        Ok(self.objects.len() - 1)
     }
 
     /// Moves the robot to `q` and creates an object already held by `arm` at `in_tool` (its
@@ -467,22 +479,7 @@ impl World {
         let body = self
             .phys
             .insert_body(RigidBodyBuilder::kinematic_position_based().pose(pose));
-        let (parts, _) = kind.parts();
-        for (p, s) in parts {
-            self.phys.insert_collider(
-                ColliderBuilder::new(s)
-                    .position(p)
-                    .density(600.0)
-                    .friction(self.settings.friction as f32),
-                Some(body),
-            );
-        }
-        self.objects.push(Object {
-            name: name.into(),
-            kind,
-            body,
-            held: Some((arm, in_tool)),
-        });
+        self.push_object(name, kind, body, Some((arm, in_tool)));
         let id = self.objects.len() - 1;
         let width = match kind {
             ObjectKind::Cup { radius, .. } | ObjectKind::Bowl { radius, .. } => 2.0 * radius,
