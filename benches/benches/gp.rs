@@ -3,9 +3,12 @@
 //! Sizes follow the gp-core issue: f64, SE-ARD, d = 10; fit + mean/variance at m = 10 000
 //! candidates for n = 1000 / 2000 / 4000; ML-II with d = 6 and 5 restarts for n = 200 / 500;
 //! the O(n²) rank-1 append at n = 2000 against a fresh fit; and a dense GEMM that measures the
-//! machine's matmul rate, the physical limit the other numbers are compared to.
+//! machine's matmul rate, the physical limit the other numbers are compared to. The Cholesky
+//! group also times faer's own parallel `llt` next to gp-core's blocked factorisation.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt::factor::{cholesky_in_place, cholesky_in_place_scratch};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat};
 use gp_core::prelude::*;
@@ -89,6 +92,25 @@ fn bench_cholesky(c: &mut Criterion) {
                     gp_core::cholesky::cholesky_with_jitter(gram.clone(), Default::default())
                         .expect("PD"),
                 )
+            })
+        });
+        // faer's own parallel `llt` (what gp-core used before its blocked factorisation), for
+        // comparison: one copy of the matrix and the factorisation.
+        let par = faer::get_global_parallelism();
+        let mut scratch =
+            MemBuffer::new(cholesky_in_place_scratch::<f64>(n, par, Default::default()));
+        g.bench_with_input(BenchmarkId::new("faer_llt", n), &n, |bch, _| {
+            bch.iter(|| {
+                let mut a = gram.clone();
+                cholesky_in_place(
+                    a.as_mut(),
+                    Default::default(),
+                    par,
+                    MemStack::new(&mut scratch),
+                    Default::default(),
+                )
+                .expect("PD");
+                black_box(a)
             })
         });
     }

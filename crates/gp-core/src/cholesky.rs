@@ -2,15 +2,25 @@
 //! extension used when one observation is appended (ch. 3 §6 "rank-1 Cholesky append", ch. 8 §8
 //! `CholExtend`, ch. 6 §1.2).
 //!
-//! Everything runs on faer's blocked in-place `LLᵀ` (`faer::linalg::cholesky::llt`), with the
-//! global faer parallelism.
+//! The factorisation is a right-looking blocked `LLᵀ` ([`llt_in_place`]) built from faer's
+//! sequential kernels: faer's `llt` on each 256×256 diagonal block, faer's triangular solve on
+//! the panel below it, and faer's lower-triangular matrix product for the trailing update,
+//! with the panel rows and the trailing columns split into fixed pieces that rayon runs in
+//! parallel. faer's own parallel `llt` (rank-128 updates, each product parallelised inside
+//! faer) spent about 1.5× the CPU time of its sequential version on the 2-core development VM
+//! and so ran no faster than one core; the fixed split keeps the sequential kernels' efficiency
+//! on every core, and (since the pieces do not depend on the thread count) the factor is
+//! bit-identical for any number of threads.
 
 use crate::error::{GpError, Result};
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::{cholesky_in_place, cholesky_in_place_scratch};
+use faer::linalg::matmul::matmul;
+use faer::linalg::matmul::triangular::{matmul as triangular_matmul, BlockStructure};
 use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
-use faer::prelude::ReborrowMut;
-use faer::{Mat, MatMut, MatRef, Par};
+use faer::prelude::{Reborrow, ReborrowMut};
+use faer::{Accum, Mat, MatMut, MatRef, Par};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// How much jitter to add to the diagonal when a Cholesky factorisation fails.
@@ -93,7 +103,7 @@ impl JitterPolicy {
 pub fn cholesky_with_jitter(a: Mat<f64>, policy: JitterPolicy) -> Result<(Mat<f64>, f64)> {
     let mut a = a;
     let original = a.clone();
-    let jitter = factor_in_place_with_jitter(&mut a, &policy, "matrix", |mut dst| {
+    let jitter = factor_in_place_with_jitter(a.as_mut(), &policy, "matrix", |mut dst| {
         dst.copy_from(original.as_ref())
     })?;
     Ok((a, jitter))
@@ -106,7 +116,7 @@ pub fn cholesky_with_jitter(a: Mat<f64>, policy: JitterPolicy) -> Result<(Mat<f6
 /// argument; it is called only before a retry. `what` names the matrix in a
 /// [`GpError::NonFinite`]. Returns the jitter that was added.
 pub(crate) fn factor_in_place_with_jitter(
-    a: &mut Mat<f64>,
+    mut a: MatMut<'_, f64>,
     policy: &JitterPolicy,
     what: &'static str,
     mut restore: impl FnMut(MatMut<'_, f64>),
@@ -125,36 +135,26 @@ pub(crate) fn factor_in_place_with_jitter(
         return Ok(0.0);
     }
     let mean_diag = (0..n).map(|i| a[(i, i)]).sum::<f64>() / n as f64;
-    let par = faer::get_global_parallelism();
-    let mut buffer = MemBuffer::new(cholesky_in_place_scratch::<f64>(n, par, Default::default()));
     let mut last_pivot = 0;
     let mut last_jitter = 0.0;
     for retry in 0..=policy.max_retries {
         let jitter = policy.jitter_at(retry, mean_diag);
         if retry > 0 {
-            restore(a.as_mut());
+            restore(a.rb_mut());
             for i in 0..n {
                 a[(i, i)] += jitter;
             }
         }
         last_jitter = jitter;
-        match cholesky_in_place(
-            a.as_mut(),
-            Default::default(),
-            par,
-            MemStack::new(&mut buffer),
-            Default::default(),
-        ) {
-            Ok(_) => {
-                zero_strict_upper(a.as_mut());
+        match llt_in_place(a.rb_mut()) {
+            Ok(()) => {
+                zero_strict_upper(a.rb_mut());
                 if retry > 0 {
                     tracing::debug!(n, retry, jitter, "Cholesky succeeded after adding jitter");
                 }
                 return Ok(jitter);
             }
-            Err(faer::linalg::cholesky::llt::factor::LltError::NonPositivePivot { index }) => {
-                last_pivot = index;
-            }
+            Err(index) => last_pivot = index,
         }
     }
     Err(GpError::NotPositiveDefinite {
@@ -165,6 +165,140 @@ pub(crate) fn factor_in_place_with_jitter(
     })
 }
 
+/// Columns per diagonal block of [`llt_in_place`] (a rank-256 trailing update per step:
+/// fewer passes over the trailing matrix than faer's 128, still cheap diagonal blocks).
+pub const LLT_BLOCK: usize = 256;
+
+/// Rows per parallel task of the panel solve in [`llt_in_place`].
+const LLT_PANEL_ROWS: usize = 128;
+
+/// Column pieces of (about) equal work the trailing update of [`llt_in_place`] is split into
+/// (a fixed number, so that the result does not depend on the thread count; more pieces than
+/// cores so that work stealing evens out the load).
+const LLT_TRAILING_PIECES: usize = 4;
+
+/// In-place lower Cholesky factorisation `A = L Lᵀ` of the symmetric positive-definite `a`
+/// (only the lower triangle is read; `L` overwrites it, the strict upper triangle is left as
+/// scratch). Right-looking blocked algorithm with blocks of [`LLT_BLOCK`] columns, each step:
+/// `L₀₀ = chol(A₀₀)` (faer's sequential `llt`), `L₁₀ = A₁₀ L₀₀⁻ᵀ` (triangular solve, rows in
+/// parallel), `A₁₁ −= L₁₀ L₁₀ᵀ` (lower triangle only, in parallel over column pieces of equal
+/// area). Returns `Err(k)` with the index `k` of the first non-positive pivot.
+///
+/// Work `n³/3` flops; bit-identical results for any number of rayon threads.
+pub fn llt_in_place(mut a: MatMut<'_, f64>) -> std::result::Result<(), usize> {
+    let n = a.nrows();
+    assert_eq!(a.ncols(), n, "llt_in_place needs a square matrix");
+    let nb = LLT_BLOCK.min(n.max(1));
+    let mut scratch = MemBuffer::new(cholesky_in_place_scratch::<f64>(
+        nb,
+        Par::Seq,
+        Default::default(),
+    ));
+    // Lᵀ of the current panel, contiguous, as the right operand of the trailing product.
+    let mut panel_t = Mat::<f64>::zeros(0, 0);
+    let mut j = 0;
+    while j < n {
+        let b = nb.min(n - j);
+        let m = n - j - b;
+        let (mut a00, _, mut a10, a11) = a
+            .rb_mut()
+            .submatrix_mut(j, j, n - j, n - j)
+            .split_at_mut(b, b);
+        cholesky_in_place(
+            a00.rb_mut(),
+            Default::default(),
+            Par::Seq,
+            MemStack::new(&mut scratch),
+            Default::default(),
+        )
+        .map_err(|e| match e {
+            faer::linalg::cholesky::llt::factor::LltError::NonPositivePivot { index } => j + index,
+        })?;
+        if m == 0 {
+            break;
+        }
+        let l00 = a00.rb();
+        row_pieces(a10.rb_mut(), LLT_PANEL_ROWS)
+            .into_par_iter()
+            .for_each(|rows| solve_lower_triangular_in_place(l00, rows.transpose_mut(), Par::Seq));
+        let l10 = a10.rb();
+        panel_t.resize_with(b, m, |_, _| 0.0);
+        panel_t.as_mut().copy_from(l10.transpose());
+        let l10_t = panel_t.as_ref();
+        trailing_pieces(a11, LLT_TRAILING_PIECES)
+            .into_par_iter()
+            .for_each(|(c0, block)| {
+                // `block` = columns c0..c0+w of A₁₁: its diagonal w×w part (lower triangle) and
+                // the rectangle below it.
+                let w = block.ncols();
+                let (_, rest) = block.split_at_row_mut(c0);
+                let (diag, below) = rest.split_at_row_mut(w);
+                let rhs = l10_t.subcols(c0, w);
+                triangular_matmul(
+                    diag,
+                    BlockStructure::TriangularLower,
+                    Accum::Add,
+                    l10.subrows(c0, w),
+                    BlockStructure::Rectangular,
+                    rhs,
+                    BlockStructure::Rectangular,
+                    -1.0,
+                    Par::Seq,
+                );
+                matmul(
+                    below,
+                    Accum::Add,
+                    l10.subrows(c0 + w, m - c0 - w),
+                    rhs,
+                    -1.0,
+                    Par::Seq,
+                );
+            });
+        j += b;
+    }
+    Ok(())
+}
+
+/// Consecutive row blocks of `rows` rows (the last one shorter).
+fn row_pieces(a: MatMut<'_, f64>, rows: usize) -> Vec<MatMut<'_, f64>> {
+    let mut out = Vec::with_capacity(a.nrows().div_ceil(rows));
+    let mut rest = a;
+    while rest.nrows() > rows {
+        let (head, tail) = rest.split_at_row_mut(rows);
+        out.push(head);
+        rest = tail;
+    }
+    out.push(rest);
+    out
+}
+
+/// Splits the columns of the m×m matrix `a` into up to `pieces` consecutive blocks whose parts
+/// on and below the diagonal have about equal area (boundaries at multiples of 8), each with
+/// its first column index.
+fn trailing_pieces(a: MatMut<'_, f64>, pieces: usize) -> Vec<(usize, MatMut<'_, f64>)> {
+    let m = a.ncols();
+    let mut cuts = vec![0];
+    for p in 1..pieces {
+        // The area right of column c is (m − c)²/2; put (1 − p/pieces) of the total there.
+        let c = m as f64 * (1.0 - (1.0 - p as f64 / pieces as f64).sqrt());
+        let c = ((c / 8.0).round() as usize * 8).min(m);
+        if c > cuts[cuts.len() - 1] {
+            cuts.push(c);
+        }
+    }
+    if cuts[cuts.len() - 1] < m {
+        cuts.push(m);
+    }
+    let mut out = Vec::with_capacity(cuts.len());
+    let mut rest = a;
+    for w in cuts.windows(2) {
+        let (head, tail) = rest.split_at_col_mut(w[1] - w[0]);
+        out.push((w[0], head));
+        rest = tail;
+    }
+    out
+}
+
 /// Extends the lower Cholesky factor `l` of an n×n matrix `A` to the factor of the bordered
 /// matrix `[[A, k_new], [k_newᵀ, k_self]]` in O(n²) (ch. 3 §6, ch. 8 §8 `CholExtend`).
 ///
@@ -173,6 +307,10 @@ pub(crate) fn factor_in_place_with_jitter(
 /// (including any noise and jitter the old diagonal carries). Fails with
 /// [`GpError::NotPositiveDefinite`] (pivot `n`) when `k_self − ‖c‖² ≤ 0`, with
 /// [`GpError::DimensionMismatch`] on wrong sizes and [`GpError::NonFinite`] on NaN/∞.
+///
+/// This returns a new (n+1)×(n+1) matrix, so it also copies `L` (O(n²) memory traffic on top
+/// of the solve); [`crate::ExactGp::append`] applies the same formula in place, into spare
+/// capacity of its factor storage.
 pub fn cholesky_append(l: &Mat<f64>, k_new: &[f64], k_self: f64) -> Result<Mat<f64>> {
     let n = l.nrows();
     if l.ncols() != n {
@@ -210,7 +348,7 @@ pub fn cholesky_append(l: &Mat<f64>, k_new: &[f64], k_self: f64) -> Result<Mat<f
 }
 
 /// `c = L⁻¹ k_new` and the squared new pivot `k_self − ‖c‖²`.
-fn border_row(l: MatRef<'_, f64>, k_new: &[f64], k_self: f64) -> (Vec<f64>, f64) {
+pub(crate) fn border_row(l: MatRef<'_, f64>, k_new: &[f64], k_self: f64) -> (Vec<f64>, f64) {
     let n = l.nrows();
     let mut c = Mat::from_fn(n, 1, |i, _| k_new[i]);
     solve_lower_triangular_in_place(l, c.as_mut(), Par::Seq);
@@ -287,6 +425,61 @@ mod tests {
         }
         let back = &l * l.transpose();
         assert!(max_abs_diff(back.as_ref(), a.as_ref()) < 1e-10);
+    }
+
+    /// The blocked factorisation over several blocks (600 = 2·256 + 88) against faer's own
+    /// `llt` and against reconstruction; and a failing pivot inside a later block.
+    #[test]
+    fn blocked_factor_matches_faer_and_reports_late_pivot() {
+        let n = 600;
+        let a = spd(n, 11);
+        let mut ours = a.clone();
+        llt_in_place(ours.as_mut()).unwrap();
+        zero_strict_upper(ours.as_mut());
+        let mut reference = a.clone();
+        let mut buf = MemBuffer::new(cholesky_in_place_scratch::<f64>(
+            n,
+            Par::Seq,
+            Default::default(),
+        ));
+        cholesky_in_place(
+            reference.as_mut(),
+            Default::default(),
+            Par::Seq,
+            MemStack::new(&mut buf),
+            Default::default(),
+        )
+        .unwrap();
+        zero_strict_upper(reference.as_mut());
+        assert!(max_abs_diff(ours.as_ref(), reference.as_ref()) < 1e-12);
+        let back = &ours * ours.transpose();
+        // Entries of a are O(n); relative error at the level of n·ε.
+        assert!(max_abs_diff(back.as_ref(), a.as_ref()) < 1e-9 * n as f64);
+        // Make the leading 400×400 block singular-plus-negative at index 400: a[400,400] is
+        // set below the squared norm of its row in L, so pivot 400 is non-positive.
+        let mut bad = a.clone();
+        let row_norm: f64 = (0..400).map(|k| ours[(400, k)] * ours[(400, k)]).sum();
+        bad[(400, 400)] = row_norm - 1.0;
+        assert_eq!(llt_in_place(bad.as_mut()), Err(400));
+    }
+
+    /// The fixed split makes the factor bit-identical for any rayon thread count.
+    #[test]
+    fn blocked_factor_is_independent_of_thread_count() {
+        let a = spd(530, 5);
+        let run = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| {
+                    let mut l = a.clone();
+                    llt_in_place(l.as_mut()).unwrap();
+                    zero_strict_upper(l.as_mut());
+                    l
+                })
+        };
+        assert!(run(1) == run(3));
     }
 
     #[test]

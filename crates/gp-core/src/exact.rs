@@ -10,7 +10,7 @@
 //! noise variance passed to [`ExactGp::fit`] describe those standardised outputs, and every
 //! prediction (and [`ExactGp::noise_var`]) is mapped back to the units of `y`.
 
-use crate::cholesky::{cholesky_append, factor_in_place_with_jitter, JitterPolicy};
+use crate::cholesky::{factor_in_place_with_jitter, JitterPolicy};
 use crate::error::{check_finite_mat, check_finite_vec, GpError, Result};
 use crate::kernel::{rows_of, Kernel};
 use crate::surrogate::Surrogate;
@@ -130,7 +130,11 @@ pub struct ExactGp<K: Kernel> {
     /// Noise variance in model (standardised) units.
     noise_var: f64,
     opts: FitOptions,
+    /// Storage of the factor with spare capacity: `L` is its leading n×n block (the rest is
+    /// zero), so that [`ExactGp::append`] writes one new row in place instead of copying.
     chol: Mat<f64>,
+    /// `β = L⁻¹ỹ`, kept so that an append extends it by one entry.
+    beta: Vec<f64>,
     alpha: Vec<f64>,
     jitter: f64,
 }
@@ -152,11 +156,19 @@ pub struct ExactGpState<K> {
     pub scaling: OutputScaling,
 }
 
-/// `L`, `α` and the jitter of one factorisation.
+/// `L` (leading block of a buffer with spare capacity), `β = L⁻¹ỹ`, `α` and the jitter of
+/// one factorisation.
 struct Factor {
     chol: Mat<f64>,
+    beta: Vec<f64>,
     alpha: Vec<f64>,
     jitter: f64,
+}
+
+/// Spare rows/columns of factor storage for a GP of `n` points: `8 + n/16` (at most 13% more
+/// memory), so appends reallocate only every `n/16` points and the copy costs O(n) amortised.
+fn spare_capacity(n: usize) -> usize {
+    8 + n / 16
 }
 
 impl<K: Kernel> ExactGp<K> {
@@ -231,7 +243,8 @@ impl<K: Kernel> ExactGp<K> {
         scaling: OutputScaling,
     ) -> Result<Self> {
         let ys: Vec<f64> = y.iter().map(|&v| scaling.to_model(v)).collect();
-        let f = factorize(&kernel, x.as_ref(), &ys, noise_var, &opts.jitter)?;
+        let spare = spare_capacity(x.nrows());
+        let f = factorize(&kernel, x.as_ref(), &ys, noise_var, &opts.jitter, spare)?;
         let x_rows = rows_of(x.as_ref());
         Ok(Self {
             kernel,
@@ -242,6 +255,7 @@ impl<K: Kernel> ExactGp<K> {
             noise_var,
             opts,
             chol: f.chol,
+            beta: f.beta,
             alpha: f.alpha,
             jitter: f.jitter,
         })
@@ -294,7 +308,8 @@ impl<K: Kernel> ExactGp<K> {
 
     /// Lower Cholesky factor `L` of `K + σ²I + jitter·I` (model units), upper triangle zero.
     pub fn chol(&self) -> MatRef<'_, f64> {
-        self.chol.as_ref()
+        let n = self.n();
+        self.chol.as_ref().submatrix(0, 0, n, n)
     }
 
     /// `α = K_y⁻¹ ỹ` in model units: `μ(x) = mean + scale · k(x)ᵀα`.
@@ -317,7 +332,7 @@ impl<K: Kernel> ExactGp<K> {
             .zip(&self.alpha)
             .map(|(&y, &a)| self.scaling.to_model(y) * a)
             .sum();
-        lml_from_factor(self.chol.as_ref(), fit)
+        lml_from_factor(self.chol(), fit)
     }
 
     /// Log density of the raw observations: `log p(ỹ) − n log scale` (equal to
@@ -331,12 +346,19 @@ impl<K: Kernel> ExactGp<K> {
     /// `½ tr((ααᵀ − K_y⁻¹) ∂K_y/∂ξ)` via [`Kernel::gram_grad_contract`], and `½ σ² tr(ααᵀ −
     /// K_y⁻¹)` for the noise (ch. 6 §1.3). Costs one inverse from `L` (O(n³)).
     pub fn lml_grad(&self) -> Vec<f64> {
+        let n = self.n();
+        let par = faer::get_global_parallelism();
+        let mut w = Mat::zeros(n, n);
+        let mut scratch = MemBuffer::new(inverse_scratch::<f64>(n, par));
         lml_grad_from_factor(
             &self.kernel,
             self.x.as_ref(),
-            self.chol.as_ref(),
+            self.chol(),
             &self.alpha,
             self.noise_var,
+            w.as_mut(),
+            &mut scratch,
+            par,
         )
     }
 
@@ -349,8 +371,10 @@ impl<K: Kernel> ExactGp<K> {
     }
 
     /// Appends one observation in O(n²): the factor grows by one border row
-    /// ([`cholesky_append`], with the same noise and jitter on the new diagonal) and `α` is
-    /// recomputed by two triangular solves. The output scaling stays frozen at its fit-time
+    /// ([`crate::cholesky_append`]'s formula, with the same noise and jitter on the new
+    /// diagonal), written in place into spare capacity (reallocated, with a copy, only every
+    /// `n/16` appends), `β = L⁻¹ỹ` grows by one entry and `α = L⁻ᵀβ` is one triangular
+    /// solve. Two passes over `L` in all. The output scaling stays frozen at its fit-time
     /// value. If the bordered matrix is not positive definite the GP is refitted from scratch
     /// with the jitter escalation; on any error the GP is left unchanged.
     pub fn append(&mut self, x: &[f64], y: f64) -> Result<()> {
@@ -378,36 +402,55 @@ impl<K: Kernel> ExactGp<K> {
         let new_x = Mat::from_fn(n + 1, d, |i, j| if i < n { self.x[(i, j)] } else { x[j] });
         let mut new_y = self.y.clone();
         new_y.push(y);
-        let ys: Vec<f64> = new_y.iter().map(|&v| self.scaling.to_model(v)).collect();
         let k_self = prior + self.noise_var + self.jitter;
-        let factor = match cholesky_append(&self.chol, &k_new, k_self) {
-            Ok(chol) => {
-                let alpha = cho_solve(chol.as_ref(), &ys);
-                Factor {
-                    chol,
-                    alpha,
-                    jitter: self.jitter,
-                }
+        check_finite_vec("k_new", &k_new)?;
+        check_finite_vec("k_self", &[k_self])?;
+        let (c, pivot_sq) = crate::cholesky::border_row(self.chol(), &k_new, k_self);
+        if pivot_sq > 0.0 && pivot_sq.is_finite() {
+            if self.chol.nrows() < n + 1 {
+                let cap = n + 1 + spare_capacity(n + 1);
+                let mut grown = Mat::<f64>::zeros(cap, cap);
+                grown
+                    .as_mut()
+                    .submatrix_mut(0, 0, n, n)
+                    .copy_from(self.chol());
+                self.chol = grown;
             }
-            Err(GpError::NotPositiveDefinite { .. }) => {
-                tracing::debug!(
-                    n,
-                    "bordered factor not PD; refitting with jitter escalation"
-                );
-                factorize(
-                    &self.kernel,
-                    new_x.as_ref(),
-                    &ys,
-                    self.noise_var,
-                    &self.opts.jitter,
-                )?
+            let l_nn = pivot_sq.sqrt();
+            for (j, &cj) in c.iter().enumerate() {
+                self.chol[(n, j)] = cj;
             }
-            Err(e) => return Err(e),
-        };
+            self.chol[(n, n)] = l_nn;
+            let y_model = self.scaling.to_model(y);
+            let cb: f64 = c.iter().zip(&self.beta).map(|(a, b)| a * b).sum();
+            self.beta.push((y_model - cb) / l_nn);
+            let mut alpha = Mat::from_fn(n + 1, 1, |i, _| self.beta[i]);
+            let l = self.chol.as_ref().submatrix(0, 0, n + 1, n + 1);
+            solve_upper_triangular_in_place(l.transpose(), alpha.as_mut(), Par::Seq);
+            self.alpha = alpha.col_as_slice(0).to_vec();
+            self.x_rows.extend_from_slice(x);
+            self.x = new_x;
+            self.y = new_y;
+            return Ok(());
+        }
+        tracing::debug!(
+            n,
+            "bordered factor not PD; refitting with jitter escalation"
+        );
+        let ys: Vec<f64> = new_y.iter().map(|&v| self.scaling.to_model(v)).collect();
+        let factor = factorize(
+            &self.kernel,
+            new_x.as_ref(),
+            &ys,
+            self.noise_var,
+            &self.opts.jitter,
+            spare_capacity(n + 1),
+        )?;
         self.x_rows.extend_from_slice(x);
         self.x = new_x;
         self.y = new_y;
         self.chol = factor.chol;
+        self.beta = factor.beta;
         self.alpha = factor.alpha;
         self.jitter = factor.jitter;
         Ok(())
@@ -432,7 +475,7 @@ impl<K: Kernel> ExactGp<K> {
         for mu in &mut mean {
             *mu = self.scaling.mean + self.scaling.scale * *mu;
         }
-        solve_lower_triangular_in_place(self.chol.as_ref(), v.as_mut(), par);
+        solve_lower_triangular_in_place(self.chol(), v.as_mut(), par);
         let mut cov = self.kernel.gram(xs);
         matmul(
             cov.as_mut(),
@@ -562,7 +605,7 @@ impl<K: Kernel> ExactGp<K> {
     fn latent_from_cross(&self, kx: &[f64], prior_var: f64) -> (f64, f64) {
         let mean: f64 = kx.iter().zip(&self.alpha).map(|(k, a)| k * a).sum();
         let mut v = Mat::from_fn(kx.len(), 1, |i, _| kx[i]);
-        solve_lower_triangular_in_place(self.chol.as_ref(), v.as_mut(), Par::Seq);
+        solve_lower_triangular_in_place(self.chol(), v.as_mut(), Par::Seq);
         let var = prior_var - v.col_as_slice(0).iter().map(|t| t * t).sum::<f64>();
         (mean, var.max(0.0))
     }
@@ -598,10 +641,10 @@ impl<K: Kernel> ExactGp<K> {
         }
         let kx_slice = kx.col_as_slice(0);
         let mean: f64 = kx_slice.iter().zip(&self.alpha).map(|(k, a)| k * a).sum();
-        solve_lower_triangular_in_place(self.chol.as_ref(), kx.as_mut(), Par::Seq);
+        solve_lower_triangular_in_place(self.chol(), kx.as_mut(), Par::Seq);
         let var = prior_var - kx.col_as_slice(0).iter().map(|t| t * t).sum::<f64>();
         // w = K_y⁻¹ k(x) = L⁻ᵀ (L⁻¹ k(x))
-        solve_upper_triangular_in_place(self.chol.as_ref().transpose(), kx.as_mut(), Par::Seq);
+        solve_upper_triangular_in_place(self.chol().transpose(), kx.as_mut(), Par::Seq);
         let w = kx.col_as_slice(0);
         let s = self.scaling.scale;
         dmean.fill(0.0);
@@ -701,13 +744,16 @@ impl<K: Kernel> Surrogate for ExactGp<K> {
             let mut kc = work.as_mut().subcols_mut(0, b);
             self.cross_parallel(xc, kc.rb_mut());
             self.mean_into(kc.rb(), &mut means[start..start + b], par);
-            solve_lower_triangular_in_place(self.chol.as_ref(), kc.rb_mut(), par);
+            solve_lower_triangular_in_place(self.chol(), kc.rb_mut(), par);
             let rows = rows_of(xc);
             let kc = kc.rb();
-            for (j, var) in vars[start..start + b].iter_mut().enumerate() {
-                let prior = self.kernel.diag(&rows[j * d..(j + 1) * d]);
-                *var = s * s * (prior - kc.col(j).squared_norm_l2()).max(0.0);
-            }
+            vars[start..start + b]
+                .par_iter_mut()
+                .enumerate()
+                .for_each(|(j, var)| {
+                    let prior = self.kernel.diag(&rows[j * d..(j + 1) * d]);
+                    *var = s * s * (prior - kc.col(j).squared_norm_l2()).max(0.0);
+                });
             start += b;
         }
         for mu in &mut means {
@@ -752,15 +798,72 @@ pub fn lml_and_grad_at<K: Kernel + Clone>(
         OutputScaling::IDENTITY
     };
     let ys: Vec<f64> = y.iter().map(|&v| scaling.to_model(v)).collect();
-    let f = factorize(&kernel, x, &ys, noise_var, &opts.jitter)?;
-    let fit: f64 = ys.iter().zip(&f.alpha).map(|(y, a)| y * a).sum();
-    let lml = lml_from_factor(f.chol.as_ref(), fit);
-    let grad = lml_grad_from_factor(&kernel, x, f.chol.as_ref(), &f.alpha, noise_var);
+    let mut ws = LmlWorkspace::new(x.nrows(), faer::get_global_parallelism());
+    lml_and_grad_in(&kernel, noise_var, x, &ys, &opts.jitter, &mut ws)
+}
+
+/// The n×n buffers of one lml+gradient evaluation (Gram/factor, `W`, the inverse's scratch),
+/// reused across the evaluations of an ML-II run so that an evaluation allocates no n×n
+/// matrix.
+pub(crate) struct LmlWorkspace {
+    gram: Mat<f64>,
+    w: Mat<f64>,
+    scratch: MemBuffer,
+    par: Par,
+}
+
+impl LmlWorkspace {
+    /// Buffers for `n` points; faer kernels inside an evaluation run with `par` (ML-II runs
+    /// its starts in parallel and passes `Par::Seq`).
+    pub(crate) fn new(n: usize, par: Par) -> Self {
+        Self {
+            gram: Mat::zeros(n, n),
+            w: Mat::zeros(n, n),
+            scratch: MemBuffer::new(inverse_scratch::<f64>(n, par)),
+            par,
+        }
+    }
+}
+
+/// `log p(ỹ | X)` and its gradient for an already split kernel/noise and model-unit outputs
+/// `ys`, in the buffers of `ws` (the body of [`lml_and_grad_at`]; validates like it).
+pub(crate) fn lml_and_grad_in<K: Kernel>(
+    kernel: &K,
+    noise_var: f64,
+    x: MatRef<'_, f64>,
+    ys: &[f64],
+    policy: &JitterPolicy,
+    ws: &mut LmlWorkspace,
+) -> Result<(f64, Vec<f64>)> {
+    validate_data(kernel, x, ys, noise_var)?;
+    policy.validate()?;
+    let n = x.nrows();
+    if ws.gram.nrows() != n {
+        *ws = LmlWorkspace::new(n, ws.par);
+    }
+    factorize_into(kernel, x, noise_var, policy, ws.gram.as_mut())?;
+    let chol = ws.gram.as_ref();
+    let (_, alpha) = cho_solve(chol, ys);
+    let fit: f64 = ys.iter().zip(&alpha).map(|(y, a)| y * a).sum();
+    let lml = lml_from_factor(chol, fit);
+    let grad = lml_grad_from_factor(
+        kernel,
+        x,
+        chol,
+        &alpha,
+        noise_var,
+        ws.w.as_mut(),
+        &mut ws.scratch,
+        ws.par,
+    );
     Ok((lml, grad))
 }
 
 /// A copy of `kernel` with the leading log-parameters set, and the noise variance from the last.
-fn split_log_params<K: Kernel + Clone>(kernel: &K, log_params: &[f64]) -> Result<(K, f64)> {
+pub(crate) fn split_log_params<K: Kernel + Clone>(
+    kernel: &K,
+    log_params: &[f64],
+) -> Result<(K, f64)> {
     let np = kernel.n_params();
     if log_params.len() != np + 1 {
         return Err(GpError::DimensionMismatch {
@@ -828,17 +931,40 @@ fn validate_data<K: Kernel>(
     Ok(())
 }
 
-/// Gram + noise, duplicate check, jittered Cholesky and `α` (inputs already validated).
+/// Gram + noise, duplicate check, jittered Cholesky, `β` and `α` (inputs already validated).
+/// The factor is the leading n×n block of a zero-initialised `(n + spare)²` buffer.
 fn factorize<K: Kernel>(
     kernel: &K,
     x: MatRef<'_, f64>,
     ys: &[f64],
     noise_var: f64,
     policy: &JitterPolicy,
+    spare: usize,
 ) -> Result<Factor> {
     let n = x.nrows();
-    let mut gram = Mat::zeros(n, n);
-    fill_gram_lower(kernel, x, gram.as_mut());
+    let mut buf = Mat::zeros(n + spare, n + spare);
+    let gram = buf.as_mut().submatrix_mut(0, 0, n, n);
+    let jitter = factorize_into(kernel, x, noise_var, policy, gram)?;
+    let (beta, alpha) = cho_solve(buf.as_ref().submatrix(0, 0, n, n), ys);
+    Ok(Factor {
+        chol: buf,
+        beta,
+        alpha,
+        jitter,
+    })
+}
+
+/// Gram + noise into `gram` (n×n), the duplicate check, and the jittered Cholesky in place;
+/// returns the jitter.
+fn factorize_into<K: Kernel>(
+    kernel: &K,
+    x: MatRef<'_, f64>,
+    noise_var: f64,
+    policy: &JitterPolicy,
+    mut gram: MatMut<'_, f64>,
+) -> Result<f64> {
+    let n = x.nrows();
+    fill_gram_lower(kernel, x, gram.rb_mut());
     let mean_prior_var = (0..n).map(|i| gram[(i, i)]).sum::<f64>() / n as f64;
     if noise_var <= NOISELESS_REL * mean_prior_var {
         if let Some((first, second)) = find_duplicate_rows(x) {
@@ -849,22 +975,16 @@ fn factorize<K: Kernel>(
             });
         }
     }
-    add_diag(gram.as_mut(), noise_var);
-    let jitter = factor_in_place_with_jitter(
-        &mut gram,
+    add_diag(gram.rb_mut(), noise_var);
+    factor_in_place_with_jitter(
+        gram,
         policy,
         "Gram matrix K(X, X) + noise_var·I",
         |mut dst| {
             fill_gram_lower(kernel, x, dst.rb_mut());
             add_diag(dst, noise_var);
         },
-    )?;
-    let alpha = cho_solve(gram.as_ref(), ys);
-    Ok(Factor {
-        chol: gram,
-        alpha,
-        jitter,
-    })
+    )
 }
 
 /// Fills (at least) the lower triangle of `out` with `K(X, X)`: [`Kernel::cross`] on the
@@ -892,12 +1012,13 @@ fn add_diag(mut a: MatMut<'_, f64>, v: f64) {
     }
 }
 
-/// `K_y⁻¹ b` from the lower factor by two triangular solves.
-fn cho_solve(chol: MatRef<'_, f64>, b: &[f64]) -> Vec<f64> {
+/// `(L⁻¹b, K_y⁻¹ b)` from the lower factor by two triangular solves.
+fn cho_solve(chol: MatRef<'_, f64>, b: &[f64]) -> (Vec<f64>, Vec<f64>) {
     let mut v = Mat::from_fn(b.len(), 1, |i, _| b[i]);
     solve_lower_triangular_in_place(chol, v.as_mut(), Par::Seq);
+    let half = v.col_as_slice(0).to_vec();
     solve_upper_triangular_in_place(chol.transpose(), v.as_mut(), Par::Seq);
-    v.col_as_slice(0).to_vec()
+    (half, v.col_as_slice(0).to_vec())
 }
 
 /// `−½ fit − Σ log L_ii − (n/2) log 2π` with `fit = ỹᵀα`.
@@ -907,40 +1028,63 @@ fn lml_from_factor(chol: MatRef<'_, f64>, fit: f64) -> f64 {
     -0.5 * fit - half_logdet - 0.5 * n as f64 * LN_2PI
 }
 
-/// `½ gram_grad_contract(X, W)` and `½ σ² tr W` with `W = ααᵀ − K_y⁻¹` (ch. 6 §1.3).
+/// `½ gram_grad_contract(X, W)` and `½ σ² tr W` with `W = ααᵀ − K_y⁻¹` (ch. 6 §1.3), `W`
+/// formed once in the caller's n×n buffer `w`: faer's inverse from `L` writes the lower
+/// triangle of `K_y⁻¹`, one pass turns it into `W`, and a tiled pass mirrors it to the upper
+/// triangle.
+#[allow(clippy::too_many_arguments)]
 fn lml_grad_from_factor<K: Kernel>(
     kernel: &K,
     x: MatRef<'_, f64>,
     chol: MatRef<'_, f64>,
     alpha: &[f64],
     noise_var: f64,
+    mut w: MatMut<'_, f64>,
+    scratch: &mut MemBuffer,
+    par: Par,
 ) -> Vec<f64> {
     let n = chol.nrows();
-    let par = faer::get_global_parallelism();
-    let mut w = Mat::<f64>::zeros(n, n);
-    let mut buffer = MemBuffer::new(inverse_scratch::<f64>(n, par));
     // Writes the lower triangle of K_y⁻¹.
-    inverse(w.as_mut(), chol, par, MemStack::new(&mut buffer));
+    inverse(w.rb_mut(), chol, par, MemStack::new(scratch));
     let mut trace = 0.0;
     for j in 0..n {
         let aj = alpha[j];
-        let col = &mut w.col_as_slice_mut(j)[j..];
+        let col = &mut w
+            .rb_mut()
+            .col_mut(j)
+            .try_as_col_major_mut()
+            .expect("contiguous")
+            .as_slice_mut()[j..];
         for (c, &ai) in col.iter_mut().zip(&alpha[j..]) {
             *c = ai * aj - *c;
         }
         trace += col[0];
     }
-    for j in 0..n {
-        for i in j + 1..n {
-            w[(j, i)] = w[(i, j)];
-        }
-    }
-    let mut grad = kernel.gram_grad_contract(x, w.as_ref());
+    mirror_lower_to_upper(w.rb_mut());
+    let mut grad = kernel.gram_grad_contract(x, w.rb());
     for g in &mut grad {
         *g *= 0.5;
     }
     grad.push(0.5 * noise_var * trace);
     grad
+}
+
+/// Copies the strict lower triangle of the square `a` onto its upper triangle, in 32×32
+/// tiles so that the strided writes stay in cache.
+fn mirror_lower_to_upper(mut a: MatMut<'_, f64>) {
+    const TILE: usize = 32;
+    let n = a.nrows();
+    for j0 in (0..n).step_by(TILE) {
+        let j1 = (j0 + TILE).min(n);
+        for i0 in (j0..n).step_by(TILE) {
+            let i1 = (i0 + TILE).min(n);
+            for j in j0..j1 {
+                for i in i0.max(j + 1)..i1 {
+                    a[(j, i)] = a[(i, j)];
+                }
+            }
+        }
+    }
 }
 
 /// First pair `(i, j)`, `i < j`, of identical rows (−0.0 equals 0.0), by a lexicographic sort.
@@ -967,7 +1111,7 @@ fn find_duplicate_rows(x: MatRef<'_, f64>) -> Option<(usize, usize)> {
 /// A matrix `R` with `R Rᵀ ≈ cov`: jittered Cholesky, else a clamped eigendecomposition.
 fn covariance_root(cov: Mat<f64>, policy: &JitterPolicy) -> Result<Mat<f64>> {
     let mut work = cov.clone();
-    match factor_in_place_with_jitter(&mut work, policy, "posterior covariance", |mut dst| {
+    match factor_in_place_with_jitter(work.as_mut(), policy, "posterior covariance", |mut dst| {
         dst.copy_from(cov.as_ref())
     }) {
         Ok(_) => Ok(work),

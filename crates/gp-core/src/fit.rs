@@ -13,11 +13,13 @@
 //! units unless [`FitOptions::standardize`] is on).
 
 use crate::error::{check_finite_mat, check_finite_vec, GpError, Result};
-use crate::exact::{lml_and_grad_at, ExactGp, FitOptions};
+use crate::exact::{
+    lml_and_grad_in, split_log_params, ExactGp, FitOptions, LmlWorkspace, OutputScaling,
+};
 use crate::kernel::Kernel;
 use crate::optim::{best_of, minimize_bounded, random_starts, LbfgsbOptions, OptResult};
 use crate::slice::slice_sample;
-use faer::MatRef;
+use faer::{MatRef, Par};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -176,17 +178,28 @@ pub fn fit_ml2<K: Kernel + Clone>(
         .collect()];
     starts.extend(random_starts(&bounds, opts.restarts, opts.seed)?);
     let lbfgs = ml2_lbfgs_options(opts.max_iters);
-    // The starts are independent, so they run in parallel; `best_of` picks the winner in start
-    // order, so the result does not depend on the number of threads.
+    let scaling = if fit_opts.standardize {
+        OutputScaling::from_data(y)
+    } else {
+        OutputScaling::IDENTITY
+    };
+    let ys: Vec<f64> = y.iter().map(|&v| scaling.to_model(v)).collect();
+    // The starts are independent, so they run in parallel, each with its own n×n buffers and
+    // sequential faer kernels inside (the starts already keep the cores busy); `best_of` picks
+    // the winner in start order, so the result does not depend on the number of threads.
     let runs: Vec<(Result<OptResult>, Option<GpError>)> = starts
         .par_iter()
         .map(|x0| {
             let mut full = template.clone();
+            let mut ws = LmlWorkspace::new(x.nrows(), Par::Seq);
             // The last evaluation error, reported if every start fails.
             let mut last_error = None;
             let mut objective = |theta: &[f64], grad: &mut [f64]| -> f64 {
                 full[..theta.len()].copy_from_slice(theta);
-                match lml_and_grad_at(&kernel, x, y, &full, fit_opts) {
+                let eval = split_log_params(&kernel, &full).and_then(|(k, noise_var)| {
+                    lml_and_grad_in(&k, noise_var, x, &ys, &fit_opts.jitter, &mut ws)
+                });
+                match eval {
                     Ok((lml, g)) if lml.is_finite() => {
                         for (gi, &v) in grad.iter_mut().zip(&g) {
                             *gi = -v;

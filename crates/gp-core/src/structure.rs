@@ -368,7 +368,7 @@ pub(crate) fn loglik_in_place(
     refill: impl FnMut(MatMut<'_, f64>),
     rhs: &mut Mat<f64>,
 ) -> Result<f64> {
-    factor_in_place_with_jitter(gram, policy, "additive structure Gram", refill)?;
+    factor_in_place_with_jitter(gram.as_mut(), policy, "additive structure Gram", refill)?;
     let n = y.len();
     rhs.col_as_slice_mut(0).copy_from_slice(y);
     solve_lower_triangular_in_place(gram.as_ref(), rhs.as_mut(), Par::Seq);

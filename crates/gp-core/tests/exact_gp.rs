@@ -321,6 +321,38 @@ fn lml_and_grad_at_checks_its_inputs() {
     assert_eq!(g[4], 0.0);
 }
 
+/// Many appends, past the factor's spare capacity (3 points leave room for 8 more), so the
+/// storage is regrown twice; the result must still equal a fresh fit.
+#[test]
+fn repeated_appends_past_spare_capacity_equal_fresh_fit() {
+    let mut r = rng(17);
+    let n = 30;
+    let x = uniform_mat(n, 2, &mut r);
+    let y = observations(x.as_ref(), 0.2, &mut r);
+    let k = SeArd::isotropic(1.0, 0.3, 2).unwrap();
+    for opts in [FitOptions::default(), FitOptions::standardized()] {
+        let mut gp =
+            ExactGp::fit(k.clone(), x.as_ref().subrows(0, 3), &y[..3], 0.01, opts).unwrap();
+        for (i, &yi) in y.iter().enumerate().skip(3) {
+            gp.append(&row(x.as_ref(), i), yi).unwrap();
+        }
+        // The standardised GP keeps its fit-time scaling; refit with that scaling.
+        let fresh = ExactGp::from_state(gp.state()).unwrap();
+        assert_eq!(gp.chol().nrows(), n);
+        for i in 0..n {
+            for j in 0..n {
+                assert!((gp.chol()[(i, j)] - fresh.chol()[(i, j)]).abs() < 1e-10);
+            }
+            assert!((gp.alpha()[i] - fresh.alpha()[i]).abs() < 1e-9);
+        }
+        assert!(close(
+            gp.log_marginal_likelihood(),
+            fresh.log_marginal_likelihood(),
+            1e-10
+        ));
+    }
+}
+
 #[test]
 fn append_equals_fresh_fit() {
     let mut r = rng(7);

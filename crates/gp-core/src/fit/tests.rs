@@ -445,3 +445,28 @@ fn hslice_errors() {
     let e = sample_hyperparameters(k, x.as_ref(), &y[..5], 0.1, &p, 1, 0).unwrap_err();
     assert!(matches!(e, GpError::DimensionMismatch { .. }));
 }
+
+/// The restarts run in parallel, each with its own workspace: the fitted hyperparameters must
+/// be bit-identical for 1 and 3 rayon threads (n = 300 also takes the blocked Cholesky path).
+#[test]
+fn ml2_does_not_depend_on_the_thread_count() {
+    let (x, y) = gp_draw(&truth(), 300, 0.01, 4);
+    let opts = Ml2Options {
+        restarts: 3,
+        max_iters: 15,
+        seed: 2,
+        ..Ml2Options::default()
+    };
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| {
+                let start = SeArd::isotropic(1.0, 0.5, 2).unwrap();
+                let gp = fit_ml2(start, x.as_ref(), &y, 0.1, FitOptions::default(), &opts).unwrap();
+                (gp.log_params(), gp.alpha().to_vec())
+            })
+    };
+    assert_eq!(run(1), run(3));
+}
