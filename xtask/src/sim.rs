@@ -25,6 +25,9 @@ use rayon::prelude::*;
 #[path = "sim_speed.rs"]
 mod speed;
 
+#[path = "sim_disc.rs"]
+mod disc;
+
 /// Arguments of `cargo xtask sim`.
 #[derive(Args, Debug)]
 pub struct SimArgs {
@@ -46,6 +49,8 @@ pub enum SimTask {
     Kitchen2d(crate::sim_kitchen2d::Kitchen2dArgs),
     /// Kitchen3D (ch. 3): the PR2 pouring, scooping or picking, rendered from a fixed camera.
     Kitchen3d(crate::sim_kitchen3d::Kitchen3dArgs),
+    /// The ch. 5 disc push: scatter of noisy outcomes and one rollout per mode (PNG).
+    Disc(disc::DiscArgs),
     /// Measure evaluation speed (push-3D/14D, rover-60D, Kitchen2D, particles) and print it.
     Speed(speed::SpeedArgs),
 }
@@ -115,6 +120,7 @@ pub fn run(args: &SimArgs) -> Result<()> {
         }
         SimTask::Kitchen2d(k) => crate::sim_kitchen2d::run(k),
         SimTask::Kitchen3d(k) => crate::sim_kitchen3d::run(k),
+        SimTask::Disc(a) => disc::run(a),
         SimTask::Speed(a) => speed::run(a),
     }
 }

@@ -8,9 +8,13 @@
 //!   primitive is simulated) and at uniform points (what GP level-set learning sees: illegal
 //!   points score −1 without simulating), with how many were simulated and how many scored
 //!   `g > 0`;
+//! * the ch. 5 disc push: transitions per second while generating the training set, on 1 and 2
+//!   threads;
 //! * the particle simulation alone: steps per second of a cup holding 500 and 1000 particles.
 //!
-//! Wall-clock numbers depend on the machine and its load: printed, never asserted.
+//! Wall-clock numbers depend on the machine and its load: printed, never asserted. The
+//! objective and disc rates are also given per CPU-second of the process (Linux
+//! `/proc/self/stat`), which a shared machine's load does not dilute.
 
 use std::time::Instant;
 
@@ -22,6 +26,7 @@ use kitchen_sim::k2d::{
     CupSpec, Liquid, ObjectKind, Pose, PourTask, PushTask, ScoopTask, ScoreTask, World,
     WorldSettings,
 };
+use kitchen_sim::push::{DiscPushParams, DiscPushSample, DiscPushWorld};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -53,24 +58,65 @@ fn two_threads() -> Result<rayon::ThreadPool> {
     Ok(rayon::ThreadPoolBuilder::new().num_threads(2).build()?)
 }
 
+/// CPU seconds (user + system, all threads) this process has used, from `/proc/self/stat`
+/// (clock ticks of 1/100 s); `None` where that file is missing (not Linux).
+fn process_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let utime: f64 = fields.get(11)?.parse().ok()?;
+    let stime: f64 = fields.get(12)?.parse().ok()?;
+    Some((utime + stime) / 100.0)
+}
+
+/// A timed batch: evaluations per wall-clock second and per CPU second (the latter does not
+/// depend on how many other processes share the cores).
+#[derive(Debug, Clone, Copy)]
+struct Rate {
+    wall: f64,
+    cpu: Option<f64>,
+}
+
+impl std::fmt::Display for Rate {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.cpu {
+            Some(c) => write!(f, "{:.0} (per CPU-second {c:.0})", self.wall),
+            None => write!(f, "{:.0}", self.wall),
+        }
+    }
+}
+
+fn timed<T>(n: usize, work: impl FnOnce() -> T) -> (Rate, T) {
+    let cpu0 = process_cpu_seconds();
+    let t = Instant::now();
+    let out = work();
+    let wall = n as f64 / t.elapsed().as_secs_f64();
+    let cpu = match (cpu0, process_cpu_seconds()) {
+        (Some(a), Some(b)) if b > a => Some(n as f64 / (b - a)),
+        _ => None,
+    };
+    (Rate { wall, cpu }, out)
+}
+
 /// Evaluations per second of `obj` over `n` uniform points on 1 and on 2 threads.
-fn objective_rate(obj: &(dyn Objective + Sync), n: usize) -> Result<(f64, f64)> {
+fn objective_rate(obj: &(dyn Objective + Sync), n: usize) -> Result<(Rate, Rate)> {
     let pts = uniform_points(&obj.bounds(), n, 11);
-    let t = Instant::now();
-    let y1 = pts
-        .iter()
-        .map(|x| obj.eval(x))
-        .collect::<Result<Vec<f64>, _>>()?;
-    let one = n as f64 / t.elapsed().as_secs_f64();
-    let pool = two_threads()?;
-    let t = Instant::now();
-    let y2 = pool.install(|| {
-        pts.par_iter()
+    let (one, y1) = timed(n, || {
+        pts.iter()
             .map(|x| obj.eval(x))
             .collect::<Result<Vec<f64>, _>>()
-    })?;
-    let two = n as f64 / t.elapsed().as_secs_f64();
-    ensure!(y1 == y2, "the thread count changed the results");
+    });
+    let y1 = y1?;
+    let pool = two_threads()?;
+    let (two, y2) = timed(n, || {
+        pool.install(|| {
+            pts.par_iter()
+                .map(|x| obj.eval(x))
+                .collect::<Result<Vec<f64>, _>>()
+        })
+    });
+    ensure!(y1 == y2?, "the thread count changed the results");
     Ok((one, two))
 }
 
@@ -120,6 +166,25 @@ fn kitchen_report(
     Ok(())
 }
 
+/// Transitions per second of the ch. 5 disc push: `generate_dataset(n)` (uniform `x`, `Δt`,
+/// execution noise) on 1 and on 2 threads, checked equal.
+fn disc_rate(n: usize) -> Result<(Rate, Rate)> {
+    let params = DiscPushParams::default();
+    let run = |threads: usize| -> Result<(Rate, Vec<DiscPushSample>)> {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()?;
+        let (rate, d) = timed(n, || {
+            pool.install(|| DiscPushWorld::generate_dataset(params, n, 3))
+        });
+        Ok((rate, d?))
+    };
+    let (one, d1) = run(1)?;
+    let (two, d2) = run(2)?;
+    ensure!(d1 == d2, "the thread count changed the disc samples");
+    Ok((one, two))
+}
+
 /// Steps per second of a world with one cup holding `n` settled particles.
 fn particle_rate(n: usize, cup: (f64, f64), steps: usize) -> Result<f64> {
     let mut w = World::new(WorldSettings::default(), 0)?;
@@ -148,11 +213,16 @@ pub fn run(args: &SpeedArgs) -> Result<()> {
         std::thread::available_parallelism().map_or(0, |c| c.get())
     );
     let (a, b) = objective_rate(&push3([3.0, 1.0])?, n(400))?;
-    println!("push3: {a:.0} evals/s on 1 thread, {b:.0} on 2");
+    println!("push3: {a} evals/s on 1 thread, {b} on 2");
     let (a, b) = objective_rate(&push14(), n(200))?;
-    println!("push14: {a:.0} evals/s on 1 thread, {b:.0} on 2");
+    println!("push14: {a} evals/s on 1 thread, {b} on 2");
     let (a, b) = objective_rate(&Rover60::new(), n(4000))?;
-    println!("rover60: {a:.0} evals/s on 1 thread, {b:.0} on 2");
+    println!("rover60: {a} evals/s on 1 thread, {b} on 2");
+    let (a, b) = disc_rate(n(400))?;
+    println!(
+        "disc push (ch. 5 training samples, x ~ U[-1, 1], dt ~ U[0.05, 3], noisy): \
+         {a} transitions/s on 1 thread, {b} on 2"
+    );
     for (count, cup) in [(500, (3.5, 4.0)), (1000, (8.0, 5.0))] {
         let r = particle_rate(count, cup, n(300))?;
         println!(

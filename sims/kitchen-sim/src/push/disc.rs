@@ -1,26 +1,47 @@
 //! Quasi-static disc pushing with a compliant pusher: the transition sampler of ch. 5 (BOIDP,
-//! thesis §5.5.2; ch. 5 spec §4.2), with obstacles.
+//! thesis §5.5.2 and Fig. 5-1, 5-6; ch. 5 spec §4.2), with obstacles.
 //!
 //! A dynamic disc (radius 1, mass 1) lies on a plane with Coulomb ground friction
-//! (`μ_g m g = 2`, emulated as in [`super::world`]). A box pusher (0.4 × 1.0, thin side along
-//! the push, mass 1, free to rotate, no ground friction) is placed with its face centre 1.1
-//! behind the disc centre along `−z`, shifted laterally by `x`, and driven by the low-gain
-//! controller `F = k_p (v_des − v)`, `τ = −k_θ (θ − θ_des) − c_θ ω`, `v_des` = speed × `ẑ`.
-//! After `Δt` the pusher is removed and the disc settles (≤ 0.5 s). Execution noise
-//! (`z + N(0, 0.05²)`, `x + N(0, 0.1²)`, speed × `(1 + N(0, 0.05²))`) and the pusher's
-//! compliance make the outcome multi-modal: near `|x| ≈ 0.5` the same push may hit the disc with
-//! the face (straight push) or the corner (sideways deflection).
+//! (`μ_g m g = 2`, emulated as in [`super::world`]). A box pusher (thin side along the push,
+//! no ground friction) is placed with its face centre 1.1 behind the disc centre along `−z`,
+//! shifted laterally by `x`, and driven by a low-gain velocity controller (thesis Fig. 5-1):
+//! `F = k_∥ (v_des − v)·ẑ ẑ + k_⊥ (v_des − v)·n̂ n̂` with `v_des` = speed × `ẑ`, and an
+//! orientation hold `τ = −k_θ (θ − z) − c_θ ω`. After `Δt` the pusher is removed and the disc
+//! settles (≤ 0.5 s). Execution noise: `z + N(0, 0.05²)`, `x + N(0, 0.1²)`,
+//! speed × `(1 + N(0, 0.05²))`.
+//!
+//! **Where the modes come from** (the thesis: "the pusher has a velocity controller with low
+//! gain, resulting in non-Gaussian transitions"). With `|x_exec|` below the face half-width the
+//! disc meets the flat face: the contact normal is the push direction, the pusher carries the
+//! disc straight on (`Δs ≈ (0.85, 0)` for `Δt = 2`). With `|x_exec|` beyond it the disc meets a
+//! corner: the contact normal points sideways, and the pusher's low lateral gain lets the
+//! reaction shove the light pusher aside, so it slips past the disc early and leaves it
+//! behind (`Δs ≈ (0.3, −0.04)`). Contact friction keeps the disc on corners that are barely
+//! off the face, so the two outcomes are separated by a gap instead of a continuum. At the
+//! thesis' example `a = (0, 0.3, 2.0)` the offset noise puts about a third of the pushes on the
+//! corner: two clusters (`tests/disc.rs`, `docs/pushing.md`).
 //!
 //! Action `a = (z, x, Δt) ∈ [0, 2π] × [−1, 1] × [0, 3]`. The pusher passes through static
 //! obstacles; if the disc touches an obstacle or the workspace wall the transition stops there
 //! and reports `collided` (the planner's terminal collision state).
 //!
-//! The spec marks the simulator constants [R] (reconstructed; the thesis' Box2D code is not
-//! published). One change from the spec's list: `k_p` is 4, not 2. With `k_p = 2` and
-//! `v_des = 1` the controller's largest push force, `k_p v_des = 2`, equals the disc's sliding
-//! friction `μ_g m g = 2`, so a pusher in contact stalls and the disc never travels farther than
-//! the impact of the first 0.1 of free approach carries it. `k_p = 4` keeps the controller
-//! low-gain (time constant 0.25 s) while letting the pusher move the disc at about half speed.
+//! The thesis gives the disc radius (1.0), the action box, the example action and "low gain";
+//! its Box2D code is not published, so every other constant is reconstructed (ch. 5 spec
+//! §4.2 marks them [R]). **Assumptions** that differ from the spec's list, all chosen so that
+//! the thesis' example is multi-modal (the spec asks to tune for exactly that), each a field of
+//! [`DiscPushParams`]:
+//! * `k_∥ = 4`, not 2: with `k_p = 2` and `v_des = 1` the largest push force `k_p v_des = 2`
+//!   equals the disc's sliding friction, so the pusher stalls on contact.
+//! * Lateral gain `k_⊥ = 0.25` (the spec has one isotropic gain): the low-gain, compliant
+//!   direction.
+//! * Pusher face 0.5 wide (half-width 0.25; spec 1.0) and mass 0.25 (spec 1): the face edge sits
+//!   near the example's `x = 0.3`, and a light pusher is pushed aside quickly.
+//! * Orientation held stiffly, `k_θ = 20`, `c_θ = 0.8` (about critically damped; spec 0.5 and
+//!   "weak"): with a weak hold the rotating face re-centres the disc and the outcome is one
+//!   skewed cloud (the earlier reconstruction, `docs/pushing.md`).
+//! * Pusher–disc friction 0.1 (spec 0.3): 0.3 keeps the disc stuck on the corner for most
+//!   corner contacts, so the second mode almost vanishes; 0 lets barely-off-face contacts slip
+//!   slowly, which fills the gap between the modes.
 
 use rand::{Rng, RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -92,19 +113,22 @@ pub struct DiscPushParams {
     pub object_ground_force: f64,
     /// Largest ground friction torque on the disc (0.5; stops its spin quickly).
     pub object_ground_torque: f64,
-    /// Coulomb coefficient of pusher–disc contacts (0.3).
+    /// Coulomb coefficient of pusher–disc contacts (0.1; assumption, module docs).
     pub contact_friction: f64,
-    /// Pusher half-extents: along the push, across it (0.2, 0.5).
+    /// Pusher half-extents: along the push, across it (0.2, 0.25; assumption, module docs).
     pub pusher_half_extents: [f64; 2],
-    /// Pusher mass (1.0).
+    /// Pusher mass (0.25; assumption, module docs).
     pub pusher_mass: f64,
     /// Ground friction of the pusher (max force, max torque).
     pub pusher_ground: GroundFriction,
-    /// Linear gain `k_p` (4.0; see the module docs).
+    /// Gain `k_∥` of the velocity controller along the push direction (4.0; module docs).
     pub linear_gain: f64,
-    /// Angular stiffness `k_θ` (0.5).
+    /// Gain `k_⊥` of the velocity controller across the push direction (0.25: the low-gain,
+    /// compliant direction that lets a corner contact shove the pusher aside; module docs).
+    pub lateral_gain: f64,
+    /// Angular stiffness `k_θ` of the orientation hold (20; assumption, module docs).
     pub angle_gain: f64,
-    /// Angular damping `c_θ` (0.1).
+    /// Angular damping `c_θ` (0.8, about critical for `k_θ = 20`).
     pub angle_damping: f64,
     /// Distance of the pusher face centre behind the disc centre (1.1).
     pub standoff: f64,
@@ -127,16 +151,17 @@ impl Default for DiscPushParams {
             object_mass: 1.0,
             object_ground_force: 2.0,
             object_ground_torque: 0.5,
-            contact_friction: 0.3,
-            pusher_half_extents: [0.2, 0.5],
-            pusher_mass: 1.0,
+            contact_friction: 0.1,
+            pusher_half_extents: [0.2, 0.25],
+            pusher_mass: 0.25,
             pusher_ground: GroundFriction {
                 max_force: 0.0,
                 max_torque: 0.0,
             },
             linear_gain: 4.0,
-            angle_gain: 0.5,
-            angle_damping: 0.1,
+            lateral_gain: 0.25,
+            angle_gain: 20.0,
+            angle_damping: 0.8,
             standoff: 1.1,
             speed: 1.0,
             noise: DiscPushNoise {
@@ -164,6 +189,7 @@ impl DiscPushParams {
         non_negative("pusher ground force", self.pusher_ground.max_force)?;
         non_negative("pusher ground torque", self.pusher_ground.max_torque)?;
         non_negative("linear gain", self.linear_gain)?;
+        non_negative("lateral gain", self.lateral_gain)?;
         non_negative("angle gain", self.angle_gain)?;
         non_negative("angle damping", self.angle_damping)?;
         positive("standoff", self.standoff)?;
@@ -173,6 +199,33 @@ impl DiscPushParams {
         non_negative("speed noise sd", self.noise.speed_rel_sd)?;
         positive("dt", self.dt)?;
         non_negative("settle time", self.settle_time)?;
+        // The controller is integrated explicitly once per step: a gain whose velocity
+        // correction per step exceeds the error itself would overshoot and diverge.
+        let inertia = self.pusher_mass
+            * (self.pusher_half_extents[0].powi(2) + self.pusher_half_extents[1].powi(2))
+            / 3.0;
+        for (what, value) in [
+            (
+                "linear gain × dt / pusher mass",
+                self.linear_gain * self.dt / self.pusher_mass,
+            ),
+            (
+                "lateral gain × dt / pusher mass",
+                self.lateral_gain * self.dt / self.pusher_mass,
+            ),
+            (
+                "angle damping × dt / pusher inertia",
+                self.angle_damping * self.dt / inertia,
+            ),
+        ] {
+            if value >= 1.0 {
+                return Err(SimError::InvalidParameter {
+                    what,
+                    value,
+                    reason: "must be below 1 (the explicit controller would diverge)",
+                });
+            }
+        }
         Ok(())
     }
 }
@@ -400,10 +453,13 @@ impl DiscPushWorld {
             if pushing {
                 let s = world.state(pusher)?;
                 let angle_err = wrap_angle(s.angle - z);
+                let err = [v_des[0] - s.linvel[0], v_des[1] - s.linvel[1]];
+                let e_par = err[0] * dir[0] + err[1] * dir[1];
+                let e_lat = err[0] * normal[0] + err[1] * normal[1];
                 let wrench = Wrench {
                     force: [
-                        p.linear_gain * (v_des[0] - s.linvel[0]),
-                        p.linear_gain * (v_des[1] - s.linvel[1]),
+                        p.linear_gain * e_par * dir[0] + p.lateral_gain * e_lat * normal[0],
+                        p.linear_gain * e_par * dir[1] + p.lateral_gain * e_lat * normal[1],
                     ],
                     torque: -p.angle_gain * angle_err - p.angle_damping * s.angvel,
                 };
