@@ -10,10 +10,14 @@
 //! `urdf-rs`. The tool keeps the links on the kinematic chains that matter for
 //! Kitchen3D (thesis ch. 3, §3.4.2): planar base (x, y, theta), torso lift, head pan/tilt, two
 //! 7-DOF arms down to the gripper palm and tool frame. Joint origins, axes, limits and link
-//! masses are copied unchanged. Every collision mesh is replaced by boxes fitted to the mesh's
-//! vertices in the link frame (the low-poly `*_L.obj` is used where it exists): the bounding
-//! box, split in two along the axis and coordinate that minimise the summed volume whenever
-//! that saves more than 30 %, up to two levels (at most four boxes a link). The four
+//! masses are copied unchanged. Every collision mesh is replaced by boxes fitted to the
+//! link's *solid* (the low-poly `*_L.obj` is used where it exists): the mesh is voxelised on
+//! 1 cm cells (cells whose centres are inside by the even-odd rule along vertical lines, plus
+//! surface samples at most 5 mm apart), the bounding box of those points is split in two
+//! along the axis and coordinate that minimise the summed volume whenever that saves at least
+//! 20 %, up to three levels (at most eight boxes a link; boxes under 0.5 L are kept whole).
+//! Fitting the solid rather than the vertices keeps hollow shells (the base, the torso) from
+//! being split into face plates with gaps between them. The four
 //! revolute finger joints of the reference become one parallel gripper per hand: two
 //! prismatic fingers that open symmetrically along the palm's y axis, sized from the finger
 //! and finger-tip meshes, with the opening range (0 to 0.09 m between the pads) of the
@@ -144,11 +148,19 @@ fn volume(b: &Aabb) -> f64 {
     b.size().iter().product()
 }
 
+/// A box is split when its two halves' summed volume is below this fraction of its own.
+const SPLIT_RATIO: f64 = 0.8;
+/// Boxes smaller than this (m³) are not split.
+const MIN_SPLIT_VOLUME: f64 = 5e-4;
+/// Levels of splitting (at most `2^SPLIT_DEPTH` boxes a link).
+const SPLIT_DEPTH: usize = 3;
+
 /// Boxes fitted to a vertex set: one AABB, split in two along the axis and coordinate that
-/// minimise the summed volume when that saves more than 30 % (recursively, `depth` times).
+/// minimise the summed volume when that saves more than `1 − SPLIT_RATIO` of it (recursively,
+/// `depth` times; boxes under `MIN_SPLIT_VOLUME` are kept whole).
 fn fit_boxes(pts: &[[f64; 3]], depth: usize) -> Vec<Aabb> {
     let whole = aabb_of(pts);
-    if depth == 0 || pts.len() < 8 {
+    if depth == 0 || pts.len() < 8 || volume(&whole) < MIN_SPLIT_VOLUME {
         return vec![whole];
     }
     let mut best: Option<(f64, usize, f64)> = None;
@@ -180,7 +192,7 @@ fn fit_boxes(pts: &[[f64; 3]], depth: usize) -> Vec<Aabb> {
         }
     }
     match best {
-        Some((v, axis, cut)) if v < 0.7 * volume(&whole) => {
+        Some((v, axis, cut)) if v < SPLIT_RATIO * volume(&whole) => {
             let (lo, hi): (Vec<[f64; 3]>, Vec<[f64; 3]>) = pts.iter().partition(|p| p[axis] < cut);
             let mut out = fit_boxes(&lo, depth - 1);
             out.extend(fit_boxes(&hi, depth - 1));
@@ -218,6 +230,143 @@ fn link_points(urdf_dir: &Path, link: &urdf_rs::Link) -> Result<Vec<[f64; 3]>> {
         }
     }
     Ok(pts)
+}
+
+/// Edge of the voxels the link solids are sampled on (m).
+const VOXEL: f64 = 0.01;
+
+/// Vertices and triangles of an OBJ mesh after `origin` and `scale` (polygons fanned).
+fn mesh_triangles(
+    path: &Path,
+    origin: &urdf_rs::Pose,
+    scale: [f64; 3],
+) -> Result<Vec<[[f64; 3]; 3]>> {
+    let pts = mesh_points(path, origin, scale)?;
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("reading mesh {}", path.display()))?;
+    let mut tris = Vec::new();
+    for line in text.lines() {
+        let mut it = line.split_whitespace();
+        if it.next() != Some("f") {
+            continue;
+        }
+        let idx: Vec<usize> = it
+            .map(|tok| {
+                let i: i64 = tok
+                    .split('/')
+                    .next()
+                    .unwrap_or_default()
+                    .parse()
+                    .with_context(|| format!("bad face {line:?} in {}", path.display()))?;
+                let k = if i < 0 { pts.len() as i64 + i } else { i - 1 };
+                if k < 0 || k as usize >= pts.len() {
+                    bail!(
+                        "face {line:?} in {} indexes past the vertices",
+                        path.display()
+                    );
+                }
+                Ok(k as usize)
+            })
+            .collect::<Result<_>>()?;
+        for w in 1..idx.len().saturating_sub(1) {
+            tris.push([pts[idx[0]], pts[idx[w]], pts[idx[w + 1]]]);
+        }
+    }
+    Ok(tris)
+}
+
+/// Samples of the solid bounded by `tris`: points on the surface (at most half a cell apart,
+/// in units of 0.1 mm) and the voxel cells (edge [`VOXEL`]) whose centres lie inside: along
+/// every vertical line through a cell centre, those between successive crossings of the
+/// surface (even-odd rule; a line with an odd number of crossings is filled from its lowest
+/// to its highest crossing).
+fn voxelize(
+    tris: &[[[f64; 3]; 3]],
+    cells: &mut BTreeSet<[i64; 3]>,
+    surface: &mut BTreeSet<[i64; 3]>,
+) {
+    let h = VOXEL;
+    let mut columns: BTreeMap<[i64; 2], Vec<f64>> = BTreeMap::new();
+    for t in tris {
+        // Surface samples.
+        let edge = |a: [f64; 3], b: [f64; 3]| {
+            ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+        };
+        let longest = edge(t[0], t[1]).max(edge(t[1], t[2])).max(edge(t[2], t[0]));
+        let n = ((longest / (0.5 * h)).ceil() as usize).max(1);
+        for i in 0..=n {
+            for j in 0..=(n - i) {
+                let (u, v) = (i as f64 / n as f64, j as f64 / n as f64);
+                let p =
+                    [0, 1, 2].map(|k| t[0][k] + u * (t[1][k] - t[0][k]) + v * (t[2][k] - t[0][k]));
+                surface.insert(p.map(|v| (v * 1e4).round() as i64));
+            }
+        }
+        // Crossings of the vertical lines through cell centres.
+        let (x0, x1) = (
+            t[0][0].min(t[1][0]).min(t[2][0]),
+            t[0][0].max(t[1][0]).max(t[2][0]),
+        );
+        let (y0, y1) = (
+            t[0][1].min(t[1][1]).min(t[2][1]),
+            t[0][1].max(t[1][1]).max(t[2][1]),
+        );
+        let det =
+            (t[1][0] - t[0][0]) * (t[2][1] - t[0][1]) - (t[2][0] - t[0][0]) * (t[1][1] - t[0][1]);
+        if det.abs() < 1e-14 {
+            continue;
+        }
+        for i in (x0 / h).floor() as i64..=(x1 / h).floor() as i64 {
+            for j in (y0 / h).floor() as i64..=(y1 / h).floor() as i64 {
+                let (x, y) = ((i as f64 + 0.5) * h, (j as f64 + 0.5) * h);
+                let u = ((x - t[0][0]) * (t[2][1] - t[0][1]) - (t[2][0] - t[0][0]) * (y - t[0][1]))
+                    / det;
+                let v = ((t[1][0] - t[0][0]) * (y - t[0][1]) - (x - t[0][0]) * (t[1][1] - t[0][1]))
+                    / det;
+                if u < 0.0 || v < 0.0 || u + v > 1.0 {
+                    continue;
+                }
+                let z = t[0][2] + u * (t[1][2] - t[0][2]) + v * (t[2][2] - t[0][2]);
+                columns.entry([i, j]).or_default().push(z);
+            }
+        }
+    }
+    for ([i, j], mut zs) in columns {
+        zs.sort_by(f64::total_cmp);
+        zs.dedup_by(|a, b| (*a - *b).abs() < 1e-7);
+        let spans: Vec<(f64, f64)> = if zs.len() % 2 == 0 {
+            zs.chunks(2).map(|c| (c[0], c[1])).collect()
+        } else {
+            vec![(zs[0], zs[zs.len() - 1])]
+        };
+        for (a, b) in spans {
+            for k in (a / h).floor() as i64..=(b / h).floor() as i64 {
+                let zc = (k as f64 + 0.5) * h;
+                if zc >= a && zc <= b {
+                    cells.insert([i, j, k]);
+                }
+            }
+        }
+    }
+}
+
+/// Points filling the solids of all mesh collisions of `link` (link frame): surface samples
+/// and interior voxel-cell centres.
+fn link_solid_points(urdf_dir: &Path, link: &urdf_rs::Link) -> Result<Vec<[f64; 3]>> {
+    let mut cells = BTreeSet::new();
+    let mut surface = BTreeSet::new();
+    for c in &link.collision {
+        if let urdf_rs::Geometry::Mesh { filename, scale } = &c.geometry {
+            let s = scale.map(|s| [s[0], s[1], s[2]]).unwrap_or([1.0; 3]);
+            let tris = mesh_triangles(&resolve_mesh(urdf_dir, filename), &c.origin, s)?;
+            voxelize(&tris, &mut cells, &mut surface);
+        }
+    }
+    Ok(cells
+        .iter()
+        .map(|c| c.map(|v| (v as f64 + 0.5) * VOXEL))
+        .chain(surface.iter().map(|p| p.map(|v| v as f64 * 1e-4)))
+        .collect())
 }
 
 /// Extents of all mesh collisions of `link` in the link frame (None: the link has none).
@@ -332,9 +481,9 @@ pub fn derive(reference: &Path) -> Result<String> {
         if link.inertial.mass.value > 0.0 {
             write_inertial(&mut out, &link.inertial);
         }
-        let pts = link_points(urdf_dir, link)?;
+        let pts = link_solid_points(urdf_dir, link)?;
         if !pts.is_empty() {
-            for b in fit_boxes(&pts, 2) {
+            for b in fit_boxes(&pts, SPLIT_DEPTH) {
                 write_box(&mut out, "visual", b.center(), b.size());
                 write_box(&mut out, "collision", b.center(), b.size());
             }
@@ -484,4 +633,76 @@ pub fn run(args: &Pr2UrdfArgs) -> Result<()> {
         model.joints.len()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The 12 triangles of the closed box `[lo, hi]`.
+    fn cube(lo: [f64; 3], hi: [f64; 3]) -> Vec<[[f64; 3]; 3]> {
+        let c = |i: usize| {
+            [
+                if i & 1 == 0 { lo[0] } else { hi[0] },
+                if i & 2 == 0 { lo[1] } else { hi[1] },
+                if i & 4 == 0 { lo[2] } else { hi[2] },
+            ]
+        };
+        let quads = [
+            [0, 1, 3, 2],
+            [4, 5, 7, 6],
+            [0, 1, 5, 4],
+            [2, 3, 7, 6],
+            [0, 2, 6, 4],
+            [1, 3, 7, 5],
+        ];
+        quads
+            .iter()
+            .flat_map(|q| [[c(q[0]), c(q[1]), c(q[2])], [c(q[0]), c(q[2]), c(q[3])]])
+            .collect()
+    }
+
+    fn solid(tris: &[[[f64; 3]; 3]]) -> (usize, Vec<[f64; 3]>) {
+        let (mut cells, mut surface) = (BTreeSet::new(), BTreeSet::new());
+        voxelize(tris, &mut cells, &mut surface);
+        let pts = cells
+            .iter()
+            .map(|c| c.map(|v| (v as f64 + 0.5) * VOXEL))
+            .chain(surface.iter().map(|p| p.map(|v| v as f64 * 1e-4)))
+            .collect();
+        (cells.len(), pts)
+    }
+
+    #[test]
+    fn a_closed_box_is_filled_and_fitted_by_itself() {
+        let (lo, hi) = ([-0.1, -0.05, 0.0], [0.1, 0.15, 0.3]);
+        let (n_inside, pts) = solid(&cube(lo, hi));
+        // Cells whose centres lie inside: 20 × 20 × 30.
+        assert_eq!(n_inside, 20 * 20 * 30);
+        let boxes = fit_boxes(&pts, SPLIT_DEPTH);
+        assert_eq!(boxes.len(), 1, "{boxes:?}");
+        for i in 0..3 {
+            assert!((boxes[0].lo[i] - lo[i]).abs() < 1e-4, "{:?}", boxes[0]);
+            assert!((boxes[0].hi[i] - hi[i]).abs() < 1e-4, "{:?}", boxes[0]);
+        }
+    }
+
+    #[test]
+    fn an_l_shaped_solid_is_split_into_its_two_parts() {
+        // Two boxes touching along a face: an L whose bounding box is 2× its volume.
+        let mut tris = cube([0.0, 0.0, 0.0], [0.4, 0.1, 0.1]);
+        tris.extend(cube([0.0, 0.0, 0.1], [0.1, 0.1, 0.4]));
+        let (_, pts) = solid(&tris);
+        let boxes = fit_boxes(&pts, SPLIT_DEPTH);
+        let v: f64 = boxes.iter().map(volume).sum();
+        let truth = 0.4 * 0.1 * 0.1 + 0.1 * 0.1 * 0.3;
+        assert!(boxes.len() >= 2, "{boxes:?}");
+        assert!(v < 1.1 * truth && v > 0.99 * truth, "{v} vs {truth}");
+        // Every point of the solid is covered.
+        for p in &pts {
+            assert!(boxes
+                .iter()
+                .any(|b| (0..3).all(|i| p[i] >= b.lo[i] - 1e-9 && p[i] <= b.hi[i] + 1e-9)));
+        }
+    }
 }

@@ -2,8 +2,8 @@
 //! from the fixed camera as a PNG strip of frames.
 //!
 //! ```text
-//! cargo xtask sim kitchen3d --task pour --x 0.5,0,0.09,0.03,2.4,0.035,0.1,0.09,0.05,0.5,0 --out pour.png
-//! cargo xtask sim kitchen3d --task scoop --random --seed 2 --out scoop.png
+//! cargo xtask sim kitchen3d --task pour --x 0.5,0,0.06,0.13,2.4,0.035,0.1,0.1,0.05,0.5,0 --out pour.png
+//! cargo xtask sim kitchen3d --task scoop --random --seed 2 --out scoop.png --close
 //! cargo xtask sim kitchen3d --task pick --x 0.5 --out pick.png
 //! ```
 //!
@@ -17,7 +17,7 @@ use clap::{Args, ValueEnum};
 use kitchen_sim::k3d::primitives::pick;
 use kitchen_sim::k3d::render::{save_strip, Camera};
 use kitchen_sim::k3d::{
-    Arm, ObjectKind, Pour3d, RrtSettings, Scoop3d, Task3d, World, WorldSettings,
+    Arm, ObjectKind, Outcome3d, Pour3d, RrtSettings, Scoop3d, Task3d, World, WorldSettings,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -39,9 +39,9 @@ pub struct Kitchen3dArgs {
     /// The primitive.
     #[arg(long, value_enum, default_value = "pour")]
     pub task: Kitchen3dTask,
-    /// The input: numbers separated by commas or spaces.
-    #[arg(long, num_args = 1.., allow_hyphen_values = true, conflicts_with_all = ["random", "best_of"])]
-    pub x: Option<Vec<String>>,
+    /// The input: one argument of numbers separated by commas (or spaces, quoted).
+    #[arg(long, allow_hyphen_values = true, conflicts_with_all = ["random", "best_of"])]
+    pub x: Option<String>,
     /// Use a random legal input drawn from `--seed`.
     #[arg(long)]
     pub random: bool,
@@ -57,14 +57,16 @@ pub struct Kitchen3dArgs {
     /// Number of frames in the strip.
     #[arg(long, default_value_t = 5)]
     pub panels: usize,
+    /// Use a close-up camera on the bowl instead of the default view of the whole robot.
+    #[arg(long)]
+    pub close: bool,
     /// Side of one frame in pixels.
     #[arg(long, default_value_t = 360)]
     pub size: u32,
 }
 
-fn parse_x(v: &[String]) -> Result<Vec<f64>> {
-    v.iter()
-        .flat_map(|s| s.split(|c: char| c == ',' || c.is_whitespace()))
+fn parse_x(v: &str) -> Result<Vec<f64>> {
+    v.split(|c: char| c == ',' || c.is_whitespace())
         .filter(|s| !s.is_empty())
         .map(|s| {
             s.parse::<f64>()
@@ -73,7 +75,7 @@ fn parse_x(v: &[String]) -> Result<Vec<f64>> {
         .collect()
 }
 
-fn pick_rollout(x: &[f64], record: u64) -> Result<(f64, World)> {
+fn pick_rollout(x: &[f64], record: u64) -> Result<(Outcome3d, World)> {
     if x.len() != 1 {
         bail!("pick takes 1 input (grasp ratio), got {}", x.len());
     }
@@ -92,23 +94,14 @@ fn pick_rollout(x: &[f64], record: u64) -> Result<(f64, World)> {
     w.fill(cup, 0.4)?;
     w.run(30)?;
     let o = pick(&mut w, Arm::Right, cup, x[0], &RrtSettings::default())?;
-    Ok((o.score, w))
+    Ok((o, w))
 }
 
-fn rollout(task: Kitchen3dTask, x: &[f64], record: u64) -> Result<(f64, bool, World)> {
+fn rollout(task: Kitchen3dTask, x: &[f64], record: u64) -> Result<(Outcome3d, World)> {
     Ok(match task {
-        Kitchen3dTask::Pour => {
-            let (o, w) = Pour3d::default().run(x, record)?;
-            (o.score, o.legal, w)
-        }
-        Kitchen3dTask::Scoop => {
-            let (o, w) = Scoop3d::default().run(x, record)?;
-            (o.score, o.legal, w)
-        }
-        Kitchen3dTask::Pick => {
-            let (s, w) = pick_rollout(x, record)?;
-            (s, true, w)
-        }
+        Kitchen3dTask::Pour => Pour3d::default().run(x, record)?,
+        Kitchen3dTask::Scoop => Scoop3d::default().run(x, record)?,
+        Kitchen3dTask::Pick => pick_rollout(x, record)?,
     })
 }
 
@@ -132,21 +125,22 @@ pub fn run(a: &Kitchen3dArgs) -> Result<()> {
     let x = if let Some(v) = &a.x {
         parse_x(v)?
     } else if let Some(n) = a.best_of {
-        let mut best = (f64::NEG_INFINITY, Vec::new());
+        let mut best: Option<(f64, Vec<f64>)> = None;
         for _ in 0..n.max(1) {
             let x = draw(&mut rng);
-            let (s, _, _) = rollout(a.task, &x, 0)?;
-            if s > best.0 {
-                best = (s, x);
+            let (o, _) = rollout(a.task, &x, 0)?;
+            if o.legal && best.as_ref().is_none_or(|b| o.score > b.0) {
+                best = Some((o.score, x));
             }
         }
-        best.1
+        best.with_context(|| format!("none of the {n} random inputs is legal"))?
+            .1
     } else if a.random {
         let mut found = None;
         for _ in 0..100 {
             let x = draw(&mut rng);
-            let (_, legal, _) = rollout(a.task, &x, 0)?;
-            if legal {
+            let (o, _) = rollout(a.task, &x, 0)?;
+            if o.legal {
                 found = Some(x);
                 break;
             }
@@ -156,12 +150,16 @@ pub fn run(a: &Kitchen3dArgs) -> Result<()> {
         bail!("give --x, --random or --best-of");
     };
     let t0 = std::time::Instant::now();
-    let (score, legal, _) = rollout(a.task, &x, 0)?;
+    let (o, _) = rollout(a.task, &x, 0)?;
     let secs = t0.elapsed().as_secs_f64();
-    let (_, _, w) = rollout(a.task, &x, 6)?;
+    let (score, legal) = (o.score, o.legal);
+    let (_, w) = rollout(a.task, &x, 6)?;
     let frames = &w.frames;
     if frames.is_empty() {
-        bail!("the rollout recorded no frames (illegal input?)");
+        bail!(
+            "x = {x:?} is illegal ({}): nothing was simulated, so there is nothing to draw",
+            o.reason.as_deref().unwrap_or("no reason given")
+        );
     }
     let k = a.panels.clamp(1, frames.len());
     let picked: Vec<_> = (0..k)
@@ -170,7 +168,16 @@ pub fn run(a: &Kitchen3dArgs) -> Result<()> {
                 .clone()
         })
         .collect();
-    save_strip(&picked, &Camera::default(), a.size, &a.out)?;
+    let cam = if a.close {
+        Camera {
+            eye: [1.35, -1.05, 1.3],
+            target: [0.62, -0.2, 0.85],
+            fov: 0.6,
+        }
+    } else {
+        Camera::default()
+    };
+    save_strip(&picked, &cam, a.size, &a.out)?;
     println!(
         "x = {x:?}\nlegal = {legal}, score = {score:.4}, evaluation {secs:.2} s\nwrote {}",
         a.out.display()

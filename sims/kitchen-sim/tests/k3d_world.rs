@@ -1,6 +1,7 @@
 //! The rapier3d kitchen: a grasped cup follows the gripper, pick lifts a cup, pour into a
 //! wide bowl below scores high and far away scores low, particles are conserved, runs are
-//! deterministic, scoop fills the spoon, and bad input is an error.
+//! deterministic, a level scoop fills the spoon and a tilted one spills, and bad input is an
+//! error.
 
 use k::nalgebra as na;
 use kitchen_sim::k3d::primitives::{grasp_in_tool, pick};
@@ -124,28 +125,39 @@ fn pour_is_deterministic_and_checks_its_input() {
 }
 
 #[test]
-#[ignore = "scoop tuning pending: a level drag-and-lift measured a fill of 0.26 of capacity (< 0.3)"]
-fn scoop_fills_the_spoon() {
+fn scoop_fills_the_spoon_and_a_tilted_lift_spills() {
     let task = Scoop3d::default();
-    // Drag through the middle, lift level.
-    let (o, w) = task
-        .run(&[0.2, 0.5, 0.8, 0.5, 0.0, 0.09, 0.05, 0.5], 0)
-        .unwrap();
+    // Drag towards the robot through the middle, lift level: the head comes up loaded.
+    let level = [0.8, 0.5, 0.2, 0.5, 0.0, 0.09, 0.05, 0.5];
+    let (o, w) = task.run(&level, 0).unwrap();
     assert!(o.legal, "{:?}", o.reason);
-    assert!(o.measure > 0.3, "spoon fill {o:?}");
+    assert!(o.measure > 0.5 && o.score > 0.0, "spoon fill {o:?}");
     assert!(w
         .particle_positions()
         .iter()
         .all(|p| p.iter().all(|v| v.is_finite()) && p[2] > -0.01));
+    // The same scoop lifted while pitching the head by 0.6 · MAX_TILT (69°) loses part of
+    // its load over the rim.
+    let mut tilted = level;
+    tilted[4] = 0.6;
+    let (t, _) = task.run(&tilted, 0).unwrap();
+    assert!(t.legal, "{:?}", t.reason);
+    assert!(t.measure < o.measure, "tilted {t:?} vs level {o:?}");
+    // A full pitch (MAX_TILT) is beyond the wrist: illegal, −1.
+    tilted[4] = 1.0;
+    let (f, _) = task.run(&tilted, 0).unwrap();
+    assert!(!f.legal && f.score == -1.0, "{f:?}");
 }
 
 #[test]
-fn scoop_conserves_particles_and_bad_paths_are_illegal() {
+fn scoop_conserves_particles_is_deterministic_and_bad_paths_are_illegal() {
     let task = Scoop3d::default();
-    let (o, w) = task
-        .run(&[0.2, 0.5, 0.8, 0.5, 0.0, 0.09, 0.05, 0.5], 0)
-        .unwrap();
+    let x = [0.2, 0.5, 0.8, 0.5, 0.0, 0.09, 0.05, 0.5];
+    let (o, w) = task.run(&x, 0).unwrap();
     assert!(o.legal, "{:?}", o.reason);
+    let (o2, w2) = task.run(&x, 0).unwrap();
+    assert_eq!(o, o2);
+    assert_eq!(w.particle_positions(), w2.particle_positions());
     let n = w.n_particles();
     assert!(n > 50, "{n} particles");
     assert!(w

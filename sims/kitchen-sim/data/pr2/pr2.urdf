@@ -17,36 +17,28 @@
       <inertia ixx="5.652232699207" ixy="-0.009719934438" ixz="1.293988226423" iyy="5.669473158652" iyz="-0.007379583694" izz="3.683196351726"/>
     </inertial>
     <visual>
-      <origin xyz="-0.262176 -0.251445 0.328087" rpy="0 0 0"/>
-      <geometry><box size="0.14389 0.165351 0.656175"/></geometry>
+      <origin xyz="0 0 0.14745" rpy="0 0 0"/>
+      <geometry><box size="0.6682 0.6682 0.2949"/></geometry>
     </visual>
     <collision>
-      <origin xyz="-0.262176 -0.251445 0.328087" rpy="0 0 0"/>
-      <geometry><box size="0.14389 0.165351 0.656175"/></geometry>
+      <origin xyz="0 0 0.14745" rpy="0 0 0"/>
+      <geometry><box size="0.6682 0.6682 0.2949"/></geometry>
     </collision>
     <visual>
-      <origin xyz="-0.262176 0.251445 0.328087" rpy="0 0 0"/>
-      <geometry><box size="0.14389 0.165351 0.656175"/></geometry>
+      <origin xyz="-0.2776 0 0.3327" rpy="0 0 0"/>
+      <geometry><box size="0.0946 0.4706 0.0754"/></geometry>
     </visual>
     <collision>
-      <origin xyz="-0.262176 0.251445 0.328087" rpy="0 0 0"/>
-      <geometry><box size="0.14389 0.165351 0.656175"/></geometry>
+      <origin xyz="-0.2776 0 0.3327" rpy="0 0 0"/>
+      <geometry><box size="0.0946 0.4706 0.0754"/></geometry>
     </collision>
     <visual>
-      <origin xyz="0.302288 0 0" rpy="0 0 0"/>
-      <geometry><box size="0.063666 0.668242 0.005"/></geometry>
+      <origin xyz="-0.29435 0 0.51465" rpy="0 0 0"/>
+      <geometry><box size="0.0795 0.4446 0.2831"/></geometry>
     </visual>
     <collision>
-      <origin xyz="0.302288 0 0" rpy="0 0 0"/>
-      <geometry><box size="0.063666 0.668242 0.005"/></geometry>
-    </collision>
-    <visual>
-      <origin xyz="0.246761 0 0.262567" rpy="0 0 0"/>
-      <geometry><box size="0.17472 0.668242 0.064748"/></geometry>
-    </visual>
-    <collision>
-      <origin xyz="0.246761 0 0.262567" rpy="0 0 0"/>
-      <geometry><box size="0.17472 0.668242 0.064748"/></geometry>
+      <origin xyz="-0.29435 0 0.51465" rpy="0 0 0"/>
+      <geometry><box size="0.0795 0.4446 0.2831"/></geometry>
     </collision>
   </link>
   <link name="base_footprint">
@@ -63,28 +55,52 @@
       <inertia ixx="2.771653750257" ixy="0.004284522609" ixz="-0.160418504506" iyy="2.510019507959" iyz="0.029664468704" izz="0.526432355569"/>
     </inertial>
     <visual>
-      <origin xyz="-0.114289 0 -0.506" rpy="0 0 0"/>
-      <geometry><box size="0.195564 0.329838 0.005"/></geometry>
+      <origin xyz="-0.15525 0 -0.2765" rpy="0 0 0"/>
+      <geometry><box size="0.1137 0.3298 0.459"/></geometry>
     </visual>
     <collision>
-      <origin xyz="-0.114289 0 -0.506" rpy="0 0 0"/>
-      <geometry><box size="0.195564 0.329838 0.005"/></geometry>
+      <origin xyz="-0.15525 0 -0.2765" rpy="0 0 0"/>
+      <geometry><box size="0.1137 0.3298 0.459"/></geometry>
     </collision>
     <visual>
-      <origin xyz="-0.249763 0 -0.045054" rpy="0 0 0"/>
-      <geometry><box size="0.075384 0.41603 0.005"/></geometry>
+      <origin xyz="-0.0779 0 -0.27775" rpy="0 0 0"/>
+      <geometry><box size="0.0386 0.1614 0.4565"/></geometry>
     </visual>
     <collision>
-      <origin xyz="-0.249763 0 -0.045054" rpy="0 0 0"/>
-      <geometry><box size="0.075384 0.41603 0.005"/></geometry>
+      <origin xyz="-0.0779 0 -0.27775" rpy="0 0 0"/>
+      <geometry><box size="0.0386 0.1614 0.4565"/></geometry>
     </collision>
     <visual>
-      <origin xyz="-0.088049 0 0.235767" rpy="0 0 0"/>
-      <geometry><box size="0.399209 0.527256 0.156534"/></geometry>
+      <origin xyz="-0.03695 0 -0.27775" rpy="0 0 0"/>
+      <geometry><box size="0.0409 0.0818 0.4565"/></geometry>
     </visual>
     <collision>
-      <origin xyz="-0.088049 0 0.235767" rpy="0 0 0"/>
-      <geometry><box size="0.399209 0.527256 0.156534"/></geometry>
+      <origin xyz="-0.03695 0 -0.27775" rpy="0 0 0"/>
+      <geometry><box size="0.0409 0.0818 0.4565"/></geometry>
+    </collision>
+    <visual>
+      <origin xyz="-0.1521 0 0.05495" rpy="0 0 0"/>
+      <geometry><box size="0.2712 0.416 0.2001"/></geometry>
+    </visual>
+    <collision>
+      <origin xyz="-0.1521 0 0.05495" rpy="0 0 0"/>
+      <geometry><box size="0.2712 0.416 0.2001"/></geometry>
+    </collision>
+    <visual>
+      <origin xyz="-0.08805 0 0.1601" rpy="0 0 0"/>
+      <geometry><box size="0.3993 0.5272 0.0052"/></geometry>
+    </visual>
+    <collision>
+      <origin xyz="-0.08805 0 0.1601" rpy="0 0 0"/>
+      <geometry><box size="0.3993 0.5272 0.0052"/></geometry>
+    </collision>
+    <visual>
+      <origin xyz="-0.08735 0 0.23865" rpy="0 0 0"/>
+      <geometry><box size="0.3979 0.4186 0.1507"/></geometry>
+    </visual>
+    <collision>
+      <origin xyz="-0.08735 0 0.23865" rpy="0 0 0"/>
+      <geometry><box size="0.3979 0.4186 0.1507"/></geometry>
     </collision>
   </link>
   <link name="head_pan_link">
@@ -94,12 +110,12 @@
       <inertia ixx="0.00482611007" ixy="-0.000144683999" ixz="0.000110076136" iyy="0.005218991412" iyz="-0.000314239509" izz="0.008618784925"/>
     </inertial>
     <visual>
-      <origin xyz="0.015857 0.000757 0.006756" rpy="0 0 0"/>
-      <geometry><box size="0.257691 0.321292 0.145234"/></geometry>
+      <origin xyz="0.01585 0.00075 0.00675" rpy="0 0 0"/>
+      <geometry><box size="0.2577 0.3213 0.1453"/></geometry>
     </visual>
     <collision>
-      <origin xyz="0.015857 0.000757 0.006756" rpy="0 0 0"/>
-      <geometry><box size="0.257691 0.321292 0.145234"/></geometry>
+      <origin xyz="0.01585 0.00075 0.00675" rpy="0 0 0"/>
+      <geometry><box size="0.2577 0.3213 0.1453"/></geometry>
     </collision>
   </link>
   <link name="head_tilt_link">
@@ -109,36 +125,28 @@
       <inertia ixx="0.010602303435" ixy="-0.000408814235" ixz="0.00198303894" iyy="0.011874383747" iyz="0.000197908779" izz="0.005516790626"/>
     </inertial>
     <visual>
-      <origin xyz="-0.096564 0 0.080663" rpy="0 0 0"/>
-      <geometry><box size="0.171994 0.293978 0.005"/></geometry>
+      <origin xyz="0.0577 0 0.05555" rpy="0 0 0"/>
+      <geometry><box size="0.0354 0.1938 0.0189"/></geometry>
     </visual>
     <collision>
-      <origin xyz="-0.096564 0 0.080663" rpy="0 0 0"/>
-      <geometry><box size="0.171994 0.293978 0.005"/></geometry>
+      <origin xyz="0.0577 0 0.05555" rpy="0 0 0"/>
+      <geometry><box size="0.0354 0.1938 0.0189"/></geometry>
     </collision>
     <visual>
-      <origin xyz="-0.096564 0 0.135285" rpy="0 0 0"/>
-      <geometry><box size="0.171994 0.293976 0.039707"/></geometry>
+      <origin xyz="0.0341 0 0.07315" rpy="0 0 0"/>
+      <geometry><box size="0.0908 0.2922 0.0149"/></geometry>
     </visual>
     <collision>
-      <origin xyz="-0.096564 0 0.135285" rpy="0 0 0"/>
-      <geometry><box size="0.171994 0.293976 0.039707"/></geometry>
+      <origin xyz="0.0341 0 0.07315" rpy="0 0 0"/>
+      <geometry><box size="0.0908 0.2922 0.0149"/></geometry>
     </collision>
     <visual>
-      <origin xyz="0.059936 0 0.065746" rpy="0 0 0"/>
-      <geometry><box size="0.042166 0.287172 0.039284"/></geometry>
+      <origin xyz="-0.0508 0 0.1179" rpy="0 0 0"/>
+      <geometry><box size="0.2636 0.294 0.0744"/></geometry>
     </visual>
     <collision>
-      <origin xyz="0.059936 0 0.065746" rpy="0 0 0"/>
-      <geometry><box size="0.042166 0.287172 0.039284"/></geometry>
-    </collision>
-    <visual>
-      <origin xyz="0.064241 0 0.149588" rpy="0 0 0"/>
-      <geometry><box size="0.008993 0.287172 0.0111"/></geometry>
-    </visual>
-    <collision>
-      <origin xyz="0.064241 0 0.149588" rpy="0 0 0"/>
-      <geometry><box size="0.008993 0.287172 0.0111"/></geometry>
+      <origin xyz="-0.0508 0 0.1179" rpy="0 0 0"/>
+      <geometry><box size="0.2636 0.294 0.0744"/></geometry>
     </collision>
   </link>
   <link name="r_shoulder_pan_link">
@@ -148,12 +156,28 @@
       <inertia ixx="0.86617914248" ixy="-0.06086507933" ixz="-0.12118061183" iyy="0.87421714893" iyz="-0.05886609911" izz="0.27353821674"/>
     </inertial>
     <visual>
-      <origin xyz="0.049692 0.000027 -0.174529" rpy="0 0 0"/>
-      <geometry><box size="0.353622 0.254315 0.632946"/></geometry>
+      <origin xyz="-0.0285 0.00005 -0.17455" rpy="0 0 0"/>
+      <geometry><box size="0.1972 0.2543 0.6329"/></geometry>
     </visual>
     <collision>
-      <origin xyz="0.049692 0.000027 -0.174529" rpy="0 0 0"/>
-      <geometry><box size="0.353622 0.254315 0.632946"/></geometry>
+      <origin xyz="-0.0285 0.00005 -0.17455" rpy="0 0 0"/>
+      <geometry><box size="0.1972 0.2543 0.6329"/></geometry>
+    </collision>
+    <visual>
+      <origin xyz="0.14805 -0.10325 -0.00485" rpy="0 0 0"/>
+      <geometry><box size="0.1557 0.0477 0.2633"/></geometry>
+    </visual>
+    <collision>
+      <origin xyz="0.14805 -0.10325 -0.00485" rpy="0 0 0"/>
+      <geometry><box size="0.1557 0.0477 0.2633"/></geometry>
+    </collision>
+    <visual>
+      <origin xyz="0.14835 0.1032 -0.00515" rpy="0 0 0"/>
+      <geometry><box size="0.1563 0.0476 0.2643"/></geometry>
+    </visual>
+    <collision>
+      <origin xyz="0.14835 0.1032 -0.00515" rpy="0 0 0"/>
+      <geometry><box size="0.1563 0.0476 0.2643"/></geometry>
     </collision>
   </link>
   <link name="r_shoulder_lift_link">
@@ -163,12 +187,12 @@
       <inertia ixx="0.02105584615" ixy="0.00496704022" ixz="-0.00194808955" iyy="0.02127223737" iyz="0.0011042549" izz="0.01975753814"/>
     </inertial>
     <visual>
-      <origin xyz="-0.002956 0.000108 0.000002" rpy="0 0 0"/>
-      <geometry><box size="0.24827 0.150001 0.254003"/></geometry>
+      <origin xyz="-0.00295 0.0001 0" rpy="0 0 0"/>
+      <geometry><box size="0.2483 0.15 0.254"/></geometry>
     </visual>
     <collision>
-      <origin xyz="-0.002956 0.000108 0.000002" rpy="0 0 0"/>
-      <geometry><box size="0.24827 0.150001 0.254003"/></geometry>
+      <origin xyz="-0.00295 0.0001 0" rpy="0 0 0"/>
+      <geometry><box size="0.2483 0.15 0.254"/></geometry>
     </collision>
   </link>
   <link name="r_upper_arm_roll_link">
@@ -178,28 +202,12 @@
       <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
     </inertial>
     <visual>
-      <origin xyz="0.12012 0 0" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.144356 0.144356"/></geometry>
+      <origin xyz="0.12965 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.0215 0.1444 0.1444"/></geometry>
     </visual>
     <collision>
-      <origin xyz="0.12012 0 0" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.144356 0.144356"/></geometry>
-    </collision>
-    <visual>
-      <origin xyz="0.14037 -0.030072 0" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.005 0.134012"/></geometry>
-    </visual>
-    <collision>
-      <origin xyz="0.14037 -0.030072 0" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.005 0.134012"/></geometry>
-    </collision>
-    <visual>
-      <origin xyz="0.14037 0.030072 0" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.005 0.134012"/></geometry>
-    </visual>
-    <collision>
-      <origin xyz="0.14037 0.030072 0" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.005 0.134012"/></geometry>
+      <origin xyz="0.12965 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.0215 0.1444 0.1444"/></geometry>
     </collision>
   </link>
   <link name="r_upper_arm_link">
@@ -209,28 +217,20 @@
       <inertia ixx="0.01537748957" ixy="0.00375711247" ixz="-0.00070852914" iyy="0.0747367044" iyz="-0.0001793645" izz="0.07608763307"/>
     </inertial>
     <visual>
-      <origin xyz="-0.014003 -0.001726 -0.012643" rpy="0 0 0"/>
-      <geometry><box size="0.076423 0.023449 0.020098"/></geometry>
+      <origin xyz="0.0364 -0.00175 -0.0086" rpy="0 0 0"/>
+      <geometry><box size="0.1772 0.0235 0.0282"/></geometry>
     </visual>
     <collision>
-      <origin xyz="-0.014003 -0.001726 -0.012643" rpy="0 0 0"/>
-      <geometry><box size="0.076423 0.023449 0.020098"/></geometry>
+      <origin xyz="0.0364 -0.00175 -0.0086" rpy="0 0 0"/>
+      <geometry><box size="0.1772 0.0235 0.0282"/></geometry>
     </collision>
     <visual>
-      <origin xyz="0.066449 -0.001725 -0.002566" rpy="0 0 0"/>
-      <geometry><box size="0.079447 0.02345 0.016051"/></geometry>
+      <origin xyz="0.3045 0.0001 -0.0022" rpy="0 0 0"/>
+      <geometry><box size="0.3568 0.1524 0.1694"/></geometry>
     </visual>
     <collision>
-      <origin xyz="0.066449 -0.001725 -0.002566" rpy="0 0 0"/>
-      <geometry><box size="0.079447 0.02345 0.016051"/></geometry>
-    </collision>
-    <visual>
-      <origin xyz="0.304456 0.000088 -0.002164" rpy="0 0 0"/>
-      <geometry><box size="0.356806 0.15235 0.169425"/></geometry>
-    </visual>
-    <collision>
-      <origin xyz="0.304456 0.000088 -0.002164" rpy="0 0 0"/>
-      <geometry><box size="0.356806 0.15235 0.169425"/></geometry>
+      <origin xyz="0.3045 0.0001 -0.0022" rpy="0 0 0"/>
+      <geometry><box size="0.3568 0.1524 0.1694"/></geometry>
     </collision>
   </link>
   <link name="r_forearm_roll_link">
@@ -240,28 +240,20 @@
       <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
     </inertial>
     <visual>
-      <origin xyz="-0.0245 0 0" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.015052 0.015052"/></geometry>
+      <origin xyz="0.0313 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.1116 0.015 0.015"/></geometry>
     </visual>
     <collision>
-      <origin xyz="-0.0245 0 0" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.015052 0.015052"/></geometry>
+      <origin xyz="0.0313 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.1116 0.015 0.015"/></geometry>
     </collision>
     <visual>
-      <origin xyz="0.095121 -0.000041 -0.000011" rpy="0 0 0"/>
-      <geometry><box size="0.006442 0.082229 0.081996"/></geometry>
+      <origin xyz="0.0992 -0.00005 0" rpy="0 0 0"/>
+      <geometry><box size="0.0146 0.0823 0.082"/></geometry>
     </visual>
     <collision>
-      <origin xyz="0.095121 -0.000041 -0.000011" rpy="0 0 0"/>
-      <geometry><box size="0.006442 0.082229 0.081996"/></geometry>
-    </collision>
-    <visual>
-      <origin xyz="0.106499 0 0.012429" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.076112 0.055587"/></geometry>
-    </visual>
-    <collision>
-      <origin xyz="0.106499 0 0.012429" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.076112 0.055587"/></geometry>
+      <origin xyz="0.0992 -0.00005 0" rpy="0 0 0"/>
+      <geometry><box size="0.0146 0.0823 0.082"/></geometry>
     </collision>
   </link>
   <link name="r_elbow_flex_link">
@@ -271,28 +263,28 @@
       <inertia ixx="0.00346541989" ixy="0.00004066825" ixz="0.00043171614" iyy="0.00441606455" iyz="-0.00003968914" izz="0.00359156824"/>
     </inertial>
     <visual>
-      <origin xyz="-0.011874 -0.000207 0.000015" rpy="0 0 0"/>
-      <geometry><box size="0.136011 0.037559 0.15998"/></geometry>
+      <origin xyz="-0.01445 -0.0002 0" rpy="0 0 0"/>
+      <geometry><box size="0.1309 0.037 0.16"/></geometry>
     </visual>
     <collision>
-      <origin xyz="-0.011874 -0.000207 0.000015" rpy="0 0 0"/>
-      <geometry><box size="0.136011 0.037559 0.15998"/></geometry>
+      <origin xyz="-0.01445 -0.0002 0" rpy="0 0 0"/>
+      <geometry><box size="0.1309 0.037 0.16"/></geometry>
     </collision>
     <visual>
-      <origin xyz="0.067464 -0.000198 0.001106" rpy="0 0 0"/>
-      <geometry><box size="0.0214 0.0925 0.109723"/></geometry>
+      <origin xyz="0.0586 -0.00035 -0.00595" rpy="0 0 0"/>
+      <geometry><box size="0.015 0.0573 0.1349"/></geometry>
     </visual>
     <collision>
-      <origin xyz="0.067464 -0.000198 0.001106" rpy="0 0 0"/>
-      <geometry><box size="0.0214 0.0925 0.109723"/></geometry>
+      <origin xyz="0.0586 -0.00035 -0.00595" rpy="0 0 0"/>
+      <geometry><box size="0.015 0.0573 0.1349"/></geometry>
     </collision>
     <visual>
-      <origin xyz="0.091617 -0.000193 -0.01337" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.091938 0.118723"/></geometry>
+      <origin xyz="0.0794 -0.00015 -0.0134" rpy="0 0 0"/>
+      <geometry><box size="0.0264 0.0925 0.1196"/></geometry>
     </visual>
     <collision>
-      <origin xyz="0.091617 -0.000193 -0.01337" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.091938 0.118723"/></geometry>
+      <origin xyz="0.0794 -0.00015 -0.0134" rpy="0 0 0"/>
+      <geometry><box size="0.0264 0.0925 0.1196"/></geometry>
     </collision>
   </link>
   <link name="r_forearm_link">
@@ -302,12 +294,20 @@
       <inertia ixx="0.00364857222" ixy="0.00005215877" ixz="0.00071534842" iyy="0.01507736897" iyz="-0.0000131077" izz="0.01659310749"/>
     </inertial>
     <visual>
-      <origin xyz="0.225929 0.000009 0.00642" rpy="0 0 0"/>
-      <geometry><box size="0.263657 0.120133 0.121043"/></geometry>
+      <origin xyz="0.1343 0 0.0064" rpy="0 0 0"/>
+      <geometry><box size="0.0804 0.1202 0.121"/></geometry>
     </visual>
     <collision>
-      <origin xyz="0.225929 0.000009 0.00642" rpy="0 0 0"/>
-      <geometry><box size="0.263657 0.120133 0.121043"/></geometry>
+      <origin xyz="0.1343 0 0.0064" rpy="0 0 0"/>
+      <geometry><box size="0.0804 0.1202 0.121"/></geometry>
+    </collision>
+    <visual>
+      <origin xyz="0.2662 0 -0.0064" rpy="0 0 0"/>
+      <geometry><box size="0.1832 0.1192 0.0856"/></geometry>
+    </visual>
+    <collision>
+      <origin xyz="0.2662 0 -0.0064" rpy="0 0 0"/>
+      <geometry><box size="0.1832 0.1192 0.0856"/></geometry>
     </collision>
   </link>
   <link name="r_wrist_flex_link">
@@ -317,12 +317,12 @@
       <inertia ixx="0.00065165722" ixy="0.00000028864" ixz="0.00000303477" iyy="0.00019824443" iyz="-0.00000022645" izz="0.00064450498"/>
     </inertial>
     <visual>
-      <origin xyz="-0.004511 0 -0.001719" rpy="0 0 0"/>
-      <geometry><box size="0.065023 0.043 0.077441"/></geometry>
+      <origin xyz="-0.0045 0 -0.0017" rpy="0 0 0"/>
+      <geometry><box size="0.065 0.043 0.0774"/></geometry>
     </visual>
     <collision>
-      <origin xyz="-0.004511 0 -0.001719" rpy="0 0 0"/>
-      <geometry><box size="0.065023 0.043 0.077441"/></geometry>
+      <origin xyz="-0.0045 0 -0.0017" rpy="0 0 0"/>
+      <geometry><box size="0.065 0.043 0.0774"/></geometry>
     </collision>
   </link>
   <link name="r_wrist_roll_link">
@@ -332,20 +332,12 @@
       <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
     </inertial>
     <visual>
-      <origin xyz="0.027125 0 -0.000093" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.0378 0.037974"/></geometry>
+      <origin xyz="0.03325 0 -0.0001" rpy="0 0 0"/>
+      <geometry><box size="0.0169 0.0378 0.038"/></geometry>
     </visual>
     <collision>
-      <origin xyz="0.027125 0 -0.000093" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.0378 0.037974"/></geometry>
-    </collision>
-    <visual>
-      <origin xyz="0.0417 0 0.000011" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.0265 0.026511"/></geometry>
-    </visual>
-    <collision>
-      <origin xyz="0.0417 0 0.000011" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.0265 0.026511"/></geometry>
+      <origin xyz="0.03325 0 -0.0001" rpy="0 0 0"/>
+      <geometry><box size="0.0169 0.0378 0.038"/></geometry>
     </collision>
   </link>
   <link name="r_gripper_palm_link">
@@ -355,12 +347,12 @@
       <inertia ixx="0.00035223921" ixy="-0.00001580476" ixz="-0.0000009175" iyy="0.00067741312" iyz="-0.00000059554" izz="0.00086563316"/>
     </inertial>
     <visual>
-      <origin xyz="0.077508 0.000011 0.000001" rpy="0 0 0"/>
-      <geometry><box size="0.096115 0.102009 0.048515"/></geometry>
+      <origin xyz="0.0775 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.0962 0.102 0.0486"/></geometry>
     </visual>
     <collision>
-      <origin xyz="0.077508 0.000011 0.000001" rpy="0 0 0"/>
-      <geometry><box size="0.096115 0.102009 0.048515"/></geometry>
+      <origin xyz="0.0775 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.0962 0.102 0.0486"/></geometry>
     </collision>
   </link>
   <link name="r_gripper_tool_frame">
@@ -372,12 +364,28 @@
       <inertia ixx="0.86617914248" ixy="-0.06086507933" ixz="-0.12118061183" iyy="0.87421714893" iyz="-0.05886609911" izz="0.27353821674"/>
     </inertial>
     <visual>
-      <origin xyz="0.049692 0.000027 -0.174529" rpy="0 0 0"/>
-      <geometry><box size="0.353622 0.254315 0.632946"/></geometry>
+      <origin xyz="-0.0285 0.00005 -0.17455" rpy="0 0 0"/>
+      <geometry><box size="0.1972 0.2543 0.6329"/></geometry>
     </visual>
     <collision>
-      <origin xyz="0.049692 0.000027 -0.174529" rpy="0 0 0"/>
-      <geometry><box size="0.353622 0.254315 0.632946"/></geometry>
+      <origin xyz="-0.0285 0.00005 -0.17455" rpy="0 0 0"/>
+      <geometry><box size="0.1972 0.2543 0.6329"/></geometry>
+    </collision>
+    <visual>
+      <origin xyz="0.14805 -0.10325 -0.00485" rpy="0 0 0"/>
+      <geometry><box size="0.1557 0.0477 0.2633"/></geometry>
+    </visual>
+    <collision>
+      <origin xyz="0.14805 -0.10325 -0.00485" rpy="0 0 0"/>
+      <geometry><box size="0.1557 0.0477 0.2633"/></geometry>
+    </collision>
+    <visual>
+      <origin xyz="0.14835 0.1032 -0.00515" rpy="0 0 0"/>
+      <geometry><box size="0.1563 0.0476 0.2643"/></geometry>
+    </visual>
+    <collision>
+      <origin xyz="0.14835 0.1032 -0.00515" rpy="0 0 0"/>
+      <geometry><box size="0.1563 0.0476 0.2643"/></geometry>
     </collision>
   </link>
   <link name="l_shoulder_lift_link">
@@ -387,12 +395,12 @@
       <inertia ixx="0.02105584615" ixy="0.00496704022" ixz="-0.00194808955" iyy="0.02127223737" iyz="0.0011042549" izz="0.01975753814"/>
     </inertial>
     <visual>
-      <origin xyz="-0.002956 0.000108 0.000002" rpy="0 0 0"/>
-      <geometry><box size="0.24827 0.150001 0.254003"/></geometry>
+      <origin xyz="-0.00295 0.0001 0" rpy="0 0 0"/>
+      <geometry><box size="0.2483 0.15 0.254"/></geometry>
     </visual>
     <collision>
-      <origin xyz="-0.002956 0.000108 0.000002" rpy="0 0 0"/>
-      <geometry><box size="0.24827 0.150001 0.254003"/></geometry>
+      <origin xyz="-0.00295 0.0001 0" rpy="0 0 0"/>
+      <geometry><box size="0.2483 0.15 0.254"/></geometry>
     </collision>
   </link>
   <link name="l_upper_arm_roll_link">
@@ -402,28 +410,12 @@
       <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
     </inertial>
     <visual>
-      <origin xyz="0.12012 0 0" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.144356 0.144356"/></geometry>
+      <origin xyz="0.12965 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.0215 0.1444 0.1444"/></geometry>
     </visual>
     <collision>
-      <origin xyz="0.12012 0 0" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.144356 0.144356"/></geometry>
-    </collision>
-    <visual>
-      <origin xyz="0.14037 -0.030072 0" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.005 0.134012"/></geometry>
-    </visual>
-    <collision>
-      <origin xyz="0.14037 -0.030072 0" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.005 0.134012"/></geometry>
-    </collision>
-    <visual>
-      <origin xyz="0.14037 0.030072 0" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.005 0.134012"/></geometry>
-    </visual>
-    <collision>
-      <origin xyz="0.14037 0.030072 0" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.005 0.134012"/></geometry>
+      <origin xyz="0.12965 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.0215 0.1444 0.1444"/></geometry>
     </collision>
   </link>
   <link name="l_upper_arm_link">
@@ -433,28 +425,20 @@
       <inertia ixx="0.01530603856" ixy="-0.00339324862" ixz="0.00060765455" iyy="0.07473694455" iyz="-0.00019953729" izz="0.07601594191"/>
     </inertial>
     <visual>
-      <origin xyz="-0.014003 -0.001726 -0.012643" rpy="0 0 0"/>
-      <geometry><box size="0.076423 0.023449 0.020098"/></geometry>
+      <origin xyz="0.0364 -0.00175 -0.0086" rpy="0 0 0"/>
+      <geometry><box size="0.1772 0.0235 0.0282"/></geometry>
     </visual>
     <collision>
-      <origin xyz="-0.014003 -0.001726 -0.012643" rpy="0 0 0"/>
-      <geometry><box size="0.076423 0.023449 0.020098"/></geometry>
+      <origin xyz="0.0364 -0.00175 -0.0086" rpy="0 0 0"/>
+      <geometry><box size="0.1772 0.0235 0.0282"/></geometry>
     </collision>
     <visual>
-      <origin xyz="0.066449 -0.001725 -0.002566" rpy="0 0 0"/>
-      <geometry><box size="0.079447 0.02345 0.016051"/></geometry>
+      <origin xyz="0.3045 0.0001 -0.0022" rpy="0 0 0"/>
+      <geometry><box size="0.3568 0.1524 0.1694"/></geometry>
     </visual>
     <collision>
-      <origin xyz="0.066449 -0.001725 -0.002566" rpy="0 0 0"/>
-      <geometry><box size="0.079447 0.02345 0.016051"/></geometry>
-    </collision>
-    <visual>
-      <origin xyz="0.304456 0.000088 -0.002164" rpy="0 0 0"/>
-      <geometry><box size="0.356806 0.15235 0.169425"/></geometry>
-    </visual>
-    <collision>
-      <origin xyz="0.304456 0.000088 -0.002164" rpy="0 0 0"/>
-      <geometry><box size="0.356806 0.15235 0.169425"/></geometry>
+      <origin xyz="0.3045 0.0001 -0.0022" rpy="0 0 0"/>
+      <geometry><box size="0.3568 0.1524 0.1694"/></geometry>
     </collision>
   </link>
   <link name="l_forearm_roll_link">
@@ -464,28 +448,20 @@
       <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
     </inertial>
     <visual>
-      <origin xyz="-0.0245 0 0" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.015052 0.015052"/></geometry>
+      <origin xyz="0.0313 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.1116 0.015 0.015"/></geometry>
     </visual>
     <collision>
-      <origin xyz="-0.0245 0 0" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.015052 0.015052"/></geometry>
+      <origin xyz="0.0313 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.1116 0.015 0.015"/></geometry>
     </collision>
     <visual>
-      <origin xyz="0.095121 -0.000041 -0.000011" rpy="0 0 0"/>
-      <geometry><box size="0.006442 0.082229 0.081996"/></geometry>
+      <origin xyz="0.0992 -0.00005 0" rpy="0 0 0"/>
+      <geometry><box size="0.0146 0.0823 0.082"/></geometry>
     </visual>
     <collision>
-      <origin xyz="0.095121 -0.000041 -0.000011" rpy="0 0 0"/>
-      <geometry><box size="0.006442 0.082229 0.081996"/></geometry>
-    </collision>
-    <visual>
-      <origin xyz="0.106499 0 0.012429" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.076112 0.055587"/></geometry>
-    </visual>
-    <collision>
-      <origin xyz="0.106499 0 0.012429" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.076112 0.055587"/></geometry>
+      <origin xyz="0.0992 -0.00005 0" rpy="0 0 0"/>
+      <geometry><box size="0.0146 0.0823 0.082"/></geometry>
     </collision>
   </link>
   <link name="l_elbow_flex_link">
@@ -495,28 +471,28 @@
       <inertia ixx="0.00346541989" ixy="0.00004066825" ixz="0.00043171614" iyy="0.00441606455" iyz="-0.00003968914" izz="0.00359156824"/>
     </inertial>
     <visual>
-      <origin xyz="-0.011874 -0.000207 0.000015" rpy="0 0 0"/>
-      <geometry><box size="0.136011 0.037559 0.15998"/></geometry>
+      <origin xyz="-0.01445 -0.0002 0" rpy="0 0 0"/>
+      <geometry><box size="0.1309 0.037 0.16"/></geometry>
     </visual>
     <collision>
-      <origin xyz="-0.011874 -0.000207 0.000015" rpy="0 0 0"/>
-      <geometry><box size="0.136011 0.037559 0.15998"/></geometry>
+      <origin xyz="-0.01445 -0.0002 0" rpy="0 0 0"/>
+      <geometry><box size="0.1309 0.037 0.16"/></geometry>
     </collision>
     <visual>
-      <origin xyz="0.067464 -0.000198 0.001106" rpy="0 0 0"/>
-      <geometry><box size="0.0214 0.0925 0.109723"/></geometry>
+      <origin xyz="0.0586 -0.00035 -0.00595" rpy="0 0 0"/>
+      <geometry><box size="0.015 0.0573 0.1349"/></geometry>
     </visual>
     <collision>
-      <origin xyz="0.067464 -0.000198 0.001106" rpy="0 0 0"/>
-      <geometry><box size="0.0214 0.0925 0.109723"/></geometry>
+      <origin xyz="0.0586 -0.00035 -0.00595" rpy="0 0 0"/>
+      <geometry><box size="0.015 0.0573 0.1349"/></geometry>
     </collision>
     <visual>
-      <origin xyz="0.091617 -0.000193 -0.01337" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.091938 0.118723"/></geometry>
+      <origin xyz="0.0794 -0.00015 -0.0134" rpy="0 0 0"/>
+      <geometry><box size="0.0264 0.0925 0.1196"/></geometry>
     </visual>
     <collision>
-      <origin xyz="0.091617 -0.000193 -0.01337" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.091938 0.118723"/></geometry>
+      <origin xyz="0.0794 -0.00015 -0.0134" rpy="0 0 0"/>
+      <geometry><box size="0.0264 0.0925 0.1196"/></geometry>
     </collision>
   </link>
   <link name="l_forearm_link">
@@ -526,12 +502,20 @@
       <inertia ixx="0.00364857222" ixy="0.00005215877" ixz="0.00071534842" iyy="0.01507736897" iyz="-0.0000131077" izz="0.01659310749"/>
     </inertial>
     <visual>
-      <origin xyz="0.225929 0.000009 0.00642" rpy="0 0 0"/>
-      <geometry><box size="0.263657 0.120133 0.121043"/></geometry>
+      <origin xyz="0.1343 0 0.0064" rpy="0 0 0"/>
+      <geometry><box size="0.0804 0.1202 0.121"/></geometry>
     </visual>
     <collision>
-      <origin xyz="0.225929 0.000009 0.00642" rpy="0 0 0"/>
-      <geometry><box size="0.263657 0.120133 0.121043"/></geometry>
+      <origin xyz="0.1343 0 0.0064" rpy="0 0 0"/>
+      <geometry><box size="0.0804 0.1202 0.121"/></geometry>
+    </collision>
+    <visual>
+      <origin xyz="0.2662 0 -0.0064" rpy="0 0 0"/>
+      <geometry><box size="0.1832 0.1192 0.0856"/></geometry>
+    </visual>
+    <collision>
+      <origin xyz="0.2662 0 -0.0064" rpy="0 0 0"/>
+      <geometry><box size="0.1832 0.1192 0.0856"/></geometry>
     </collision>
   </link>
   <link name="l_wrist_flex_link">
@@ -541,12 +525,12 @@
       <inertia ixx="0.00065165722" ixy="0.00000028864" ixz="0.00000303477" iyy="0.00019824443" iyz="-0.00000022645" izz="0.00064450498"/>
     </inertial>
     <visual>
-      <origin xyz="-0.004511 0 -0.001719" rpy="0 0 0"/>
-      <geometry><box size="0.065023 0.043 0.077441"/></geometry>
+      <origin xyz="-0.0045 0 -0.0017" rpy="0 0 0"/>
+      <geometry><box size="0.065 0.043 0.0774"/></geometry>
     </visual>
     <collision>
-      <origin xyz="-0.004511 0 -0.001719" rpy="0 0 0"/>
-      <geometry><box size="0.065023 0.043 0.077441"/></geometry>
+      <origin xyz="-0.0045 0 -0.0017" rpy="0 0 0"/>
+      <geometry><box size="0.065 0.043 0.0774"/></geometry>
     </collision>
   </link>
   <link name="l_wrist_roll_link">
@@ -556,20 +540,12 @@
       <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
     </inertial>
     <visual>
-      <origin xyz="0.027125 0 -0.000093" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.0378 0.037974"/></geometry>
+      <origin xyz="0.03325 0 -0.0001" rpy="0 0 0"/>
+      <geometry><box size="0.0169 0.0378 0.038"/></geometry>
     </visual>
     <collision>
-      <origin xyz="0.027125 0 -0.000093" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.0378 0.037974"/></geometry>
-    </collision>
-    <visual>
-      <origin xyz="0.0417 0 0.000011" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.0265 0.026511"/></geometry>
-    </visual>
-    <collision>
-      <origin xyz="0.0417 0 0.000011" rpy="0 0 0"/>
-      <geometry><box size="0.005 0.0265 0.026511"/></geometry>
+      <origin xyz="0.03325 0 -0.0001" rpy="0 0 0"/>
+      <geometry><box size="0.0169 0.0378 0.038"/></geometry>
     </collision>
   </link>
   <link name="l_gripper_palm_link">
@@ -579,12 +555,12 @@
       <inertia ixx="0.00035223921" ixy="-0.00001580476" ixz="-0.0000009175" iyy="0.00067741312" iyz="-0.00000059554" izz="0.00086563316"/>
     </inertial>
     <visual>
-      <origin xyz="0.077508 0.000011 0.000001" rpy="0 0 0"/>
-      <geometry><box size="0.096115 0.102009 0.048515"/></geometry>
+      <origin xyz="0.0775 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.0962 0.102 0.0486"/></geometry>
     </visual>
     <collision>
-      <origin xyz="0.077508 0.000011 0.000001" rpy="0 0 0"/>
-      <geometry><box size="0.096115 0.102009 0.048515"/></geometry>
+      <origin xyz="0.0775 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.0962 0.102 0.0486"/></geometry>
     </collision>
   </link>
   <link name="l_gripper_tool_frame">

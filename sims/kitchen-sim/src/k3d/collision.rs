@@ -3,8 +3,9 @@
 //!
 //! Self-collision pairs follow MoveIt's setup-assistant rule: a pair is never checked when
 //! the links are adjacent in the kinematic tree (parent and child, or two links joined through
-//! a shapeless link), or when the pair already touches at the home configuration (the PR2's
-//! coaxial shoulder and wrist links overlap by construction). Every other pair of links with
+//! a shapeless link), one link apart (grandparent and grandchild: the PR2's shoulder and wrist
+//! joints meet at a point, where the boxes fitted to the meshes overlap for most joint
+//! values), or when the pair already touches at the home configuration. Every other pair of links with
 //! shapes is tested with parry's exact intersection test. Scene obstacles are primitive shapes
 //! at fixed poses; an object held in a gripper moves with the tool frame and is checked
 //! against the scene and against every link except those of the holding gripper.
@@ -171,7 +172,8 @@ pub struct Contact {
 
 impl CollisionModel {
     /// Builds the model from the PR2's link primitives with an empty scene and computes the
-    /// self-collision pairs to check (adjacent pairs and pairs touching at home excluded).
+    /// self-collision pairs to check (pairs one or two shaped links apart on the tree and
+    /// pairs touching at home excluded).
     pub fn new(pr2: &Pr2) -> Result<Self, K3dError> {
         let links: Vec<LinkCol> = pr2
             .geometry()
@@ -203,11 +205,17 @@ impl CollisionModel {
                 cur = pr2.parent_link(cur)?;
             }
         };
+        // Excluded: a link and its shaped parent and grandparent (on the PR2 the joints two
+        // links apart meet at the shoulder and wrist centres, where the boxes fitted to the
+        // meshes overlap whatever the joint values).
         let mut adjacent = BTreeSet::new();
         for l in &links {
-            if let Some(p) = shaped_parent(&l.name) {
+            let mut up = shaped_parent(&l.name);
+            for _ in 0..2 {
+                let Some(p) = up else { break };
                 adjacent.insert((l.name.clone(), p.clone()));
-                adjacent.insert((p, l.name.clone()));
+                adjacent.insert((p.clone(), l.name.clone()));
+                up = shaped_parent(&p);
             }
         }
         let mut model = Self {

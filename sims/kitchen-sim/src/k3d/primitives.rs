@@ -321,8 +321,9 @@ pub fn place(
     Ok(ok(score, err, w.steps() - s0))
 }
 
-/// Push: with the gripper closed, start 6 cm behind the block's face opposite `goal` at
-/// half its height, and push in a straight line until the block's centre would be at `goal`.
+/// Push: with the gripper nearly closed (5 mm a finger), start 6 cm behind the block's face
+/// opposite `goal` at half its height, and push in a straight line until the block's centre
+/// would be at `goal`.
 /// Score `g = 2 − ‖x_final − x_goal‖ / 0.05` (distance in units of 5 cm, like Kitchen2D's
 /// `2 − ‖Δ‖` in object radii).
 pub fn push(
@@ -352,7 +353,7 @@ pub fn push(
     }
     let u = d / dist;
     let r = kind.footprint();
-    let zc = TABLE_HEIGHT + (kind.height() / 2.0).min(0.04);
+    let zc = TABLE_HEIGHT + kind.height() / 2.0;
     let yaw = u.y.atan2(u.x);
     // Tool x along the push, closed fingers first.
     let rot = na::UnitQuaternion::from_euler_angles(0.0, 0.0, yaw);
@@ -364,9 +365,10 @@ pub fn push(
     );
     let s0 = w.steps();
     let mut q = w.config().to_vec();
+    // Nearly closed: 5 mm a finger, so the finger boxes do not touch each other.
     for f in arm.finger_joints() {
         let i = w.pr2().joint_index(&f)?;
-        q[i] = 0.0;
+        q[i] = w.pr2().joints()[i].clamp(0.005);
     }
     w.set_config(&q)?;
     if let Some(why) = reach(w, arm, &start, rrt)? {

@@ -18,13 +18,16 @@
 //! spoon's handle from above. `(u, v) ∈ [0, 1]²` map to the square `[−R, R]²` around the
 //! bowl's axis, `R` = inner radius less the spoon head radius and 5 mm; a point outside the
 //! disc of radius `R` is illegal (−1). The head enters vertically at `(u1, v1)` down to 4 mm
-//! above the bowl's bottom, drags to `(u2, v2)`, then rises above the rim while pitching by
-//! `tilt` about the horizontal axis across the drag. Every waypoint is solved by IK from the
+//! above the bowl's bottom (pressing into the bed), drags to `(u2, v2)`, then rises 8 cm above
+//! the rim while pitching by `MAX_TILT · tilt` (2 rad at `tilt = 1`) about −y, the opening
+//! turning towards the robot. Every waypoint is solved by IK from the
 //! previous solution (failure → −1). With `n_in` particles inside the head, `n_out` outside
 //! the bowl and `capacity = V_head / (2r)³`, `x = (n_in − n_out) / capacity` and the score is
 //! the thesis' `g = x − 0.5`.
 
 use k::nalgebra as na;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 
 use super::collision::Attached;
 use super::error::{check_finite, K3dError};
@@ -319,6 +322,13 @@ const SCOOP_BOUNDS: [(f64, f64); 8] = [
     (0.25, 0.5),
 ];
 
+/// Largest pitch of the spoon head during the lift (rad), reached at `tilt = 1`: beyond
+/// π/2 the head's opening faces down and its load falls out.
+pub const MAX_TILT: f64 = 2.0;
+
+/// Start solutions tried for a scoop's joint path (the first from home).
+pub const SCOOP_STARTS: u64 = 6;
+
 /// Capacity of the spoon head in particles of radius `r`: `V_head / (2r)³`.
 pub fn spoon_capacity(r: f64) -> f64 {
     let ri = SPOON_RADIUS - WALL;
@@ -386,89 +396,112 @@ impl Task3d for Scoop3d {
         // Spoon frame in the tool frame: tool = spoon · (handle_x, 0, grip_z) · down.
         let tool_in_spoon = iso([handle_x, 0.0, grip_z], down);
         let in_tool = tool_in_spoon.inverse();
-        let drag = [p2[0] - p1[0], p2[1] - p1[1]];
-        let dl = drag[0].hypot(drag[1]);
-        let axis = if dl > 1e-6 {
-            na::Unit::new_normalize(na::Vector3::new(-drag[1] / dl, drag[0] / dl, 0.0))
-        } else {
-            na::Vector3::y_axis()
-        };
+        // Pitch axis −y: a positive pitch turns the head's opening towards the robot (−x),
+        // the wrist bending forward.
+        let axis = -na::Vector3::y_axis();
+        // Head poses along the motion as (centre xy, height of the head's lowest point,
+        // pitch); the frame (head bottom centre) is raised by r·sin(pitch) so the pitched
+        // head's leading edge keeps the clearance.
         let bottom = TABLE_HEIGHT + WALL + 0.004;
         let above = TABLE_HEIGHT + bowl_h + 0.05;
-        // Spoon poses (frame = head bottom centre) along the motion.
-        let spoon_at = |p: [f64; 2], z: f64, pitch: f64| {
+        let spoon_at = |p: [f64; 2], zlow: f64, pitch: f64| {
             iso(
-                [bx + p[0], by + p[1], z],
+                [
+                    bx + p[0],
+                    by + p[1],
+                    zlow + SPOON_RADIUS * pitch.sin().max(0.0),
+                ],
                 na::UnitQuaternion::from_axis_angle(&axis, pitch),
             )
         };
-        let mut keys: Vec<(Iso, usize)> = vec![(spoon_at(p1, above, 0.0), 0)];
-        keys.push((spoon_at(p1, bottom, 0.0), (0.6 / dt) as usize));
-        keys.push((spoon_at(p2, bottom, 0.0), (1.0 / dt) as usize));
-        keys.push((spoon_at(p2, above + 0.03, tilt), (1.0 / dt) as usize));
+        type Key = ([f64; 2], f64, f64);
+        let keys: Vec<(Key, usize)> = vec![
+            ((p1, above, 0.0), 0),
+            ((p1, bottom, 0.0), (0.6 / dt) as usize),
+            ((p2, bottom, 0.0), (1.0 / dt) as usize),
+            ((p2, above + 0.03, MAX_TILT * tilt), (1.0 / dt) as usize),
+        ];
         let q0 = w.pr2().home();
-        let first = keys[0].0 * tool_in_spoon;
+        let (k0, _) = keys[0];
+        let first = spoon_at(k0.0, k0.1, k0.2) * tool_in_spoon;
         // The robot (not the spoon, which must enter the bowl) must stay clear of the scene.
         let model = w.collision_model()?;
-        let sol = match solve_ik_free(w.pr2(), &model, Arm::Right, &first, &q0, &ik_settings(), 6) {
-            Ok(s) => s,
-            Err(K3dError::Unreachable { .. }) => {
-                return Ok((Outcome3d::illegal("scoop start unreachable".into(), 0), w))
-            }
-            Err(K3dError::InCollision { detail, .. }) => {
-                return Ok((
-                    Outcome3d::illegal(format!("scoop start collides: {detail}"), 0),
-                    w,
-                ))
-            }
-            Err(e) => return Err(e),
-        };
-        let spoon = w.add_object_held("spoon", ObjectKind::Spoon, Arm::Right, in_tool, &sol.q)?;
-        let q_start = w.config().to_vec();
-        w.run((0.4 / dt) as usize)?;
         let step_ik = IkSettings {
-            max_iters: 20,
+            max_iters: 100,
             restarts: 0,
             pos_tol: 1e-3,
             rot_tol: 1e-2,
             ..IkSettings::default()
         };
-        let mut q = q_start;
+        let mut targets = Vec::new();
         for k in 1..keys.len() {
             let (a, b) = (keys[k - 1].0, keys[k].0);
             let steps = keys[k].1.max(1);
             for s in 1..=steps {
                 let t = s as f64 / steps as f64;
-                let p = a.translation.vector.lerp(&b.translation.vector, t);
-                let r = a.rotation.slerp(&b.rotation, t);
-                let target = Iso::from_parts(na::Translation3::from(p), r) * tool_in_spoon;
-                match solve_ik(w.pr2(), Arm::Right, &target, &q, &step_ik) {
+                let lerp = |u: f64, v: f64| u + t * (v - u);
+                let xy = [lerp(a.0[0], b.0[0]), lerp(a.0[1], b.0[1])];
+                targets.push((
+                    k,
+                    spoon_at(xy, lerp(a.1, b.1), lerp(a.2, b.2)) * tool_in_spoon,
+                ));
+            }
+        }
+        // The joint path is planned before any physics: a start solution (from home, then
+        // from seeded random arm configurations), then every waypoint by IK from the previous
+        // one, the robot checked against the scene; the first start whose whole path is
+        // feasible is used.
+        let idx = w.pr2().arm_indices(Arm::Right);
+        let mut path = None;
+        let mut why = String::from("scoop start unreachable");
+        for attempt in 0..SCOOP_STARTS {
+            let mut start = q0.clone();
+            if attempt > 0 {
+                let mut rng = ChaCha8Rng::seed_from_u64(0x5c00 + attempt);
+                for &i in &idx {
+                    let j = &w.pr2().joints()[i];
+                    start[i] = rng.random_range(j.lower..=j.upper);
+                }
+            }
+            let mut q = match solve_ik(w.pr2(), Arm::Right, &first, &start, &ik_settings()) {
+                Ok(sol) => sol.q,
+                Err(K3dError::Unreachable { .. }) => continue,
+                Err(e) => return Err(e),
+            };
+            if let Some(c) = model.check(w.pr2(), &q)? {
+                why = format!("scoop start collides: {} touches {}", c.a, c.b);
+                continue;
+            }
+            let mut qs = vec![q.clone()];
+            for (k, target) in &targets {
+                match solve_ik(w.pr2(), Arm::Right, target, &q, &step_ik) {
                     Ok(sol) => q = sol.q,
                     Err(K3dError::Unreachable { .. }) => {
-                        let steps_done = w.steps();
-                        return Ok((
-                            Outcome3d::illegal(
-                                format!("scoop path unreachable in segment {k}"),
-                                steps_done,
-                            ),
-                            w,
-                        ));
+                        why = format!("scoop path unreachable in segment {k}");
+                        break;
                     }
                     Err(e) => return Err(e),
                 }
                 if let Some(c) = model.check(w.pr2(), &q)? {
-                    let steps_done = w.steps();
-                    return Ok((
-                        Outcome3d::illegal(
-                            format!("{} touches {} in segment {k}", c.a, c.b),
-                            steps_done,
-                        ),
-                        w,
-                    ));
+                    why = format!("{} touches {} in segment {k}", c.a, c.b);
+                    break;
                 }
-                w.set_config(&q)?;
-                w.step()?;
+                qs.push(q.clone());
             }
+            if qs.len() == targets.len() + 1 {
+                path = Some(qs);
+                break;
+            }
+        }
+        let Some(qs) = path else {
+            w.set_config(&q0)?;
+            return Ok((Outcome3d::illegal(why, 0), w));
+        };
+        let spoon = w.add_object_held("spoon", ObjectKind::Spoon, Arm::Right, in_tool, &qs[0])?;
+        w.run((0.4 / dt) as usize)?;
+        for q in &qs[1..] {
+            w.set_config(q)?;
+            w.step()?;
         }
         w.run((0.5 / dt) as usize)?;
         let in_spoon = w.count_inside(spoon)? as f64;

@@ -121,7 +121,7 @@ pub enum ObjectKind {
 /// Spoon head outer radius (m).
 pub const SPOON_RADIUS: f64 = 0.035;
 /// Spoon head height (m).
-pub const SPOON_DEPTH: f64 = 0.03;
+pub const SPOON_DEPTH: f64 = 0.018;
 /// Spoon handle length above the head's rim (m).
 pub const SPOON_HANDLE: f64 = 0.16;
 /// Stirrer radius and length (m).
