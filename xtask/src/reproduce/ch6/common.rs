@@ -39,10 +39,10 @@ impl MethodSpec {
     }
 }
 
-/// Why PES and ES do not run here: bo-acquisition has them behind its `entropy-baselines`
-/// feature, which this reproduction does not enable or wire in yet.
+/// Why PES and ES do not run in a build without xtask's cargo feature `entropy-baselines`
+/// (on by default; it forwards bo-acquisition's feature of the same name).
 pub const ENTROPY_NOT_RUN: &str =
-    "PES/ES (§2.7) exist in bo-acquisition behind feature `entropy-baselines`, not yet wired into this reproduction";
+    "PES/ES (§2.7) need xtask's cargo feature `entropy-baselines` (default-on), which this build disables";
 
 pub fn run_spec(label: &str, method: Method) -> MethodSpec {
     MethodSpec::Run {
@@ -51,24 +51,33 @@ pub fn run_spec(label: &str, method: Method) -> MethodSpec {
     }
 }
 
-pub fn not_run(label: &str) -> MethodSpec {
-    MethodSpec::NotRun {
-        label: label.into(),
-        reason: ENTROPY_NOT_RUN.into(),
+/// PES or ES (§2.7): run when this build has the feature `entropy-baselines`, otherwise listed
+/// as not run with [`ENTROPY_NOT_RUN`].
+pub fn entropy_spec(label: &str, method: Method) -> MethodSpec {
+    if cfg!(feature = "entropy-baselines") {
+        run_spec(label, method)
+    } else {
+        MethodSpec::NotRun {
+            label: label.into(),
+            reason: ENTROPY_NOT_RUN.into(),
+        }
     }
 }
 
-/// The columns of Tables 6.2-6.4 (spec ch. 6 §8): UCB, PI, EI, EST (with the given max-value
-/// target), ES, PES, MES-R and MES-G with K = 100. ES and PES are listed as not run: the
-/// reproduction is built without the `entropy-baselines` feature.
+/// `x*` samples of PES in Tables 6.2 and 6.3 (thesis §6.6.2: "we set the number of `x*`
+/// sampled for PES to be 200").
+pub const PES_K: usize = 200;
+
+/// The rows of Tables 6.2-6.3 (spec ch. 6 §8): UCB, PI, EI, EST (with the given max-value
+/// target), ES, PES (200 `x*`), MES-R and MES-G with K = 100.
 pub fn table_methods(est: EstTarget) -> Vec<MethodSpec> {
     vec![
         run_spec("UCB", Method::Ucb),
         run_spec("PI", Method::Pi),
         run_spec("EI", Method::Ei),
         run_spec("EST", Method::Est(est)),
-        not_run("ES"),
-        not_run("PES"),
+        entropy_spec("ES", Method::Es),
+        entropy_spec("PES", Method::Pes { k: PES_K }),
         run_spec("MES-R", Method::MesRff { k: 100 }),
         run_spec("MES-G", Method::MesGumbel { k: 100 }),
     ]
@@ -85,16 +94,26 @@ pub struct Budget {
     pub rec_every: usize,
 }
 
-/// A BoConfig for one run: the method, the kernel/noise (fixed or start), the regime and seed,
-/// with the budget's candidate counts applied to every inner optimiser (and MES-R's random
-/// features set to `min(candidates, 1000)`: 1000 as [C] except in the smoke profile).
+impl Budget {
+    /// `T`, the candidate count and the recommendation period.
+    pub fn new(iterations: usize, candidates: usize, rec_every: usize) -> Self {
+        Self {
+            iterations,
+            candidates,
+            rec_every,
+        }
+    }
+}
+
+/// A BoConfig for one run: the method, the kernel/noise (fixed or start) and the regime, with
+/// the budget's candidate counts applied to every inner optimiser (and MES-R's random features
+/// set to `min(candidates, 1000)`: 1000 as [C] except in the smoke profile). The runner sets
+/// `n_init` and `seed`.
 pub fn bo_config(
     method: Method,
     kernel: gp_core::SeArd,
     noise_var: f64,
     regime: HyperRegime,
-    n_init: usize,
-    seed: u64,
     budget: &Budget,
 ) -> BoConfig {
     let d = kernel.lengthscales.len();
@@ -102,13 +121,13 @@ pub fn bo_config(
     c.kernel = kernel;
     c.noise_var = noise_var;
     c.regime = regime;
-    c.n_init = n_init;
-    c.seed = seed;
     c.n_candidates = budget.candidates;
     c.optimizer.n_random = budget.candidates;
     c.rff.optimizer.n_random = budget.candidates;
     // MES-R random features per sample: the [C] 1000, fewer only in the smoke profile.
     c.rff.n_features = budget.candidates.min(1000);
+    // PES draws its x* from random-feature samples likewise.
+    c.entropy.pes_features = budget.candidates.min(c.entropy.pes_features);
     c
 }
 
@@ -122,8 +141,15 @@ pub struct Trace {
     pub f_x: Vec<f64>,
     /// `f(x̃_t)` where evaluated.
     pub f_rec: Vec<Option<f64>>,
-    /// Seconds per `ask` (acquisition preparation + optimisation + GP refit).
+    /// Seconds per selection (§6.4): one `ask`, i.e. the GP posterior on `D_{t−1}` (Cholesky
+    /// of every hyperparameter sample), the acquisition's preparation (`y*` samples, `m̂`, `x*`
+    /// samples) and its optimisation. This is the [C] `choose_time` less the function
+    /// evaluation (thesis footnote 4) and less hyperparameter learning (§6.4).
     pub select_s: Vec<f64>,
+    /// Seconds per `tell`, reported beside the selection time but not part of it: the
+    /// hyperparameter or structure refresh when due and the recommendation `x̃_t = argmax μ_t`
+    /// (the [C] `extra_time`).
+    pub update_s: Vec<f64>,
 }
 
 impl Trace {
@@ -230,7 +256,9 @@ pub fn run_bo(
         let x = opt.ask()?;
         let select = start.elapsed().as_secs_f64();
         let (y, f) = observe(&x, init.len() + t)?;
+        let start = Instant::now();
         opt.tell(&x, y)?;
+        let update = start.elapsed().as_secs_f64();
         let rec_f = if t % budget.rec_every == 0 || t == budget.iterations {
             match opt.recommendation() {
                 Some(r) => Some(obj.eval(&r)?),
@@ -242,9 +270,10 @@ pub fn run_bo(
         trace.f_x.push(f);
         trace.f_rec.push(rec_f);
         trace.select_s.push(select);
+        trace.update_s.push(update);
         log.write(&serde_json::json!({
             "problem": tag.problem, "method": tag.method, "repeat": tag.repeat, "t": t,
-            "x": x, "y": y, "f_x": f, "f_rec": rec_f, "select_s": select,
+            "x": x, "y": y, "f_x": f, "f_rec": rec_f, "select_s": select, "update_s": update,
         }))?;
     }
     Ok(trace)
@@ -445,6 +474,22 @@ pub fn random_points(bounds: &[(f64, f64)], n: usize, seed: u64) -> Vec<Vec<f64>
         .collect()
 }
 
+/// `n` uniform random points of the unit cube of `obj` (as rows of a matrix) with their
+/// noise-free values: the extra design that H-once (§1.4) and S-random (§5.3) learn from.
+pub fn unit_design(
+    obj: &dyn Objective,
+    n: usize,
+    seed: u64,
+) -> anyhow::Result<(faer::Mat<f64>, Vec<f64>)> {
+    let bounds = obj.bounds();
+    let pts = random_points(&vec![(0.0, 1.0); bounds.len()], n, seed);
+    let y: Vec<f64> = pts
+        .iter()
+        .map(|u| obj.eval(&from_unit(&bounds, u)))
+        .collect::<Result<_, _>>()?;
+    Ok((faer::Mat::from_fn(n, bounds.len(), |i, j| pts[i][j]), y))
+}
+
 /// One run's trace, or why it failed.
 pub type RunResult = Result<Trace, String>;
 /// `[problem][method][repeat]` runs (`None`: not run).
@@ -487,6 +532,8 @@ pub struct CellStats {
     pub big_r_final: (f64, f64),
     /// Mean/SD of the seconds per selection over all iterations of all runs.
     pub select: (f64, f64),
+    /// Mean/SD of the seconds per `tell` (refresh + recommendation) likewise.
+    pub update: (f64, f64),
 }
 
 /// Everything [`run_suite`] needs.
@@ -588,13 +635,14 @@ impl Suite {
             return None;
         }
         let mut s = CellStats::default();
-        let (mut rs, mut bigs, mut times) = (vec![], vec![], vec![]);
+        let (mut rs, mut bigs, mut times, mut updates) = (vec![], vec![], vec![], vec![]);
         for (r, t) in self.traces[p][m].iter().enumerate() {
             match t {
                 Some(Ok(t)) => {
                     rs.push(t.simple_regret(self.f_star[p][r]));
                     bigs.push(t.inference_regret(self.f_star[p][r]));
                     times.extend(t.select_s.iter().copied());
+                    updates.extend(t.update_s.iter().copied());
                 }
                 Some(Err(e)) => s.failures.push(e.clone()),
                 None => {}
@@ -608,6 +656,7 @@ impl Suite {
         s.r_final = mean_sd(&last(&rs));
         s.big_r_final = mean_sd(&last(&bigs));
         s.select = mean_sd(&times);
+        s.update = mean_sd(&updates);
         Some(s)
     }
 

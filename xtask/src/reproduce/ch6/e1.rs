@@ -2,14 +2,12 @@
 //! H-fixed with the true hyperparameters, one random initial point; UCB, PI, EI, EST (m̂) and
 //! MES-G / MES-R with K ∈ {1, 10, 100}; regrets, K-sensitivity and per-selection times.
 
-use super::super::{
-    experiment_dir, progress, sub_seed, write_report, Claim, Profile, ReproduceArgs,
-};
+use super::super::{sub_seed, Claim, Profile, ReproduceArgs};
 use super::common::*;
+use super::runner::{self, Experiment, Problem, ReportText};
 use bo_acquisition::prelude::*;
 use bo_benchmarks::synthetic::{GpDrawConfig, GpPriorDraw, MaxSearch};
 use std::sync::Arc;
-use std::time::Instant;
 
 /// Table 6.1, seconds per selection (MATLAB, Xeon E5-2680 v4).
 const THESIS_TIME: &[(&str, f64, f64)] = &[
@@ -35,10 +33,10 @@ fn methods() -> Vec<MethodSpec> {
         run_spec("PI", Method::Pi),
         run_spec("EI", Method::Ei),
         run_spec("EST", Method::Est(EstTarget::Estimate)),
-        not_run("ES"),
+        entropy_spec("ES", Method::Es),
     ];
     for k in [100, 10, 1] {
-        m.push(not_run(&format!("PES {k}")));
+        m.push(entropy_spec(&format!("PES {k}"), Method::Pes { k }));
     }
     for k in [100, 10, 1] {
         m.push(run_spec(&format!("MES-R {k}"), Method::MesRff { k }));
@@ -49,41 +47,50 @@ fn methods() -> Vec<MethodSpec> {
     m
 }
 
+/// The E1 budget of a profile.
+pub struct Settings {
+    /// GP draws (repeats).
+    pub repeats: usize,
+    /// BO budget.
+    pub budget: Budget,
+    /// Random features of each draw.
+    pub n_features: usize,
+    /// Grid points per dimension of the draw's exact-maximum search.
+    pub grid: usize,
+    /// Run only these rows (all when `None`).
+    pub only: Option<Vec<&'static str>>,
+}
+
+impl Settings {
+    /// Smoke, quick and full (§8: 100 draws, T = 200, 10 000 candidates).
+    pub fn of(profile: Profile) -> Self {
+        let (repeats, iterations, candidates, n_features, grid) = match profile {
+            Profile::Smoke => (2, 6, 300, 1_000, 25),
+            Profile::Quick => (5, 30, 1_000, 10_000, 65),
+            Profile::Full => (100, 200, 10_000, 10_000, 65),
+        };
+        Self {
+            repeats,
+            budget: Budget::new(iterations, candidates, 1),
+            n_features,
+            grid,
+            only: None,
+        }
+    }
+}
+
 pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<Claim>> {
-    let start = Instant::now();
-    let dir = experiment_dir(args, "ch6", "e1")?;
-    let (repeats, budget, n_features, grid) = match args.profile {
-        Profile::Smoke => (
-            2,
-            Budget {
-                iterations: 6,
-                candidates: 300,
-                rec_every: 1,
-            },
-            1_000,
-            25,
-        ),
-        Profile::Quick => (
-            5,
-            Budget {
-                iterations: 30,
-                candidates: 1_000,
-                rec_every: 1,
-            },
-            10_000,
-            65,
-        ),
-        Profile::Full => (
-            100,
-            Budget {
-                iterations: 200,
-                candidates: 10_000,
-                rec_every: 1,
-            },
-            10_000,
-            65,
-        ),
-    };
+    run_with(args, Settings::of(args.profile))
+}
+
+pub fn run_with(args: &ReproduceArgs, s: Settings) -> anyhow::Result<Vec<Claim>> {
+    let Settings {
+        repeats,
+        budget,
+        n_features,
+        grid,
+        ..
+    } = s;
     let mut draw_cfg = GpDrawConfig::thesis_3d()?;
     draw_cfg.n_features = n_features;
     draw_cfg.search = MaxSearch {
@@ -102,58 +109,37 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<Claim>> {
             })
             .collect::<Result<_, _>>()?
     };
-    let init: Vec<Vec<Vec<f64>>> = (0..repeats)
-        .map(|r| {
-            random_points(
-                &draws[r].bounds(),
-                1,
-                sub_seed(args.seed, "ch6/e1/init", r as u64),
-            )
-        })
+    let methods: Vec<MethodSpec> = methods()
+        .into_iter()
+        .filter(|m| s.only.as_ref().is_none_or(|o| o.contains(&m.label())))
         .collect();
-    let methods = methods();
-    let n_jobs = repeats
-        * methods
-            .iter()
-            .filter(|m| matches!(m, MethodSpec::Run { .. }))
-            .count();
-    let bar = progress(args, n_jobs as u64, "ch6 e1");
-    let log = JsonlSink::create(&dir.join("runs.jsonl"))?;
-    let seed = args.seed;
-    let config = |_p: usize, r: usize, m: &Method| {
-        bo_config(
-            *m,
-            kernel.clone(),
-            noise_var,
-            HyperRegime::Fixed,
-            1,
-            sub_seed(seed, "ch6/e1/bo", r as u64),
-            &budget,
-        )
+    let config = |_p: usize, _r: usize, m: &Method| {
+        bo_config(*m, kernel.clone(), noise_var, HyperRegime::Fixed, &budget)
     };
-    let noise_seed = |_p: usize, r: usize| sub_seed(seed, "ch6/e1/noise", r as u64);
-    let suite = run_suite(
-        SuiteSpec {
-            problems: vec!["GP 3-D".into()],
+    let run = runner::run(
+        args,
+        Experiment {
+            exp: "e1",
+            problems: vec![Problem {
+                name: "GP 3-D".into(),
+                objectives: draws,
+                n_init: 1,
+                noise_free: false,
+            }],
             methods,
             repeats,
             budget,
-            objectives: vec![draws],
-            init: vec![init],
-            noise_free: vec![false],
             config: &config,
-            noise_seed: &noise_seed,
         },
-        &log,
-        &bar,
     )?;
-    bar.finish_and_clear();
+    let suite = &run.suite;
 
-    // Table 6.1 (timing) and the regret table.
+    // Table 6.1 (timing) and the final regrets.
     let header: Vec<String> = [
         "method",
         "ours s/selection",
         "thesis s/selection",
+        "ours s/tell (not timed)",
         "ours r_T",
         "ours R_T",
     ]
@@ -168,39 +154,34 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<Claim>> {
             .find(|(l, _, _)| *l == ms.label())
             .map(|(_, a, b)| format!("{a:.2}±{b:.2}"))
             .unwrap_or_else(|| "–".into());
-        let row = match suite.stats(0, m) {
-            None => vec![
-                ms.label().into(),
+        let cells = match suite.stats(0, m) {
+            None => [
+                "not run".to_string(),
                 "not run".into(),
-                thesis,
                 "not run".into(),
                 "not run".into(),
             ],
-            Some(s) if s.n == 0 => vec![
-                ms.label().into(),
+            Some(s) if s.n == 0 => [
+                "failed".to_string(),
                 "failed".into(),
-                thesis,
                 "failed".into(),
                 "failed".into(),
             ],
             Some(s) => {
                 time_of.insert(ms.label().to_string(), s.select.0);
-                vec![
-                    ms.label().into(),
+                [
                     format!("{:.4}±{:.4}", s.select.0, s.select.1),
-                    thesis,
+                    format!("{:.4}±{:.4}", s.update.0, s.update.1),
                     pm(s.r_final.0, s.r_final.1),
                     pm(s.big_r_final.0, s.big_r_final.1),
                 ]
             }
         };
-        rows.push(row);
+        let [sel, upd, r, big_r] = cells;
+        rows.push(vec![ms.label().into(), sel, thesis, upd, r, big_r]);
     }
-    std::fs::write(dir.join("summary.csv"), csv_table(&header, &rows))?;
-    write_curves_csv(&dir.join("curves.csv"), &suite.curve_rows())?;
-    plot_panels(&dir.join("fig6-2.png"), &suite.panels(None), 2)?;
     plot_panels(
-        &dir.join("fig6-2-k-sensitivity.png"),
+        &run.dir.join("fig6-2-k-sensitivity.png"),
         &suite.panels(Some(&[
             "MES-G 100",
             "MES-G 10",
@@ -208,34 +189,43 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<Claim>> {
             "MES-R 100",
             "MES-R 10",
             "MES-R 1",
+            "PES 100",
+            "PES 10",
+            "PES 1",
         ])),
         2,
     )?;
-
-    let claims = claims(&suite, &time_of);
-    let body = format!(
+    let claims = claims(suite, &time_of);
+    let setting = format!(
         "{repeats} GP draws (3-D, s² = 5, ℓ = 0.0625, {n_features} random features, exact maximum \
          on a {grid}³ grid + L-BFGS), observation noise N(0, 0.01²), H-fixed (true \
          hyperparameters), 1 random initial point, T = {} iterations, |X̂| = random candidates \
-         of the acquisition optimiser = {}. Regret against the draw's exact maximum. Runs are \
-         parallel over (repeat, method) on the rayon pool, so selection times include some \
-         contention; each selection itself is single-run.\n\n\
-         {}\n\n### Table 6.1 (seconds per selection) and final regrets\n\n{}\n\
-         Figures: `fig6-2.png` (r_t and R_t, mean ± 1 SD), `fig6-2-k-sensitivity.png` (MES with \
-         K = 1, 10, 100).\n\n{}",
-        budget.iterations,
-        budget.candidates,
-        not_run_notes(&suite.methods),
-        md_table(&header, &rows),
-        suite.failure_notes()
+         of the acquisition optimiser = {}. Regret against the draw's exact maximum.\n\n\
+         **Timing (§6.4).** The thesis times \"selecting the next input\" with fixed \
+         hyperparameters, function evaluation excluded (its footnote 4); the [C] `gpopt.m` \
+         `choose_time` brackets the acquisition's preparation and optimisation and the \
+         posterior refit (`chol2invchol`), and keeps the mean optimisation for x̃ apart \
+         (`extra_time`). Our *s/selection* is one `BoOptimizer::ask`: the GP posterior on the \
+         data so far (Cholesky of every hyperparameter sample), the `y*`/`x*`/`m̂` sampling and \
+         the acquisition optimisation, i.e. the same work for every method. The *s/tell* column \
+         is what `tell` costs after the evaluation (hyperparameter refresh when due, none in \
+         E1; the recommendation x̃_t = argmax μ_t): shown, not part of the selection time. Runs \
+         are parallel over (repeat, method) on the rayon pool of a shared 2-core machine, so \
+         absolute times include contention; compare ratios.",
+        budget.iterations, budget.candidates,
     );
-    write_report(
-        &dir,
-        "Chapter 6 — E1: synthetic 3-D GP functions (Fig. 6-2, Table 6.1)",
+    run.write(
         args,
-        &body,
+        ReportText {
+            title: "Chapter 6 — E1: synthetic 3-D GP functions (Fig. 6-2, Table 6.1)",
+            setting,
+            table_title: "Table 6.1 (seconds per selection) and final regrets",
+            table: (header, rows),
+            extra: "Also `fig6-2-k-sensitivity.png` (MES and PES with K = 1, 10, 100).\n".into(),
+            figure: ("fig6-2.png", 2),
+            simple_only: false,
+        },
         &claims,
-        start.elapsed().as_secs_f64(),
     )?;
     Ok(claims)
 }
@@ -284,28 +274,46 @@ fn claims(suite: &Suite, time_of: &std::collections::HashMap<String, f64>) -> Ve
     .iter()
     .map(|l| f(l, false))
     .fold(f64::INFINITY, f64::min);
-    let others = ["UCB", "PI", "EI", "EST"]
-        .iter()
-        .map(|l| f(l, false))
-        .fold(f64::INFINITY, f64::min);
+    // The non-MES rows that ran (NaN, i.e. not run, drops out of the minimum).
+    let rest_of = |labels: &[&str], inf: bool| {
+        let ran: Vec<&str> = labels
+            .iter()
+            .copied()
+            .filter(|l| f(l, inf).is_finite())
+            .collect();
+        let best = ran.iter().map(|l| f(l, inf)).fold(f64::INFINITY, f64::min);
+        (best, ran.join("/"))
+    };
+    let (others, who) = rest_of(
+        &["UCB", "PI", "EI", "EST", "ES", "PES 100", "PES 10", "PES 1"],
+        false,
+    );
     out.push(Claim {
         claim: "E1: MES has the best simple regret".into(),
-        reference: "thesis Fig. 6-2 (PES/ES not run here)".into(),
-        ours: format!("best MES r_T {mes_best:.4}, best of UCB/PI/EI/EST {others:.4}"),
-        rule: "min over MES variants ≤ min over UCB, PI, EI, EST".into(),
+        reference: "thesis Fig. 6-2".into(),
+        ours: format!("best MES r_T {mes_best:.4}, best of {who} {others:.4}"),
+        rule: "min over MES variants ≤ min over every other method that ran".into(),
         pass: mes_best <= others,
     });
     let (mg, est) = (f("MES-G 100", true), f("EST", true));
-    let rest = ["UCB", "PI", "EI"]
-        .iter()
-        .map(|l| f(l, true))
-        .fold(f64::INFINITY, f64::min);
+    let (rest, who) = rest_of(
+        &["UCB", "PI", "EI", "ES", "PES 100", "PES 10", "PES 1"],
+        true,
+    );
     out.push(Claim {
-        claim: "E1: for inference regret MES ≈ EST, both better than UCB, PI, EI".into(),
+        claim: "E1: for inference regret MES ≈ EST, both better than all other methods".into(),
         reference: "thesis Fig. 6-2".into(),
-        ours: format!("R_T MES-G 100 {mg:.4}, EST {est:.4}, best of UCB/PI/EI {rest:.4}"),
-        rule: "max(R_T MES-G 100, R_T EST) < min(R_T UCB, PI, EI)".into(),
+        ours: format!("R_T MES-G 100 {mg:.4}, EST {est:.4}, best of {who} {rest:.4}"),
+        rule: "max(R_T MES-G 100, R_T EST) < min(R_T of every other method that ran)".into(),
         pass: mg.max(est) < rest,
+    });
+    let (p100, p10, p1) = (f("PES 100", false), f("PES 10", false), f("PES 1", false));
+    out.push(Claim {
+        claim: "E1: PES gets worse as K goes 100 → 10 → 1".into(),
+        reference: "thesis Fig. 6-2".into(),
+        ours: format!("r_T: PES 100 {p100:.4}, PES 10 {p10:.4}, PES 1 {p1:.4}"),
+        rule: "mean r_T(PES 100) < r_T(PES 10) < r_T(PES 1) [A]".into(),
+        pass: p100 < p10 && p10 < p1,
     });
     let t = |l: &str| time_of.get(l).copied().unwrap_or(f64::NAN);
     let ratio = |a: &str, b: &str| t(a) / t(b);
@@ -337,6 +345,20 @@ fn claims(suite: &Suite, time_of: &std::collections::HashMap<String, f64>) -> Ve
             "PI",
             "> 1",
             ratio("EST", "PI") > 1.0,
+        ),
+        (
+            "Table 6.1: PES(100)/PES(1)",
+            "PES 100",
+            "PES 1",
+            "≥ 30",
+            ratio("PES 100", "PES 1") >= 30.0,
+        ),
+        (
+            "Table 6.1: ES ≫ MES-G (ES/MES-G(100))",
+            "ES",
+            "MES-G 100",
+            "≥ 10 [A: \"≫\" read as an order of magnitude]",
+            ratio("ES", "MES-G 100") >= 10.0,
         ),
     ] {
         let th = |l: &str| {

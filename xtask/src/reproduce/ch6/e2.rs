@@ -1,18 +1,15 @@
 //! E2 — Fig. 6-3, Table 6.2: Eggholder 2-D, Shekel (4-D, m = 10, P5), Michalewicz 10/5/2-D
-//! and Hartmann-6, noise-free, H-once (ML-II on uniform random points, then fixed), one shared
-//! initial point per repeat; final inference regret `R_T` against the known optima.
+//! and Hartmann-6, noise-free, H-once per run (ML-II on uniform random points, then fixed), one
+//! shared initial point per repeat; final inference regret `R_T` against the known optima.
 
-use super::super::{
-    experiment_dir, progress, sub_seed, write_report, Claim, Profile, ReproduceArgs,
-};
+use super::super::{sub_seed, Claim, Profile, ReproduceArgs};
 use super::common::*;
+use super::runner::{self, thesis_cell, thesis_text, Experiment, Problem, ReportText};
 use bo_acquisition::prelude::*;
 use bo_benchmarks::synthetic::{Eggholder, Hartmann6, Michalewicz, Shekel};
-use faer::Mat;
 use gp_core::fit::{fit_ml2, Ml2Options};
 use gp_core::{FitOptions, SeArd};
 use std::sync::Arc;
-use std::time::Instant;
 
 const PROBLEMS: [&str; 6] = [
     "Eggholder",
@@ -116,7 +113,7 @@ const THESIS: &[(&str, [(f64, f64); 6])] = &[
 ];
 
 fn thesis(label: &str, p: usize) -> Option<(f64, f64)> {
-    THESIS.iter().find(|(l, _)| *l == label).map(|(_, v)| v[p])
+    thesis_cell(THESIS, label, p)
 }
 
 fn objectives() -> anyhow::Result<Vec<Arc<dyn Objective>>> {
@@ -130,24 +127,18 @@ fn objectives() -> anyhow::Result<Vec<Arc<dyn Objective>>> {
     ])
 }
 
-/// H-once: ML-II on `n` uniform random noise-free evaluations (unit cube), `restarts` random
-/// restarts; the start is `s² = var(y)`, `ℓ = 0.3`, `σ² = 0.01·var(y)`.
+/// H-once (§1.4): ML-II on `n` uniform random noise-free evaluations (unit cube), `restarts`
+/// random restarts; the start is `s² = var(y)`, `ℓ = 0.3`, `σ² = 0.01·var(y)`.
 fn fit_once(
     obj: &dyn Objective,
     n: usize,
     restarts: usize,
     seed: u64,
 ) -> anyhow::Result<(SeArd, f64)> {
-    let bounds = obj.bounds();
-    let d = bounds.len();
-    let pts = random_points(&vec![(0.0, 1.0); d], n, seed);
-    let y: Vec<f64> = pts
-        .iter()
-        .map(|u| obj.eval(&from_unit(&bounds, u)))
-        .collect::<Result<_, _>>()?;
+    let d = obj.dim();
+    let (x, y) = unit_design(obj, n, seed)?;
     let (_, sd) = mean_sd(&y);
     let var = (sd * sd).max(1e-6);
-    let x = Mat::from_fn(n, d, |i, j| pts[i][j]);
     let gp = fit_ml2(
         SeArd::isotropic(var, 0.3, d)?,
         x.as_ref(),
@@ -164,78 +155,35 @@ fn fit_once(
 }
 
 pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<Claim>> {
-    let start = Instant::now();
-    let dir = experiment_dir(args, "ch6", "e2")?;
-    let (repeats, budget, n_fit, restarts) = match args.profile {
-        Profile::Smoke => (
-            1,
-            Budget {
-                iterations: 4,
-                candidates: 300,
-                rec_every: 1,
-            },
-            60,
-            1,
-        ),
-        Profile::Quick => (
-            3,
-            Budget {
-                iterations: 30,
-                candidates: 1_000,
-                rec_every: 1,
-            },
-            300,
-            3,
-        ),
-        Profile::Full => (
-            10,
-            Budget {
-                iterations: 200,
-                candidates: 10_000,
-                rec_every: 1,
-            },
-            1_000,
-            5,
-        ),
+    // (repeats, iterations, candidates, H-once random evaluations (1000 in §8), ML-II restarts)
+    let (repeats, iterations, candidates, n_fit, restarts) = match args.profile {
+        Profile::Smoke => (1, 4, 300, 60, 1),
+        Profile::Quick => (3, 30, 1_000, 300, 3),
+        Profile::Full => (10, 200, 10_000, 1_000, 5),
     };
+    let budget = Budget::new(iterations, candidates, 1);
     let objs = objectives()?;
-    let hypers: Vec<(SeArd, f64)> = {
+    // H-once per run (§8): a fit on fresh random points for every (function, repeat), shared
+    // by the methods of the repeat (they would draw the same points from the same seed).
+    let hypers: Vec<Vec<(SeArd, f64)>> = {
         use rayon::prelude::*;
-        objs.par_iter()
+        objs.iter()
             .enumerate()
             .map(|(p, o)| {
-                fit_once(
-                    o.as_ref(),
-                    n_fit,
-                    restarts,
-                    sub_seed(args.seed, "ch6/e2/fit", p as u64),
-                )
+                (0..repeats)
+                    .into_par_iter()
+                    .map(|r| {
+                        fit_once(
+                            o.as_ref(),
+                            n_fit,
+                            restarts,
+                            sub_seed(args.seed, "ch6/e2/fit", (p * 1000 + r) as u64),
+                        )
+                    })
+                    .collect::<anyhow::Result<_>>()
             })
             .collect::<anyhow::Result<_>>()?
     };
-    let methods = table_methods(EstTarget::Estimate);
-    let init: Vec<Vec<Vec<Vec<f64>>>> = objs
-        .iter()
-        .enumerate()
-        .map(|(p, o)| {
-            (0..repeats)
-                .map(|r| {
-                    random_points(
-                        &o.bounds(),
-                        1,
-                        sub_seed(args.seed, "ch6/e2/init", (p * 1000 + r) as u64),
-                    )
-                })
-                .collect()
-        })
-        .collect();
-    let n_run = methods
-        .iter()
-        .filter(|m| matches!(m, MethodSpec::Run { .. }))
-        .count();
-    let bar = progress(args, (objs.len() * repeats * n_run) as u64, "ch6 e2");
-    let log = JsonlSink::create(&dir.join("runs.jsonl"))?;
-    let seed = args.seed;
     let optima: Vec<f64> = objs
         .iter()
         .map(|o| o.optimum().unwrap_or(f64::NAN))
@@ -246,47 +194,35 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<Claim>> {
             Method::Est(_) => Method::Est(EstTarget::Known(optima[p])),
             other => *other,
         };
-        bo_config(
-            method,
-            hypers[p].0.clone(),
-            hypers[p].1,
-            HyperRegime::Fixed,
-            1,
-            sub_seed(seed, "ch6/e2/bo", (p * 1000 + r) as u64),
-            &budget,
-        )
+        let (kernel, noise) = &hypers[p][r];
+        bo_config(method, kernel.clone(), *noise, HyperRegime::Fixed, &budget)
     };
-    let noise_seed = |_p: usize, _r: usize| 0;
-    let suite = run_suite(
-        SuiteSpec {
-            problems: PROBLEMS.iter().map(|s| s.to_string()).collect(),
-            methods,
+    let problems = PROBLEMS
+        .iter()
+        .zip(&objs)
+        .map(|(name, o)| Problem::same(name, o.clone(), repeats, 1, true))
+        .collect();
+    let run = runner::run(
+        args,
+        Experiment {
+            exp: "e2",
+            problems,
+            methods: table_methods(EstTarget::Estimate),
             repeats,
             budget,
-            objectives: objs.iter().map(|o| vec![o.clone(); repeats]).collect(),
-            init,
-            noise_free: vec![true; PROBLEMS.len()],
             config: &config,
-            noise_seed: &noise_seed,
         },
-        &log,
-        &bar,
     )?;
-    bar.finish_and_clear();
-
-    let th = |l: &str, p: usize| thesis(l, p).map(|(m, s)| format!("{m:.2}±{s:.2}"));
-    let (header, rows) = suite.regret_table(true, Some(&th));
-    std::fs::write(dir.join("summary.csv"), csv_table(&header, &rows))?;
-    let (sh, srows) = suite.regret_table(false, None);
-    std::fs::write(dir.join("simple_regret.csv"), csv_table(&sh, &srows))?;
-    write_curves_csv(&dir.join("curves.csv"), &suite.curve_rows())?;
-    plot_panels(&dir.join("fig6-3.png"), &suite.panels(None), 4)?;
-
-    let claims = claims(&suite);
+    let th = |l: &str, p: usize| thesis_text(THESIS, l, p);
+    let table = run.suite.regret_table(true, Some(&th));
+    let (sh, srows) = run.suite.regret_table(false, None);
+    std::fs::write(run.dir.join("simple_regret.csv"), csv_table(&sh, &srows))?;
+    let claims = claims(&run.suite);
     let hyper_notes: String = PROBLEMS
         .iter()
         .zip(&hypers)
-        .map(|(p, (k, n))| {
+        .map(|(p, hs)| {
+            let (k, n) = &hs[0];
             format!(
                 "* {p}: s² = {:.4}, ℓ = [{}], σ² = {:.3e}\n",
                 k.signal_var,
@@ -299,29 +235,30 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<Claim>> {
             )
         })
         .collect();
-    let body = format!(
+    let setting = format!(
         "{repeats} repeats, T = {} iterations, {} random candidates, noise-free objectives on \
-         the unit cube. H-once: ML-II ({} restarts) on {n_fit} uniform random evaluations, one \
-         fit per function shared by every repeat and method [A] (the thesis fits per run); \
-         EST uses the known optimum f*. One uniform random initial point per repeat, shared \
-         by the methods.\n\n{}\n### Table 6.2: inference regret R_T (ours vs thesis)\n\n{}\n\
-         ### Simple regret r_T\n\n{}\nFitted hyperparameters:\n\n{hyper_notes}\nFigure: \
-         `fig6-3.png`.\n\n{}",
-        budget.iterations,
-        budget.candidates,
-        restarts,
-        not_run_notes(&suite.methods),
-        md_table(&header, &rows),
-        md_table(&sh, &srows),
-        suite.failure_notes()
+         the unit cube. H-once per run (§1.4, §8): for every (function, repeat) ML-II \
+         ({restarts} restarts) on {n_fit} fresh uniform random evaluations, then fixed; the \
+         methods of a repeat share that fit (the same points from the same seed). EST uses the \
+         known optimum f*; PES samples {PES_K} x*. One uniform random initial point per repeat, \
+         shared by the methods.",
+        budget.iterations, budget.candidates,
     );
-    write_report(
-        &dir,
-        "Chapter 6 — E2: optimisation test functions (Fig. 6-3, Table 6.2)",
+    run.write(
         args,
-        &body,
+        ReportText {
+            title: "Chapter 6 — E2: optimisation test functions (Fig. 6-3, Table 6.2)",
+            setting,
+            table_title: "Table 6.2: inference regret R_T (ours vs thesis)",
+            table,
+            extra: format!(
+                "### Simple regret r_T\n\n{}\nFitted hyperparameters of repeat 0:\n\n{hyper_notes}",
+                md_table(&sh, &srows)
+            ),
+            figure: ("fig6-3.png", 4),
+            simple_only: false,
+        },
         &claims,
-        start.elapsed().as_secs_f64(),
     )?;
     Ok(claims)
 }
@@ -329,7 +266,7 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<Claim>> {
 #[allow(clippy::needless_range_loop)]
 fn claims(suite: &Suite) -> Vec<Claim> {
     let mut out = Vec::new();
-    let ran = ["UCB", "PI", "EI", "EST", "MES-R", "MES-G"];
+    let ran = ["UCB", "PI", "EI", "EST", "ES", "PES", "MES-R", "MES-G"];
     // Criterion 1: within 1 thesis SD of the thesis mean, or inside the thesis ranking band
     // (our rank among the methods that ran is the thesis' rank among them, ± 1).
     let mut ok = 0;
@@ -420,5 +357,105 @@ fn claims(suite: &Suite) -> Vec<Claim> {
             pass: worst == "UCB",
         });
     }
+    out.extend(thesis_text_claims(suite, &ran));
+    out
+}
+
+/// Rank (1 = best, ties averaged) of each of `labels` by mean final regret on problem `p`;
+/// methods that did not run are left out.
+fn ranks(suite: &Suite, labels: &[&str], p: usize, inference: bool) -> Vec<(String, f64)> {
+    let vals: Vec<(&str, f64)> = labels
+        .iter()
+        .filter_map(|l| suite.final_mean(p, l, inference).map(|v| (*l, v)))
+        .collect();
+    vals.iter()
+        .map(|&(l, v)| {
+            let below = vals.iter().filter(|x| x.1 < v).count() as f64;
+            let ties = vals.iter().filter(|x| x.1 == v).count() as f64;
+            (l.to_string(), below + (ties + 1.0) / 2.0)
+        })
+        .collect()
+}
+
+/// The [T] claims of §8 E2 with [A] rules that the thesis' own Table 6.2 satisfies.
+fn thesis_text_claims(suite: &Suite, ran: &[&str]) -> Vec<Claim> {
+    let mut out = Vec::new();
+    let rank_of = |p: usize, l: &str, inf: bool| {
+        ranks(suite, ran, p, inf)
+            .into_iter()
+            .find(|x| x.0 == l)
+            .map(|x| x.1)
+            .unwrap_or(f64::NAN)
+    };
+    let n_ran = ranks(suite, ran, 0, false).len() as f64;
+    let (egg, m2) = (rank_of(0, "PES", false), rank_of(4, "PES", false));
+    out.push(Claim {
+        claim: "E2: PES is strong on Eggholder and Mich-2 (simple regret, Fig. 6-3)".into(),
+        reference: "thesis Fig. 6-3 (no numbers)".into(),
+        ours: format!("PES r_T rank: Eggholder {egg:.1}, Mich-2 {m2:.1} of {n_ran}"),
+        rule: "PES's mean r_T in the better half of the methods that ran on both [A]".into(),
+        pass: egg <= n_ran / 2.0 && m2 <= n_ran / 2.0,
+    });
+    let f = |p: usize, l: &str| suite.final_mean(p, l, true).unwrap_or(f64::NAN);
+    let high = [1usize, 2, 3, 5];
+    let detail: Vec<String> = high
+        .iter()
+        .map(|&p| {
+            let best = ["MES-G", "MES-R", "EST"]
+                .iter()
+                .map(|l| f(p, l))
+                .fold(f64::INFINITY, f64::min);
+            format!(
+                "{}: best MES/EST {best:.3} vs PES {:.3}",
+                PROBLEMS[p],
+                f(p, "PES")
+            )
+        })
+        .collect();
+    out.push(Claim {
+        claim: "E2: MES/EST beat PES in higher dimensions".into(),
+        reference: "Table 6.2 (Shekel 5.45 vs 8.73, Mich-10 4.49 vs 5.17, Mich-5 1.72 vs 1.95, Hart-6 0.03 vs 0.42)".into(),
+        ours: detail.join("; "),
+        rule: "min(MES-G, MES-R, EST) mean R_T < PES on Shekel, Mich-10, Mich-5, Hart-6 [A]".into(),
+        pass: high.iter().all(|&p| {
+            ["MES-G", "MES-R", "EST"]
+                .iter()
+                .map(|l| f(p, l))
+                .fold(f64::INFINITY, f64::min)
+                < f(p, "PES")
+        }),
+    });
+    let wins: Vec<&str> = (0..PROBLEMS.len())
+        .filter(|&p| rank_of(p, "MES-G", false) < 1.5)
+        .map(|p| PROBLEMS[p])
+        .collect();
+    out.push(Claim {
+        claim: "E2: MES-G has the lowest simple regret on 3 of 6 functions".into(),
+        reference: "thesis Fig. 6-3 text".into(),
+        ours: format!("lowest mean r_T on {} ({})", wins.len(), wins.join(", ")),
+        rule: "MES-G has the (untied) lowest mean r_T on ≥ 3 functions".into(),
+        pass: wins.len() >= 3,
+    });
+    let mean_rank = |l: &str| {
+        (0..PROBLEMS.len())
+            .map(|p| rank_of(p, l, true))
+            .sum::<f64>()
+            / PROBLEMS.len() as f64
+    };
+    let mut order: Vec<(&str, f64)> = ran.iter().map(|l| (*l, mean_rank(l))).collect();
+    order.retain(|x| x.1.is_finite());
+    order.sort_by(|a, b| a.1.total_cmp(&b.1));
+    let pos = |l: &str| order.iter().position(|x| x.0 == l).unwrap_or(usize::MAX);
+    out.push(Claim {
+        claim: "E2: EST and MES-G have the best inference regret overall".into(),
+        reference: "Table 6.2 mean ranks: MES-G 2.25 (1st), PI 3.25, EST 3.67 (3rd)".into(),
+        ours: order
+            .iter()
+            .map(|(l, r)| format!("{l} {r:.2}"))
+            .collect::<Vec<_>>()
+            .join(", "),
+        rule: "mean R_T rank over the 6 functions: MES-G 1st and EST in the top 3 [A]".into(),
+        pass: pos("MES-G") == 0 && pos("EST") <= 2,
+    });
     out
 }
