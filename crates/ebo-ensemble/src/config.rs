@@ -218,8 +218,16 @@ impl EboConfig {
 
     /// Synthetic 50-D row (E5): `B = 100`, `S = 100`, `N_p = 1000`, `ε = 0`, `σ = 0.01`,
     /// known `z`, `k` and `f*`, no Gibbs.
+    ///
+    /// `dim_limit` is raised to the largest known group (the §5.2 functions have groups of up
+    /// to 4 dims) so that the known `z` is a valid grouping.
     pub fn synthetic50(z: Vec<usize>, k: Vec<u32>, f_star: f64) -> Self {
+        let largest = (0..z.len())
+            .map(|l| z.iter().filter(|&&v| v == l).count())
+            .max()
+            .unwrap_or(0);
         Self {
+            dim_limit: largest.max(3),
             batch_size: 100,
             max_leaves: 1000,
             split_threshold: 100,

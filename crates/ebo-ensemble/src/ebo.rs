@@ -75,6 +75,89 @@ pub struct IterationTimings {
     pub filter_s: f64,
 }
 
+/// One line of the JSONL run history (ch. 8 §8 "JSONL history"): the state after a completed
+/// iteration with where its time went.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HistoryRecord {
+    /// Completed iteration `t` (new batches only, §9 item 13).
+    pub iteration: u64,
+    /// Observations after the iteration.
+    pub n_obs: usize,
+    /// Best observation so far (`NaN` serialises as `null`: none yet).
+    pub best: Option<f64>,
+    /// Best observation of this iteration's batch.
+    pub batch_best: Option<f64>,
+    /// Failed evaluations so far.
+    pub n_failures: usize,
+    /// Leaves of the iteration's partition.
+    pub n_leaves: usize,
+    /// Partition + task assembly (s).
+    pub partition_s: f64,
+    /// Wall time of the parallel leaf phase (s).
+    pub leaves_wall_s: f64,
+    /// Sum over leaves of Gibbs time (s).
+    pub gibbs_cpu_s: f64,
+    /// Sum over leaves of acquisition time (s).
+    pub acq_cpu_s: f64,
+    /// Synchronisation and filter (s).
+    pub filter_s: f64,
+    /// Largest leaf (observations, overlap included).
+    pub max_leaf_size: usize,
+}
+
+impl HistoryRecord {
+    /// The record of the last completed iteration of `state`.
+    pub fn of(state: &EboState) -> Option<Self> {
+        let t = state
+            .timings
+            .iter()
+            .rev()
+            .find(|t| t.iteration == state.iteration)?;
+        let best = state
+            .y
+            .iter()
+            .copied()
+            .fold(None, |a: Option<f64>, b| Some(a.map_or(b, |a| a.max(b))));
+        let batch_best = state.y[t.n_obs.min(state.y.len())..]
+            .iter()
+            .copied()
+            .fold(None, |a: Option<f64>, b| Some(a.map_or(b, |a| a.max(b))));
+        Some(Self {
+            iteration: state.iteration,
+            n_obs: state.y.len(),
+            best,
+            batch_best,
+            n_failures: state.failures.len(),
+            n_leaves: t.n_leaves,
+            partition_s: t.partition_s,
+            leaves_wall_s: t.leaves_wall_s,
+            gibbs_cpu_s: t.gibbs_cpu_s,
+            acq_cpu_s: t.acq_cpu_s,
+            filter_s: t.filter_s,
+            max_leaf_size: t.leaf_sizes.iter().copied().max().unwrap_or(0),
+        })
+    }
+
+    /// Appends the record as one JSON line to `path`.
+    pub fn append_to(&self, path: &Path) -> Result<()> {
+        use std::io::Write;
+        let io = |e: std::io::Error| EboError::Io {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        };
+        let line = serde_json::to_string(self).map_err(|e| EboError::Io {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })?;
+        let mut f = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)
+            .map_err(io)?;
+        writeln!(f, "{line}").map_err(io)
+    }
+}
+
 /// The whole run (serialisable checkpoint).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EboState {
@@ -516,6 +599,26 @@ impl EboOptimizer {
         checkpoint: Option<&Path>,
         on_iteration: &mut dyn FnMut(&EboState),
     ) -> Result<()> {
+        self.run_logged(objective, iterations, batch, checkpoint, None, on_iteration)
+    }
+
+    /// The [`HistoryRecord`] of the last completed iteration (`None` before the first one).
+    pub fn history_record(&self) -> Option<HistoryRecord> {
+        HistoryRecord::of(&self.state)
+    }
+
+    /// [`EboOptimizer::run`], appending one JSON line ([`HistoryRecord`]) per completed
+    /// iteration to `history` (created if missing, appended to on resume, so a killed and
+    /// resumed run leaves one line per iteration).
+    pub fn run_logged(
+        &mut self,
+        objective: &dyn Objective,
+        iterations: u64,
+        batch: usize,
+        checkpoint: Option<&Path>,
+        history: Option<&Path>,
+        on_iteration: &mut dyn FnMut(&EboState),
+    ) -> Result<()> {
         let target = self.state.iteration + iterations;
         let local = Local::new();
         while self.state.iteration < target {
@@ -540,6 +643,11 @@ impl EboOptimizer {
                     Ok(v) if v.is_finite() => self.tell(x, v)?,
                     Ok(v) => self.tell_failure(x, &format!("objective returned {v}"))?,
                     Err(e) => self.tell_failure(x, &e.to_string())?,
+                }
+            }
+            if let Some(p) = history {
+                if let Some(rec) = self.history_record() {
+                    rec.append_to(p)?;
                 }
             }
             if let Some(p) = checkpoint {

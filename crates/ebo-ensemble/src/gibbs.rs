@@ -128,6 +128,10 @@ struct State<'a> {
     work: Mat<f64>,
     rhs: Mat<f64>,
     scratch: faer::dyn_stack::MemBuffer,
+    /// `log p(y)` of the current `(z, k)` once a step has computed it: the candidate equal to
+    /// the current state (current label in the z step, `k_d` itself in the k step) reuses it
+    /// instead of refactorising an unchanged Gram.
+    cur_ll: Option<f64>,
 }
 
 impl<'a> State<'a> {
@@ -315,6 +319,7 @@ impl<'a> State<'a> {
         let kg_minus = counts.iter().filter(|&&c| c > 0).count();
         let mut labels = Vec::new();
         let mut weights = Vec::new();
+        let mut lls = Vec::new();
         let mut new_grams = Vec::new();
         for l in 0..m_labels {
             if counts[l] == 0 || counts[l] >= cfg.dim_limit {
@@ -334,11 +339,20 @@ impl<'a> State<'a> {
                     self.group_gram(&dims, None)
                 }
             };
-            let ll = self.loglik_combo(&base, old, &g_new, kg_minus);
+            let ll = match self.cur_ll {
+                // Moving `dim` back to its own group is the current state.
+                Some(cur) if l == a => {
+                    #[cfg(debug_assertions)]
+                    check_cached(cur, self.loglik_combo(&base, old, &g_new, kg_minus));
+                    cur
+                }
+                _ => self.loglik_combo(&base, old, &g_new, kg_minus),
+            };
             if l != a {
                 self.grams[l] = taken;
             }
             labels.push(l);
+            lls.push(ll);
             weights.push(ll + (counts[l] as f64 + cfg.alpha).ln());
             new_grams.push(g_new);
         }
@@ -347,7 +361,17 @@ impl<'a> State<'a> {
                 .find(|&l| counts[l] == 0)
                 .expect("some label is empty");
             let g_new = self.group_gram(&[dim], None);
-            let ll = self.loglik_combo(&base, None, &g_new, kg_minus + 1);
+            let ll = match self.cur_ll {
+                // `dim` alone in its group: a new group is the current state (labels are
+                // exchangeable).
+                Some(cur) if counts[a] == 0 => {
+                    #[cfg(debug_assertions)]
+                    check_cached(cur, self.loglik_combo(&base, None, &g_new, kg_minus + 1));
+                    cur
+                }
+                _ => self.loglik_combo(&base, None, &g_new, kg_minus + 1),
+            };
+            lls.push(ll);
             let prior = match cfg.new_group_prior {
                 NewGroupPrior::Collapsed => cfg.alpha.ln() + ((m_labels - kg_minus) as f64).ln(),
                 NewGroupPrior::Single => cfg.alpha.ln(),
@@ -361,6 +385,7 @@ impl<'a> State<'a> {
             reason: format!("no candidate label of dimension {dim} has a finite likelihood"),
         })?;
         let l = labels[pick];
+        self.cur_ll = Some(lls[pick]);
         self.grams[a] = gram_a_minus;
         self.z[dim] = l;
         self.grams[l] = Some(new_grams.swap_remove(pick));
@@ -379,6 +404,7 @@ impl<'a> State<'a> {
         let lo = kd.saturating_sub(cfg.k_window).max(cfg.k_min);
         let hi = kd.saturating_add(cfg.k_window).min(cfg.k_max);
         let mut weights = Vec::new();
+        let mut lls = Vec::new();
         let mut caches = Vec::new();
         let mut grams = Vec::new();
         let step = match self.norm {
@@ -419,7 +445,15 @@ impl<'a> State<'a> {
                 (None, GroupNorm::L1) => cache.clone(),
                 _ => self.group_gram(&dims, Some((dim, &cache, c))),
             };
-            let ll = self.loglik_combo(&base, None, &gg, kg);
+            let ll = match self.cur_ll {
+                Some(cur) if c == kd => {
+                    #[cfg(debug_assertions)]
+                    check_cached(cur, self.loglik_combo(&base, None, &gg, kg));
+                    cur
+                }
+                _ => self.loglik_combo(&base, None, &gg, kg),
+            };
+            lls.push(ll);
             weights.push(ll + log_cut_prior(c, cfg.cut_prior_shape, cfg.cut_prior_scale));
             caches.push(cache);
             grams.push(gg);
@@ -429,10 +463,22 @@ impl<'a> State<'a> {
             reason: format!("no cut rate of dimension {dim} has a finite likelihood"),
         })?;
         self.k[dim] = lo + pick as u32;
+        self.cur_ll = Some(lls[pick]);
         self.cache[dim] = caches.swap_remove(pick);
         self.grams[g] = Some(grams.swap_remove(pick));
         Ok(())
     }
+}
+
+/// Debug builds (and tests) check that the reused likelihood of the current state equals a
+/// fresh factorisation of its Gram.
+#[cfg(debug_assertions)]
+fn check_cached(cached: f64, fresh: f64) {
+    assert!(
+        (cached - fresh).abs() <= 1e-7 * fresh.abs().max(1.0)
+            || (cached == f64::NEG_INFINITY && fresh == f64::NEG_INFINITY),
+        "cached log-likelihood {cached} of the current state differs from a fresh one {fresh}"
+    );
 }
 
 fn add_lower(dst: &mut Mat<f64>, src: &Mat<f64>, w: f64) {
@@ -486,6 +532,7 @@ pub fn leaf_gibbs(
         work: Mat::zeros(n, n),
         rhs: Mat::zeros(n, 1),
         scratch: cholesky_scratch(n),
+        cur_ll: None,
     };
     st.cache = (0..d).map(|dd| st.build_cache(dd, st.k[dd])).collect();
     for l in 0..m_labels {
@@ -638,6 +685,7 @@ pub fn sample_z_step(
         work: Mat::zeros(n, n),
         rhs: Mat::zeros(n, 1),
         scratch: cholesky_scratch(n),
+        cur_ll: None,
     };
     st.cache = (0..d).map(|dd| st.build_cache(dd, st.k[dd])).collect();
     for l in 0..st.grams.len() {

@@ -12,13 +12,14 @@
 //!   `mpi` feature, `mpi_exec` runs them across MPI ranks.
 //! - [`config`]: every hyperparameter of the §3.10 table.
 //! - [`skl`]: structural kernel learning with Add-GP-UCB (§2); [`baselines`]: CEM and TuRBO-1
-//!   (§7).
+//!   (§7); [`svgp`]: the sparse variational GP and the BO-SVI / BO-Add-SVI baselines (§7).
+//! - [`EboOptimizer::run_logged`] writes the JSONL run history ([`HistoryRecord`]).
 //!
 //! Everything works on the unit cube; asked and told points are in the objective's units.
 //!
 //! Not implemented yet: the sparse tile back-ends of §3.3 (`TileCoding`, `MondrianGrid`; the
-//! exact Laplace back-end, their `L → ∞` limit and the default, is), per-layer cut counts,
-//! BO-SVI / BO-Add-SVI (§7), the JSONL history and `cargo xtask reproduce ch8`.
+//! exact Laplace back-end, their `L → ∞` limit and the default, is), per-layer cut counts;
+//! the SVGP baselines keep kernel hyper-parameters fixed (no SGD on them, §7 [I]).
 
 #![warn(missing_docs)]
 
@@ -38,12 +39,16 @@ pub mod mondrian;
 pub mod mpi_exec;
 pub mod rng;
 pub mod skl;
+pub mod svgp;
 pub mod sync;
 
 pub use baselines::{Cem, CemConfig, Turbo, TurboConfig};
 pub use config::{EboConfig, FStar, FilterKind, GroupNorm, NewGroupPrior, PartitionKind};
-pub use ebo::{BatchOptimizer, EboOptimizer, EboState, Failure, IterationTimings, PendingBatch};
+pub use ebo::{
+    BatchOptimizer, EboOptimizer, EboState, Failure, HistoryRecord, IterationTimings, PendingBatch,
+};
 pub use error::{EboError, Result};
 pub use executor::{simulated_makespan, Executor, Local};
 pub use leaf::{leaf_worker, LeafResult, LeafTask};
 pub use skl::{SklConfig, SklOptimizer};
+pub use svgp::{Svgp, SviConfig, SviOptimizer};

@@ -360,3 +360,49 @@ fn ebo_beats_random_search_on_a_bowl() {
     );
     assert!(ebo_best > -0.1, "EBO best {ebo_best}");
 }
+
+#[test]
+fn run_logged_writes_one_history_line_per_iteration() {
+    let obj = Bowl {
+        d: 2,
+        fail_above: Some(1.5),
+        nan_above: None,
+    };
+    let dir = std::env::temp_dir().join(format!("ebo-hist-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let hist = dir.join("history.jsonl");
+    std::fs::remove_file(&hist).ok();
+    let mut opt = EboOptimizer::for_objective(&obj, small_cfg(5)).unwrap();
+    seeded(&mut opt, &obj, 30);
+    opt.run_logged(&obj, 3, 6, None, Some(&hist), &mut |_| {})
+        .unwrap();
+    let lines: Vec<ebo_ensemble::HistoryRecord> = std::fs::read_to_string(&hist)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 3);
+    let st = opt.state();
+    let mut prev_best = f64::NEG_INFINITY;
+    for (i, r) in lines.iter().enumerate() {
+        assert_eq!(r.iteration, i as u64 + 1);
+        // Every point of a batch is either an observation or a logged failure.
+        assert_eq!(r.n_obs + r.n_failures, 30 + 6 * (i + 1));
+        let best = r.best.unwrap();
+        assert!(best >= prev_best, "best must not decrease");
+        prev_best = best;
+        assert_eq!(r.n_leaves, st.timings[i].n_leaves);
+        assert!(r.leaves_wall_s >= 0.0 && r.gibbs_cpu_s >= 0.0 && r.filter_s >= 0.0);
+        assert!(r.max_leaf_size > 0);
+    }
+    let true_best = st.y.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    assert_eq!(lines[2].best, Some(true_best));
+    // The batch best of the last iteration is the max of its observations.
+    let n_before = st.timings[2].n_obs;
+    let bb = st.y[n_before..]
+        .iter()
+        .copied()
+        .fold(f64::NEG_INFINITY, f64::max);
+    assert_eq!(lines[2].batch_best, Some(bb));
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -8,11 +8,13 @@ use std::path::{Path, PathBuf};
 
 pub mod ch2;
 pub mod ch6;
+pub mod ch8;
 
 /// Every chapter `reproduce` knows, with a one-line description.
 pub const CHAPTERS: &[(&str, &str)] = &[
     ("ch2", "GP prior and posterior (thesis Fig. 2-1)"),
     ("ch6", "max-value BO: MES, EST, Add-MES (experiments E0-E6)"),
+    ("ch8", "scaling BO: SKL and EBO (experiments E1-E10)"),
 ];
 
 /// How much compute a reproduction spends.
@@ -61,6 +63,7 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
         let outcome = match chapter {
             "ch2" => ch2::run(args)?,
             "ch6" => ch6::run(args)?,
+            "ch8" => ch8::run(args)?,
             other => bail!("unknown chapter {other:?}; `cargo xtask list` shows the known ones"),
         };
         if !outcome.all_pass() {

@@ -1,0 +1,314 @@
+//! E1 — decomposition recovery by SKL's Gibbs sampler (spec ch. 8 §6 E1, Tables 8.1–8.3).
+//!
+//! For every `(D, N, repeat)`: a §5.1 function (gp-core/bo-benchmarks `AdditiveGpDraw` with
+//! the SKL kernel `s_m = 5`, `1/ℓ² = 50`), `N` uniform points with noise-free values, the
+//! collapsed Gibbs sampler of §2.2 (`α`, `M = D`, no size cap, all points) from a prior
+//! draw; the statistics are averaged over the post-burn-in samples of the chain and then
+//! reported as mean ± sd over repeats.
+
+use super::util::{
+    labels_of, md_table, mean_sd, pair_agreement, pm, uniform_points, write_csv, Jsonl,
+};
+use super::{Prof, THESIS_T81, THESIS_T82, THESIS_T83};
+use crate::reproduce::{experiment_dir, progress, sub_seed, write_report, Claim, ReproduceArgs};
+use bo_acquisition::Objective;
+use bo_benchmarks::synthetic::{AdditiveDrawConfig, AdditiveGpDraw};
+use faer::Mat;
+use gp_core::structure::{learn_structure_gibbs, GibbsOptions, StructureHypers};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// Per-chain statistics: mean over post-burn-in samples of (together, apart, rand).
+fn chain_stats(
+    d: usize,
+    n: usize,
+    alpha: f64,
+    repeat: usize,
+    prof: &Prof,
+    seed: u64,
+) -> anyhow::Result<(f64, f64, f64)> {
+    let fseed = sub_seed(seed, "e1-fn", (d * 100_000 + n * 10 + repeat) as u64);
+    // E1 needs the function values only, not its maximum: skip the per-group max search.
+    let mut fc = AdditiveDrawConfig::ch8_skl(d);
+    fc.grid_points = [2, 2, 2, 2];
+    fc.n_refine = 1;
+    let f = AdditiveGpDraw::new(&fc, fseed)?;
+    let truth = labels_of(f.groups(), d);
+    let mut rng = ChaCha8Rng::seed_from_u64(sub_seed(seed, "e1-x", fseed));
+    let xs = uniform_points(n, d, &mut rng);
+    let y: Vec<f64> = xs.iter().map(|x| f.eval(x)).collect::<Result<_, _>>()?;
+    let x = Mat::from_fn(n, d, |i, j| xs[i][j]);
+    let opts = GibbsOptions {
+        alpha,
+        sweeps: prof.e1_sweeps,
+        burn_in: prof.e1_burn_in,
+        max_group_size: None,
+        size_cap_from_sweep: 0,
+        max_points: None,
+        seed: sub_seed(seed, "e1-chain", fseed ^ alpha.to_bits()),
+        ..GibbsOptions::default()
+    };
+    let res = learn_structure_gibbs(x.as_ref(), &y, &StructureHypers::skl(d)?, &opts)?;
+    let mut acc = [Vec::new(), Vec::new(), Vec::new()];
+    for z in &res.samples {
+        let (t, a, r) = pair_agreement(z, &truth);
+        acc[0].push(t);
+        acc[1].push(a);
+        acc[2].push(r);
+    }
+    let m = |v: &[f64]| {
+        let f: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+        mean_sd(&f).0
+    };
+    Ok((m(&acc[0]), m(&acc[1]), m(&acc[2])))
+}
+
+/// Runs E1 and writes `table8_1.csv`, `table8_2.csv`, `table8_3.csv`, their markdown in
+/// `report.md`, and `runs.jsonl` (one line per chain).
+pub fn run(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
+    let t0 = Instant::now();
+    let dir = experiment_dir(args, "ch8", "e1")?;
+    let log = Jsonl::create(&dir.join("runs.jsonl"))?;
+    // Jobs: (table, D, N, alpha, repeat).
+    let mut jobs = Vec::new();
+    for &d in &prof.e1_dims {
+        for &n in &prof.e1_ns {
+            for r in 0..prof.e1_repeats {
+                jobs.push((12u8, d, n, 1.0, r));
+            }
+        }
+    }
+    for &alpha in &[0.2, 0.5, 1.0, 2.0, 5.0] {
+        for &n in &prof.e1_ns_alpha {
+            for r in 0..prof.e1_repeats {
+                jobs.push((3u8, 10, n, alpha, r));
+            }
+        }
+    }
+    let bar = progress(args, jobs.len() as u64, "ch8 e1");
+    let results: Vec<_> = jobs
+        .par_iter()
+        .map(|&(tab, d, n, alpha, r)| {
+            let out = chain_stats(d, n, alpha, r, prof, args.seed);
+            bar.inc(1);
+            (tab, d, n, alpha, r, out)
+        })
+        .collect();
+    bar.finish_and_clear();
+    type Cells = std::collections::BTreeMap<(u8, usize, usize, u64), Vec<(f64, f64, f64)>>;
+    let mut cells: Cells = Default::default();
+    for (tab, d, n, alpha, r, out) in results {
+        let (t, a, ri) = out?;
+        log.write(
+            &serde_json::json!({"table": if tab == 3 {"8.3"} else {"8.1/8.2"}, "D": d, "N": n,
+            "alpha": alpha, "repeat": r, "together": t, "apart": a, "rand": ri}),
+        )?;
+        cells
+            .entry((tab, d, n, alpha.to_bits()))
+            .or_default()
+            .push((t, a, ri));
+    }
+    let stat = |tab: u8, d: usize, n: usize, alpha: f64, which: usize| {
+        let v: Vec<f64> = cells
+            .get(&(tab, d, n, alpha.to_bits()))
+            .map(|c| {
+                c.iter()
+                    .map(|x| [x.0, x.1, x.2][which])
+                    .filter(|v| v.is_finite())
+                    .collect()
+            })
+            .unwrap_or_default();
+        mean_sd(&v)
+    };
+    let thesis_ns = [50usize, 150, 250, 450];
+    let mut claims = Vec::new();
+    let mut body = format!(
+        "Gibbs: {} sweeps, {} burn-in (thesis 100/50), {} repeats (thesis 10 [I]), α = 1, \
+         M = D, no size cap, all N points, noise-free observations of §5.1 functions.\n\n",
+        prof.e1_sweeps, prof.e1_burn_in, prof.e1_repeats
+    );
+    let mut all_within = (0usize, 0usize);
+    let mut worst = (0.0f64, String::new());
+    for (which, name, thesis, file) in [
+        (
+            0usize,
+            "Table 8.1 — fraction of together pairs recovered",
+            THESIS_T81,
+            "table8_1.csv",
+        ),
+        (
+            1,
+            "Table 8.2 — fraction of apart pairs recovered",
+            THESIS_T82,
+            "table8_2.csv",
+        ),
+    ] {
+        let mut header = vec!["D".to_string()];
+        for &n in &prof.e1_ns {
+            header.push(format!("N={n} ours"));
+            header.push(format!("N={n} thesis"));
+        }
+        let mut rows = Vec::new();
+        for &d in &prof.e1_dims {
+            let mut row = vec![d.to_string()];
+            for &n in &prof.e1_ns {
+                let (m, s) = stat(12, d, n, 1.0, which);
+                row.push(pm(m, s));
+                let th = thesis
+                    .iter()
+                    .find(|(td, _)| *td == d)
+                    .and_then(|(_, v)| thesis_ns.iter().position(|&x| x == n).map(|i| v[i]));
+                match th {
+                    Some((tm, ts)) => {
+                        row.push(pm(tm, ts));
+                        if m.is_finite() {
+                            let tol = if which == 1 && d == 5 { 0.25 } else { 0.15 };
+                            let dev = (m - tm).abs();
+                            all_within.1 += 1;
+                            if dev <= tol {
+                                all_within.0 += 1;
+                            }
+                            if dev - tol > worst.0 {
+                                worst =
+                                    (dev - tol, format!("{name} D={d} N={n}: {m:.2} vs {tm:.2}"));
+                            }
+                        }
+                    }
+                    None => row.push("–".into()),
+                }
+            }
+            rows.push(row);
+        }
+        write_csv(&dir.join(file), &header, &rows)?;
+        body.push_str(&format!("### {name}\n\n{}\n", md_table(&header, &rows)));
+    }
+    // Table 8.3.
+    let alphas = [0.2, 0.5, 1.0, 2.0, 5.0];
+    let mut header = vec!["alpha".to_string()];
+    for &n in &prof.e1_ns_alpha {
+        header.push(format!("N={n} ours"));
+        header.push(format!("N={n} thesis"));
+    }
+    let t83_ns = [50usize, 150, 250, 350, 450];
+    let mut rows = Vec::new();
+    for (ai, &alpha) in alphas.iter().enumerate() {
+        let mut row = vec![format!("{alpha}")];
+        for &n in &prof.e1_ns_alpha {
+            let (m, s) = stat(3, 10, n, alpha, 2);
+            row.push(format!("{m:.3}±{s:.3}"));
+            match t83_ns.iter().position(|&x| x == n) {
+                Some(i) => {
+                    let (tm, ts) = THESIS_T83[ai][i];
+                    row.push(format!("{tm:.3}±{ts:.3}"));
+                    if m.is_finite() {
+                        all_within.1 += 1;
+                        let dev = (m - tm).abs();
+                        if dev <= 0.15 {
+                            all_within.0 += 1;
+                        }
+                        if dev - 0.15 > worst.0 {
+                            worst = (
+                                dev - 0.15,
+                                format!("Table 8.3 α={alpha} N={n}: {m:.3} vs {tm:.3}"),
+                            );
+                        }
+                    }
+                }
+                None => row.push("–".into()),
+            }
+        }
+        rows.push(row);
+    }
+    write_csv(&dir.join("table8_3.csv"), &header, &rows)?;
+    body.push_str(&format!(
+        "### Table 8.3 — Rand index vs α (D = 10)\n\n{}\n",
+        md_table(&header, &rows)
+    ));
+    claims.push(Claim {
+        claim: "E1: every Table 8.1–8.3 cell near the thesis mean".into(),
+        reference: "±0.15 (±0.25 for Table 8.2, D=5)".into(),
+        ours: format!(
+            "{}/{} cells within{}",
+            all_within.0,
+            all_within.1,
+            if worst.1.is_empty() {
+                String::new()
+            } else {
+                format!("; worst: {}", worst.1)
+            }
+        ),
+        rule: "all cells within tolerance".into(),
+        pass: all_within.1 > 0 && all_within.0 == all_within.1,
+    });
+    // Trends: together rises with N (for each D with > 1 N), falls with D (for each N).
+    let ns = &prof.e1_ns;
+    let dims = &prof.e1_dims;
+    let mut rise = (0, 0);
+    for &d in dims.iter().filter(|&&d| d > 2) {
+        if ns.len() >= 2 {
+            let a = stat(12, d, ns[0], 1.0, 0).0;
+            let b = stat(12, d, *ns.last().unwrap(), 1.0, 0).0;
+            rise.1 += 1;
+            if b >= a - 0.02 {
+                rise.0 += 1;
+            }
+        }
+    }
+    let mut fall = (0, 0);
+    let dd: Vec<usize> = dims.iter().copied().filter(|&d| d > 2).collect();
+    for &n in ns {
+        if dd.len() >= 2 {
+            let a = stat(12, dd[0], n, 1.0, 0).0;
+            let b = stat(12, *dd.last().unwrap(), n, 1.0, 0).0;
+            fall.1 += 1;
+            if b <= a + 0.02 {
+                fall.0 += 1;
+            }
+        }
+    }
+    claims.push(Claim {
+        claim: "E1: together-rate rises with N and falls with D".into(),
+        reference: "Table 8.1 trends".into(),
+        ours: format!(
+            "rises with N for {}/{} D; falls with D for {}/{} N (first vs last, 0.02 slack)",
+            rise.0, rise.1, fall.0, fall.1
+        ),
+        rule: "all comparisons hold".into(),
+        pass: rise.1 + fall.1 > 0 && rise.0 == rise.1 && fall.0 == fall.1,
+    });
+    let mut spread_max = 0.0f64;
+    let mut rand_rise = true;
+    for &n in &prof.e1_ns_alpha {
+        let v: Vec<f64> = alphas.iter().map(|&a| stat(3, 10, n, a, 2).0).collect();
+        let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        spread_max = spread_max.max(hi - lo);
+    }
+    if prof.e1_ns_alpha.len() >= 2 {
+        for &a in &alphas {
+            let first = stat(3, 10, prof.e1_ns_alpha[0], a, 2).0;
+            let last = stat(3, 10, *prof.e1_ns_alpha.last().unwrap(), a, 2).0;
+            rand_rise &= last >= first - 0.01;
+        }
+    }
+    claims.push(Claim {
+        claim: "E1: Rand index rises with N and is insensitive to α".into(),
+        reference: "Table 8.3: spread across α ≤ 0.02 per N".into(),
+        ours: format!(
+            "largest spread across α {spread_max:.3}; rises with N for every α: {rand_rise}"
+        ),
+        rule: "spread ≤ 0.02 and rises with N".into(),
+        pass: spread_max <= 0.02 && rand_rise,
+    });
+    write_report(
+        &dir,
+        "Chapter 8 — E1: decomposition recovery (Tables 8.1–8.3)",
+        args,
+        &body,
+        &claims,
+        t0.elapsed().as_secs_f64(),
+    )?;
+    Ok(claims)
+}

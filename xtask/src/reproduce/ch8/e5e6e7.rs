@@ -1,0 +1,416 @@
+//! E5 (50-D synthetic additive Laplace, Fig. 8-13), E6 (robot pushing 14-D, Fig. 8-14) and
+//! E7 (rover 60-D, Fig. 8-16): batch BO through the common ask/tell interface (spec ch. 8 §6,
+//! §7). Function evaluation time is excluded from the algorithm time.
+
+use super::bo::{run_suite, Factory, Method, SuiteSpec};
+use super::util::{median, BatchTrace};
+use super::Prof;
+use crate::reproduce::{experiment_dir, sub_seed, write_report, Claim, ReproduceArgs};
+use bo_acquisition::Objective;
+use bo_benchmarks::synthetic::{AdditiveDrawConfig, AdditiveGpDraw};
+use ebo_ensemble::{BatchOptimizer, Cem, CemConfig, EboConfig, EboOptimizer, Turbo, TurboConfig};
+use std::time::Instant;
+
+fn ebo_factory(cfg: EboConfig) -> Factory {
+    Box::new(move |b, seed| {
+        let c = EboConfig {
+            seed,
+            ..cfg.clone()
+        };
+        Ok(Box::new(EboOptimizer::new(b, c)?) as Box<dyn BatchOptimizer>)
+    })
+}
+
+fn cem_factory() -> Factory {
+    Box::new(|b, seed| {
+        Ok(Box::new(Cem::new(
+            b,
+            CemConfig {
+                seed,
+                ..CemConfig::default()
+            },
+        )?) as Box<dyn BatchOptimizer>)
+    })
+}
+
+fn turbo_factory() -> Factory {
+    Box::new(|b, seed| {
+        Ok(Box::new(Turbo::new(
+            b,
+            TurboConfig {
+                seed,
+                ..TurboConfig::default()
+            },
+        )?) as Box<dyn BatchOptimizer>)
+    })
+}
+
+/// The profile's reductions of an EBO configuration (acquisition effort).
+fn reduce(mut c: EboConfig, prof: &Prof) -> EboConfig {
+    c.opt_n = c.opt_n.min(prof.bo_opt_n);
+    c.local_max_evals = c.local_max_evals.min(prof.bo_local_evals);
+    c
+}
+
+fn not_run_list(methods: &[Method]) -> Vec<(String, String)> {
+    methods
+        .iter()
+        .filter_map(|m| match m {
+            Method::NotRun { label, reason } => Some((label.clone(), reason.clone())),
+            _ => None,
+        })
+        .collect()
+}
+
+fn config_note(cfg: &EboConfig) -> String {
+    format!(
+        "EBO configuration: `{}`\n\n",
+        serde_json::to_string(cfg).unwrap_or_default()
+    )
+}
+
+/// E5: regret `r_t = f* − max f(x)` (noise-free values) vs iteration and algorithm time.
+pub fn e5(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
+    let t0 = Instant::now();
+    let dir = experiment_dir(args, "ch8", "e5")?;
+    let mut problems: Vec<(String, Box<dyn Objective>)> = Vec::new();
+    let mut cfgs = Vec::new();
+    for i in 0..prof.e5_functions {
+        let mut fc = AdditiveDrawConfig::ebo_laplace(prof.e5_dim, prof.e5_support);
+        fc.grid_points = prof.e5_grid;
+        let f = AdditiveGpDraw::new(&fc, sub_seed(args.seed, "e5-fn", i as u64))?;
+        let z = super::util::labels_of(f.groups(), prof.e5_dim);
+        let f_star = f.optimum().unwrap_or(0.0);
+        let cfg = EboConfig {
+            batch_size: prof.e5_batch,
+            ..EboConfig::synthetic50(z, vec![10; prof.e5_dim], f_star)
+        };
+        cfgs.push(reduce(cfg, prof));
+        problems.push((format!("f{i} ({}-D)", prof.e5_dim), Box::new(f)));
+    }
+    // One configuration per function (its own z and f*): run each function as its own suite.
+    let mut body = String::new();
+    let mut claims = Vec::new();
+    let mut ebo_better_pbo = (0, 0);
+    let mut ebo_better_svi = (0, 0);
+    let mut first_dir_written = false;
+    let log_all = dir.join("runs.jsonl");
+    let mut all_log = String::new();
+    for (i, ((name, obj), cfg)) in problems.into_iter().zip(cfgs).enumerate() {
+        let f_star = obj.optimum().unwrap_or(0.0);
+        let mut methods = super::svi_methods(prof, 0.01, f_star, 100);
+        methods.push(Method::Run {
+            label: "PBO".into(),
+            make: ebo_factory(cfg.clone().pbo()),
+        });
+        methods.push(Method::Run {
+            label: "EBO".into(),
+            make: ebo_factory(cfg.clone()),
+        });
+        let nr = not_run_list(&methods);
+        let sub = dir.join(format!("f{i}"));
+        std::fs::create_dir_all(&sub)?;
+        let suite = run_suite(
+            args,
+            SuiteSpec {
+                exp: &format!("e5-f{i}"),
+                problems: vec![(name.clone(), obj)],
+                methods,
+                repeats: prof.e5_repeats,
+                n_init: 0,
+                iterations: prof.e5_iterations,
+                batch: prof.e5_batch,
+                noise_free: false,
+            },
+            &sub,
+        )?;
+        all_log.push_str(&std::fs::read_to_string(sub.join("runs.jsonl"))?);
+        let regret = move |t: &BatchTrace| -> Vec<f64> {
+            let mut best = f64::NEG_INFINITY;
+            t.batch_f
+                .iter()
+                .map(|&f| {
+                    best = best.max(f);
+                    f_star - best
+                })
+                .collect()
+        };
+        let table = suite.write_outputs(&sub, "fig8-13.png", "regret r_t", &regret, &nr)?;
+        if !first_dir_written {
+            std::fs::copy(sub.join("fig8-13.png"), dir.join("fig8-13.png"))?;
+            first_dir_written = true;
+        }
+        body.push_str(&format!("### {name} (f* = {f_star:.4})\n\n{table}\n"));
+        let fin = |l: &str| {
+            suite
+                .method(l)
+                .map(|m| median(&suite.finals(0, m, &regret)))
+                .filter(|v| v.is_finite())
+        };
+        if let (Some(e), Some(p)) = (fin("EBO"), fin("PBO")) {
+            ebo_better_pbo.1 += 1;
+            if e < p {
+                ebo_better_pbo.0 += 1;
+            }
+        }
+        if let (Some(a), Some(s)) = (fin("BO-Add-SVI"), fin("BO-SVI")) {
+            ebo_better_svi.1 += 1;
+            if a < s {
+                ebo_better_svi.0 += 1;
+            }
+        }
+        if i == 0 {
+            body.insert_str(0, &config_note(&cfg));
+        }
+    }
+    std::fs::write(&log_all, all_log)?;
+    claims.push(Claim {
+        claim: "E5: EBO ≪ PBO (randomised partitions matter) — qualitative".into(),
+        reference: "Fig. 8-13: EBO lower regret than PBO on every function".into(),
+        ours: format!(
+            "EBO final median regret < PBO on {}/{} functions",
+            ebo_better_pbo.0, ebo_better_pbo.1
+        ),
+        rule: "EBO < PBO on every function".into(),
+        pass: ebo_better_pbo.1 > 0 && ebo_better_pbo.0 == ebo_better_pbo.1,
+    });
+    claims.push(Claim {
+        claim: "E5: BO-Add-SVI < BO-SVI, BO-SVI worst — qualitative".into(),
+        reference: "Fig. 8-13".into(),
+        ours: if ebo_better_svi.1 == 0 {
+            "not run (SVI arms not in this profile/build)".into()
+        } else {
+            format!(
+                "BO-Add-SVI < BO-SVI on {}/{} functions",
+                ebo_better_svi.0, ebo_better_svi.1
+            )
+        },
+        rule: "on every function".into(),
+        pass: ebo_better_svi.1 > 0 && ebo_better_svi.0 == ebo_better_svi.1,
+    });
+    body.insert_str(
+        0,
+        &format!(
+            "{} function(s), D = {}, {} support points, B = {}, {} iterations, {} repeat(s), no \
+             initial points; EBO/PBO with the known z, k = 10, Gibbs off (§3.10 synthetic row). \
+             Regret uses noise-free values of the queried points. Per-function results under \
+             `f<i>/`.\n\n",
+            prof.e5_functions,
+            prof.e5_dim,
+            prof.e5_support,
+            prof.e5_batch,
+            prof.e5_iterations,
+            prof.e5_repeats
+        ),
+    );
+    write_report(
+        &dir,
+        "Chapter 8 — E5: EBO on 50-D synthetic functions (Fig. 8-13)",
+        args,
+        &body,
+        &claims,
+        t0.elapsed().as_secs_f64(),
+    )?;
+    Ok(claims)
+}
+
+/// E6 (push 14-D) or E7 (rover 60-D): median best reward per iteration.
+pub fn e6e7(args: &ReproduceArgs, prof: &Prof, rover: bool) -> anyhow::Result<Vec<Claim>> {
+    let t0 = Instant::now();
+    let exp = if rover { "e7" } else { "e6" };
+    let dir = experiment_dir(args, "ch8", exp)?;
+    let (obj, mut cfg, n_init, iters, batch, repeats): (Box<dyn Objective>, _, _, _, _, _) =
+        if rover {
+            (
+                Box::new(bo_benchmarks::Rover60::new()),
+                EboConfig::rover60(),
+                prof.e7_init,
+                prof.e7_iterations,
+                prof.e7_batch,
+                prof.e7_repeats,
+            )
+        } else {
+            (
+                Box::new(bo_benchmarks::push14()),
+                EboConfig::push14(),
+                prof.e6_init,
+                prof.e6_iterations,
+                prof.e6_batch,
+                prof.e6_repeats,
+            )
+        };
+    cfg.batch_size = batch;
+    let cfg = reduce(cfg, prof);
+    let mut methods = vec![
+        Method::Run {
+            label: "EBO".into(),
+            make: ebo_factory(cfg.clone()),
+        },
+        Method::Run {
+            label: "CEM".into(),
+            make: cem_factory(),
+        },
+    ];
+    methods.extend(super::svi_methods(
+        prof,
+        cfg.noise_sd,
+        match cfg.f_star {
+            ebo_ensemble::FStar::Known(v) => v,
+            _ => 0.0,
+        },
+        500,
+    ));
+    if prof.turbo {
+        methods.push(Method::Run {
+            label: "TuRBO-1".into(),
+            make: turbo_factory(),
+        });
+    }
+    let nr = not_run_list(&methods);
+    let name = if rover { "rover 60-D" } else { "push 14-D" };
+    let suite = run_suite(
+        args,
+        SuiteSpec {
+            exp,
+            problems: vec![(name.into(), obj)],
+            methods,
+            repeats,
+            n_init,
+            iterations: iters,
+            batch,
+            noise_free: true,
+        },
+        &dir,
+    )?;
+    let best = |t: &BatchTrace| t.best.clone();
+    let fig = if rover { "fig8-16.png" } else { "fig8-14.png" };
+    let table = suite.write_outputs(&dir, fig, "best reward", &best, &nr)?;
+    let fin = |l: &str| {
+        suite
+            .method(l)
+            .map(|m| suite.finals(0, m, &best))
+            .filter(|v| !v.is_empty())
+    };
+    let overall_best =
+        |l: &str| fin(l).map(|v| v.iter().copied().fold(f64::NEG_INFINITY, f64::max));
+    let spread = |l: &str| {
+        fin(l).map(|v| {
+            let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            hi - lo
+        })
+    };
+    let med = |l: &str| fin(l).map(|v| median(&v));
+    let mut claims = Vec::new();
+    let (e, c) = (med("EBO"), med("CEM"));
+    let svi: Vec<f64> = ["BO-SVI", "BO-Add-SVI"]
+        .iter()
+        .filter_map(|l| med(l))
+        .collect();
+    let fmt = |v: Option<f64>| {
+        v.map(|x| format!("{x:.3}"))
+            .unwrap_or_else(|| "not run".into())
+    };
+    if rover {
+        claims.push(Claim {
+            claim: "E7: CEM best; EBO clearly above BO-SVI and BO-Add-SVI — qualitative".into(),
+            reference: "Fig. 8-16; all rewards < 5".into(),
+            ours: format!(
+                "median final: EBO {}, CEM {}, BO-SVI {}, BO-Add-SVI {}",
+                fmt(e),
+                fmt(c),
+                fmt(med("BO-SVI")),
+                fmt(med("BO-Add-SVI"))
+            ),
+            rule: "CEM ≥ EBO > both SVI arms".into(),
+            pass: match (e, c) {
+                (Some(e), Some(c)) => c >= e && svi.len() == 2 && svi.iter().all(|&s| e > s),
+                _ => false,
+            },
+        });
+        let all_below = ["EBO", "CEM", "BO-SVI", "BO-Add-SVI", "TuRBO-1"]
+            .iter()
+            .filter_map(|l| overall_best(l))
+            .all(|b| b < 5.0);
+        claims.push(Claim {
+            claim: "E7: all rewards < 5".into(),
+            reference: "Fig. 8-16".into(),
+            ours: format!(
+                "best EBO {}, best CEM {}",
+                fmt(overall_best("EBO")),
+                fmt(overall_best("CEM"))
+            ),
+            rule: "every best < 5 (the reward's upper bound)".into(),
+            pass: all_below,
+        });
+    } else {
+        claims.push(Claim {
+            claim: "E6: final median EBO and CEM within 1.0".into(),
+            reference: "Fig. 8-14: CEM ≈ EBO".into(),
+            ours: format!("EBO {}, CEM {}", fmt(e), fmt(c)),
+            rule: "abs(EBO − CEM) ≤ 1.0".into(),
+            pass: matches!((e, c), (Some(e), Some(c)) if (e - c).abs() <= 1.0),
+        });
+        claims.push(Claim {
+            claim: "E6: EBO and CEM both ≥ 1.0 above both SVI arms".into(),
+            reference: "Fig. 8-14: CEM ≈ EBO ≫ BO-SVI, BO-Add-SVI".into(),
+            ours: format!(
+                "BO-SVI {}, BO-Add-SVI {}",
+                fmt(med("BO-SVI")),
+                fmt(med("BO-Add-SVI"))
+            ),
+            rule: "min(EBO, CEM) ≥ max(SVI) + 1.0".into(),
+            pass: match (e, c) {
+                (Some(e), Some(c)) => svi.len() == 2 && svi.iter().all(|&s| e.min(c) >= s + 1.0),
+                _ => false,
+            },
+        });
+        claims.push(Claim {
+            claim: "E6 (soft): best EBO reward ≥ 8.5".into(),
+            reference: "thesis best single reward EBO 9.50, CEM 10.19 (Box2D)".into(),
+            ours: format!(
+                "best EBO {}, best CEM {}",
+                fmt(overall_best("EBO")),
+                fmt(overall_best("CEM"))
+            ),
+            rule: "best EBO ≥ 8.5".into(),
+            pass: overall_best("EBO").is_some_and(|b| b >= 8.5),
+        });
+        claims.push(Claim {
+            claim: "E6: EBO has smaller spread across runs than CEM".into(),
+            reference: "thesis text".into(),
+            ours: format!(
+                "range of final best over {repeats} repeat(s): EBO {}, CEM {}",
+                fmt(spread("EBO")),
+                fmt(spread("CEM"))
+            ),
+            rule: "EBO range < CEM range (needs ≥ 2 repeats)".into(),
+            pass: repeats >= 2
+                && matches!((spread("EBO"), spread("CEM")), (Some(a), Some(b)) if a < b),
+        });
+    }
+    let body = format!(
+        "{name}: {n_init} shared uniform initial points, B = {batch}, {iters} iterations, \
+         {repeats} repeat(s) (thesis: 10⁴ initial points, {} ). Algorithm time excludes \
+         evaluations. {}\n{table}\n",
+        if rover {
+            "B = 500, 5 repeats, T unstated"
+        } else {
+            "B = 100, 200 iterations, 10 repeats"
+        },
+        config_note(&cfg)
+    );
+    write_report(
+        &dir,
+        &format!(
+            "Chapter 8 — {}: {name} with EBO ({})",
+            exp.to_uppercase(),
+            if rover { "Fig. 8-16" } else { "Fig. 8-14" }
+        ),
+        args,
+        &body,
+        &claims,
+        t0.elapsed().as_secs_f64(),
+    )?;
+    Ok(claims)
+}

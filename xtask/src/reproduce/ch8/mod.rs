@@ -1,0 +1,488 @@
+//! Chapter 8 — scaling up BO: SKL and Ensemble Bayesian Optimization (spec ch. 8 §6, E1–E10),
+//! each under `results/ch8/<exp>/` with `runs.jsonl`, CSV tables (laid out like the thesis
+//! tables where there are some), figures and `report.md` (every §6 target as PASS/FAIL).
+//!
+//! * `e1`: Tables 8.1–8.3, decomposition recovery by the SKL Gibbs sampler;
+//! * `e2`, `e3`, `e8`: Add-GP-UCB / BlockOpt figure studies, reported as not run;
+//! * `e4`: Fig. 8-12, SKL vs EBO structure-inference time, real and simulated speed-up;
+//! * `e5`: Fig. 8-13, 50-D synthetic (EBO, PBO; BO-SVI/BO-Add-SVI);
+//! * `e6`: Fig. 8-14, push 14-D (EBO, CEM, SVI arms, TuRBO-1);
+//! * `e7`: Fig. 8-16, rover 60-D (same arms);
+//! * `e9`: Fig. 8-5, the 2-D illustration with its partitions;
+//! * `e10`: the crossover connection of §4.
+//!
+//! Profiles: `smoke` (CI: small sizes, a few iterations), `quick` (reduced but
+//! meaningful), `full` (the thesis' budgets; E6/E7 take hours). Every reduction is printed
+//! in the experiment's report.
+
+mod bo;
+mod e1;
+mod e4;
+mod e5e6e7;
+mod e9e10;
+mod util;
+
+use super::{experiment_dir, write_report, Claim, Outcome, Profile, ReproduceArgs};
+
+/// The experiments, in order, with a one-line description.
+pub const EXPERIMENTS: &[(&str, &str)] = &[
+    (
+        "e1",
+        "Tables 8.1-8.3: decomposition recovery by Gibbs sampling",
+    ),
+    (
+        "e2",
+        "Figs 8-8/8-10: Add-GP-UCB with learned structure (not run)",
+    ),
+    ("e3", "Fig. 8-11: Add-GP-UCB on robot pushing (not run)"),
+    (
+        "e4",
+        "Fig. 8-12: SKL vs EBO structure-inference time, speed-up",
+    ),
+    ("e5", "Fig. 8-13: EBO on 50-D synthetic functions"),
+    ("e6", "Fig. 8-14: robot pushing 14-D"),
+    ("e7", "Fig. 8-16: rover 60-D"),
+    (
+        "e8",
+        "Fig. 8-17: BlockOpt vs per-component acquisitions (not run)",
+    ),
+    ("e9", "Fig. 8-5: 2-D illustration with partitions"),
+    ("e10", "§4: crossover connection"),
+];
+
+/// The thesis' Table 8.1 (D → mean±sd at N = 50, 150, 250, 450).
+pub(crate) const THESIS_T81: &[(usize, [(f64, f64); 4])] = &[
+    (5, [(0.81, 0.28), (0.91, 0.19), (1.00, 0.03), (1.00, 0.00)]),
+    (10, [(0.21, 0.13), (0.54, 0.25), (0.68, 0.25), (0.93, 0.15)]),
+    (20, [(0.06, 0.06), (0.11, 0.08), (0.20, 0.12), (0.71, 0.22)]),
+    (50, [(0.02, 0.03), (0.02, 0.02), (0.03, 0.03), (0.06, 0.04)]),
+    (
+        100,
+        [(0.01, 0.01), (0.01, 0.01), (0.01, 0.01), (0.02, 0.02)],
+    ),
+];
+
+/// The thesis' Table 8.2.
+pub(crate) const THESIS_T82: &[(usize, [(f64, f64); 4])] = &[
+    (2, [(0.30, 0.46), (0.30, 0.46), (0.90, 0.30), (1.00, 0.00)]),
+    (5, [(0.87, 0.17), (0.80, 0.27), (0.60, 0.32), (0.50, 0.34)]),
+    (10, [(0.88, 0.05), (0.89, 0.06), (0.89, 0.07), (0.94, 0.07)]),
+    (20, [(0.94, 0.02), (0.94, 0.02), (0.94, 0.02), (0.97, 0.02)]),
+    (50, [(0.98, 0.00), (0.98, 0.00), (0.98, 0.01), (0.98, 0.01)]),
+    (
+        100,
+        [(0.99, 0.00), (0.99, 0.00), (0.99, 0.00), (0.99, 0.00)],
+    ),
+];
+
+/// The thesis' Table 8.3 (α = 0.2, 0.5, 1, 2, 5 × N = 50, 150, 250, 350, 450).
+pub(crate) const THESIS_T83: [[(f64, f64); 5]; 5] = [
+    [
+        (0.87811, 0.0190),
+        (0.90126, 0.0224),
+        (0.95284, 0.0471),
+        (0.98811, 0.0260),
+        (0.98811, 0.0263),
+    ],
+    [
+        (0.88211, 0.0199),
+        (0.90305, 0.0246),
+        (0.95295, 0.0462),
+        (0.98947, 0.0259),
+        (0.99505, 0.0139),
+    ],
+    [
+        (0.88211, 0.0169),
+        (0.90326, 0.0249),
+        (0.95305, 0.0439),
+        (0.98558, 0.0348),
+        (0.98053, 0.0358),
+    ],
+    [
+        (0.88084, 0.0170),
+        (0.90000, 0.0235),
+        (0.95463, 0.0430),
+        (0.97989, 0.0388),
+        (0.98832, 0.0236),
+    ],
+    [
+        (0.88337, 0.0158),
+        (0.90158, 0.0220),
+        (0.96126, 0.0370),
+        (0.98716, 0.0309),
+        (0.99316, 0.0155),
+    ],
+];
+
+/// The sizes of every experiment under one profile.
+#[derive(Debug, Clone)]
+pub(crate) struct Prof {
+    pub e1_dims: Vec<usize>,
+    pub e1_ns: Vec<usize>,
+    pub e1_ns_alpha: Vec<usize>,
+    pub e1_repeats: usize,
+    pub e1_sweeps: usize,
+    pub e1_burn_in: usize,
+    pub e4_ns: Vec<usize>,
+    pub e4_support: usize,
+    pub e4_skl_max_n: usize,
+    pub e4_skl_sweeps: usize,
+    pub e4_speedup_n: usize,
+    pub e5_functions: usize,
+    pub e5_dim: usize,
+    pub e5_support: usize,
+    pub e5_grid: [usize; 4],
+    pub e5_batch: usize,
+    pub e5_iterations: usize,
+    pub e5_repeats: usize,
+    pub e6_init: usize,
+    pub e6_iterations: usize,
+    pub e6_batch: usize,
+    pub e6_repeats: usize,
+    pub e7_init: usize,
+    pub e7_iterations: usize,
+    pub e7_batch: usize,
+    pub e7_repeats: usize,
+    pub e9_iterations: usize,
+    /// Cap on EBO's `opt_n` (random points per block).
+    pub bo_opt_n: usize,
+    /// Cap on EBO's L-BFGS evaluations per block.
+    pub bo_local_evals: usize,
+    /// Run TuRBO-1 as an extra arm of E6/E7.
+    pub turbo: bool,
+    /// SVGP inducing points (200 in §7).
+    pub svi_inducing: usize,
+    /// Cap on SVGP natural-gradient iterations per BO step.
+    pub svi_max_iterations: usize,
+}
+
+impl Prof {
+    pub fn of(p: Profile) -> Self {
+        match p {
+            Profile::Smoke => Self {
+                e1_dims: vec![2, 5, 10],
+                e1_ns: vec![50, 150],
+                e1_ns_alpha: vec![50, 150],
+                e1_repeats: 3,
+                e1_sweeps: 20,
+                e1_burn_in: 10,
+                e4_ns: vec![100, 500, 1500, 3000],
+                e4_support: 200,
+                e4_skl_max_n: 500,
+                e4_skl_sweeps: 1,
+                e4_speedup_n: 1500,
+                e5_functions: 1,
+                e5_dim: 50,
+                e5_support: 200,
+                e5_grid: [201, 21, 9, 5],
+                e5_batch: 20,
+                e5_iterations: 3,
+                e5_repeats: 1,
+                e6_init: 200,
+                e6_iterations: 2,
+                e6_batch: 20,
+                e6_repeats: 1,
+                e7_init: 200,
+                e7_iterations: 2,
+                e7_batch: 50,
+                e7_repeats: 1,
+                e9_iterations: 10,
+                bo_opt_n: 200,
+                bo_local_evals: 20,
+                turbo: false,
+                svi_inducing: 50,
+                svi_max_iterations: 20,
+            },
+            Profile::Quick => Self {
+                e1_dims: vec![2, 5, 10, 20],
+                e1_ns: vec![50, 150, 250, 450],
+                e1_ns_alpha: vec![50, 150, 250, 350, 450],
+                e1_repeats: 5,
+                e1_sweeps: 40,
+                e1_burn_in: 20,
+                e4_ns: vec![100, 500, 1500, 5000, 10000, 30000],
+                e4_support: 500,
+                e4_skl_max_n: 1500,
+                e4_skl_sweeps: 1,
+                e4_speedup_n: 30000,
+                e5_functions: 2,
+                e5_dim: 50,
+                e5_support: 1000,
+                e5_grid: [2001, 101, 31, 13],
+                e5_batch: 100,
+                e5_iterations: 15,
+                e5_repeats: 1,
+                e6_init: 2000,
+                e6_iterations: 10,
+                e6_batch: 100,
+                e6_repeats: 2,
+                e7_init: 2000,
+                e7_iterations: 5,
+                e7_batch: 200,
+                e7_repeats: 2,
+                e9_iterations: 10,
+                bo_opt_n: 1000,
+                bo_local_evals: 60,
+                turbo: true,
+                svi_inducing: 200,
+                svi_max_iterations: 500,
+            },
+            Profile::Full => Self {
+                e1_dims: vec![2, 5, 10, 20, 50, 100],
+                e1_ns: vec![50, 150, 250, 450],
+                e1_ns_alpha: vec![50, 150, 250, 350, 450],
+                e1_repeats: 10,
+                e1_sweeps: 100,
+                e1_burn_in: 50,
+                e4_ns: vec![100, 500, 1500, 5000, 10000, 30000, 50000],
+                e4_support: 1000,
+                e4_skl_max_n: 1500,
+                e4_skl_sweeps: 10,
+                e4_speedup_n: 30000,
+                e5_functions: 4,
+                e5_dim: 50,
+                e5_support: 1000,
+                e5_grid: [2001, 101, 31, 13],
+                e5_batch: 100,
+                e5_iterations: 100,
+                e5_repeats: 1,
+                e6_init: 10_000,
+                e6_iterations: 200,
+                e6_batch: 100,
+                e6_repeats: 10,
+                e7_init: 10_000,
+                e7_iterations: 60,
+                e7_batch: 500,
+                e7_repeats: 5,
+                e9_iterations: 10,
+                bo_opt_n: 1000,
+                bo_local_evals: 60,
+                turbo: true,
+                svi_inducing: 200,
+                svi_max_iterations: 500,
+            },
+        }
+    }
+}
+
+/// `uptime` output (machine load), for timing reports.
+pub(crate) fn uptime() -> String {
+    std::process::Command::new("uptime")
+        .output()
+        .ok()
+        .and_then(|o| String::from_utf8(o.stdout).ok())
+        .map(|s| s.trim().to_string())
+        .unwrap_or_else(|| "unknown".into())
+}
+
+/// BO-SVI and BO-Add-SVI (§7) with the profile's SVGP sizes: `iterations` natural-gradient
+/// steps per BO step for BO-SVI (E5: 100, push/rover: 500), 3 × 50 for BO-Add-SVI.
+pub(crate) fn svi_methods(
+    prof: &Prof,
+    noise_sd: f64,
+    f_star: f64,
+    iterations: usize,
+) -> Vec<bo::Method> {
+    let mk = |additive: bool| -> bo::Factory {
+        let prof = prof.clone();
+        Box::new(move |b, seed| {
+            let mut c = ebo_ensemble::SviConfig::new(additive, noise_sd, f_star);
+            c.iterations = iterations.min(prof.svi_max_iterations);
+            c.inner_iterations = c.inner_iterations.min(prof.svi_max_iterations);
+            c.n_inducing = prof.svi_inducing;
+            c.opt_n = prof.bo_opt_n;
+            c.seed = seed;
+            Ok(Box::new(ebo_ensemble::SviOptimizer::new(b, c)?)
+                as Box<dyn ebo_ensemble::BatchOptimizer>)
+        })
+    };
+    vec![
+        bo::Method::Run {
+            label: "BO-SVI".into(),
+            make: mk(false),
+        },
+        bo::Method::Run {
+            label: "BO-Add-SVI".into(),
+            make: mk(true),
+        },
+    ]
+}
+
+/// Runs the experiments named by `--exp` (default: all).
+pub fn run(args: &ReproduceArgs) -> anyhow::Result<Outcome> {
+    let wanted: Vec<String> = match args.exp.as_deref() {
+        None | Some("all") => EXPERIMENTS.iter().map(|(e, _)| e.to_string()).collect(),
+        Some(list) => list.split(',').map(|s| s.trim().to_lowercase()).collect(),
+    };
+    for exp in &wanted {
+        if !EXPERIMENTS.iter().any(|(e, _)| e == exp) {
+            anyhow::bail!(
+                "unknown ch8 experiment {exp:?}; known: {}",
+                EXPERIMENTS
+                    .iter()
+                    .map(|(e, _)| *e)
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+        }
+    }
+    let prof = Prof::of(args.profile);
+    let mut outcome = Outcome::default();
+    for exp in &wanted {
+        let claims = match exp.as_str() {
+            "e1" => e1::run(args, &prof)?,
+            "e4" => e4::run(args, &prof)?,
+            "e5" => e5e6e7::e5(args, &prof)?,
+            "e6" => e5e6e7::e6e7(args, &prof, false)?,
+            "e7" => e5e6e7::e6e7(args, &prof, true)?,
+            "e9" => e9e10::e9(args, &prof)?,
+            "e10" => e9e10::e10(args)?,
+            other => not_run(args, other)?,
+        };
+        println!(
+            "ch8 {exp}: wrote {}",
+            args.out.join("ch8").join(exp).display()
+        );
+        for c in &claims {
+            println!(
+                "  [{}] {} — {}",
+                if c.pass { "PASS" } else { "FAIL" },
+                c.claim,
+                c.ours
+            );
+        }
+        outcome.claims.extend(claims);
+    }
+    Ok(outcome)
+}
+
+/// E2, E3, E8: a report that says why nothing ran, with the expected ordering as a FAIL claim
+/// (not checked is not passed).
+fn not_run(args: &ReproduceArgs, exp: &str) -> anyhow::Result<Vec<Claim>> {
+    let dir = experiment_dir(args, "ch8", exp)?;
+    let (what, why) = match exp {
+        "e2" => (
+            "E2: Gibbs ≈ Known < PL-1 < PL-2, Gibbs < NP (Add-GP-UCB, learned structure)",
+            "the Known/NP/FP/PL-1/PL-2 arms around ebo_ensemble::SklOptimizer are not wired \
+             into this reproduction yet (50 repeats × T = 500 per D)",
+        ),
+        "e3" => (
+            "E3: Gibbs lowest regret on robot pushing (Add-GP-UCB)",
+            "needs E2's arms plus ML-II re-fitting at each re-learning on push 14-D",
+        ),
+        _ => (
+            "E8: BlockOpt regret ≤ Add-GP-UCB, Add-MES-R, Add-MES-G",
+            "the per-component Add-MES arms are ch. 6 code (bo-acquisition) not yet wired \
+             against EBO's block-coordinate η here",
+        ),
+    };
+    let claims = vec![Claim {
+        claim: what.into(),
+        reference: "figure-only ordering".into(),
+        ours: "not run".into(),
+        rule: "ordering holds".into(),
+        pass: false,
+    }];
+    write_report(
+        &dir,
+        &format!("Chapter 8 — {} (not run)", exp.to_uppercase()),
+        args,
+        &format!("**Not run.** Why: {why}. The claim is listed as FAIL (not checked)."),
+        &claims,
+        0.0,
+    )?;
+    Ok(claims)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn args(exp: &str, out: &std::path::Path) -> ReproduceArgs {
+        ReproduceArgs {
+            chapter: "ch8".into(),
+            profile: Profile::Smoke,
+            exp: Some(exp.into()),
+            seed: 13,
+            out: out.to_path_buf(),
+            quiet: true,
+        }
+    }
+
+    /// The cheap experiments (E9, E10, a not-run one, and E5's batch-BO suite with EBO, PBO,
+    /// BO-SVI and BO-Add-SVI) run end to end in the dev profile and write their artefacts.
+    #[test]
+    fn smoke_e5_e9_e10_write_reports_and_figures() {
+        let out = std::env::temp_dir().join(format!("sp-ch8-test-{}", std::process::id()));
+        let outcome = run(&args("e9,e10,e2,e5", &out)).expect("ch8 run");
+        assert!(outcome.claims.len() >= 8);
+        let e5 = out.join("ch8/e5");
+        assert!(std::fs::metadata(e5.join("fig8-13.png")).unwrap().len() > 5_000);
+        let summary = std::fs::read_to_string(e5.join("f0/summary.csv")).unwrap();
+        for arm in ["EBO", "PBO", "BO-SVI", "BO-Add-SVI"] {
+            assert!(summary.contains(arm), "{arm} missing from E5 summary");
+        }
+        // 4 arms × 1 function × 1 repeat × 3 iterations, one JSON line each.
+        let log = std::fs::read_to_string(e5.join("runs.jsonl")).unwrap();
+        assert_eq!(log.lines().count(), 12);
+        let png = std::fs::metadata(out.join("ch8/e9/fig8-5-partitions.png")).unwrap();
+        assert!(png.len() > 5_000);
+        for e in ["e9", "e10", "e2", "e5"] {
+            let r = std::fs::read_to_string(out.join("ch8").join(e).join("report.md")).unwrap();
+            assert!(
+                r.contains("| PASS |") || r.contains("| FAIL |"),
+                "{e}: no verdicts"
+            );
+            assert!(r.contains("master seed `13`"));
+        }
+        let log = std::fs::read_to_string(out.join("ch8/e9/runs.jsonl")).unwrap();
+        assert_eq!(log.lines().count(), 10);
+        // The crossover identity is exact arithmetic: it must pass.
+        let e10 = std::fs::read_to_string(out.join("ch8/e10/report.md")).unwrap();
+        assert!(e10.contains("posterior mean (crossover, §4) | numerically equal"));
+        std::fs::remove_dir_all(&out).ok();
+    }
+
+    /// The whole smoke profile (all experiments).
+    #[test]
+    #[ignore = "minutes at opt-level 1; run `cargo xtask reproduce ch8 --profile smoke` (release)"]
+    fn smoke_all_experiments() {
+        let out = std::env::temp_dir().join(format!("sp-ch8-all-{}", std::process::id()));
+        let outcome = run(&args("all", &out)).expect("ch8 smoke");
+        assert!(outcome.claims.len() >= 15);
+        for (e, _) in EXPERIMENTS {
+            assert!(out.join("ch8").join(e).join("report.md").exists(), "{e}");
+        }
+        for f in [
+            "e1/table8_1.csv",
+            "e1/table8_2.csv",
+            "e1/table8_3.csv",
+            "e4/speedup.csv",
+            "e4/fig8-12.png",
+            "e5/fig8-13.png",
+            "e6/fig8-14.png",
+            "e7/fig8-16.png",
+        ] {
+            assert!(out.join("ch8").join(f).exists(), "{f}");
+        }
+        std::fs::remove_dir_all(&out).ok();
+    }
+
+    #[test]
+    fn unknown_experiment_is_an_error_naming_it() {
+        let e = run(&args("e11", &std::env::temp_dir()))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("\"e11\""), "{e}");
+    }
+
+    #[test]
+    fn pair_agreement_matches_hand_counts() {
+        // truth {0,1},{2}; z {0},{1,2}: pairs (0,1) together→apart (miss), (0,2) apart→apart
+        // (hit), (1,2) apart→together (miss).
+        let (t, a, r) = util::pair_agreement(&[0, 1, 1], &[0, 0, 1]);
+        assert_eq!(t, 0.0);
+        assert_eq!(a, 0.5);
+        assert!((r - 1.0 / 3.0).abs() < 1e-15);
+    }
+}
