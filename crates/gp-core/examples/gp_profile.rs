@@ -126,7 +126,7 @@ fn main() {
                     };
                     let r = minimize_bounded(&mut f, s0, &bounds, &o).unwrap();
                     line += &format!(
-                        " [{} it {} ev f={:.4} conv={}]",
+                        " [{} it {} ev f={:.9} conv={}]",
                         r.iters, r.evals, r.f, r.converged
                     );
                 }

@@ -13,9 +13,16 @@
 //!    Hessian stays positive definite); components that would push a variable already on a
 //!    bound further out are zeroed, and if the result is not a descent direction the projected
 //!    steepest-descent direction is used instead;
-//! 3. a backtracking line search along the projection arc `x(α) = P(x + α d)` accepts the first
-//!    `α` with `f(x(α)) ≤ f(x) + c₁ ∇f(x)ᵀ(x(α) − x)`. A trial point where the value or the
-//!    gradient is NaN or infinite counts as `+∞`: the step is shortened, never returned.
+//! 3. a line search along the projection arc `x(α) = P(x + α d)` for the strong Wolfe
+//!    conditions (`c₁ = 1e-4`, `c₂ = 0.9`; Nocedal & Wright Algorithms 3.5–3.6, bracketing and
+//!    zoom with safeguarded cubic interpolation): sufficient decrease
+//!    `f(x(α)) ≤ f(x) + c₁ ∇f(x)ᵀ(x(α) − x)` and `|φ'(α)| ≤ c₂ |φ'(0)|`, where `φ'` is the slope
+//!    along the arc (variables already on a bound at `α` do not count). Steps first try
+//!    `α = 1` (a unit-length step while there is no curvature information, and then no
+//!    extrapolation beyond it, as L-BFGS-B does in its first iteration). If the trial budget
+//!    runs out, the lowest sufficient-decrease point found is taken. A trial point where the
+//!    value or the gradient is NaN or infinite counts as `+∞`: the step is shortened, never
+//!    returned. The new curvature pair is stored only if `sᵀy > ε ‖y‖²`.
 //!
 //! Stopping tests (those of L-BFGS-B): the projected gradient `‖P(x − ∇f) − x‖_∞ ≤ pgtol`, or
 //! the relative reduction `(f_k − f_{k+1}) / max(|f_k|, |f_{k+1}|, 1) ≤ ftol`.
@@ -71,8 +78,10 @@ pub struct OptResult {
     pub converged: bool,
 }
 
-/// Armijo sufficient-decrease constant.
-const ARMIJO_C1: f64 = 1e-4;
+/// Sufficient-decrease (Armijo) constant `c₁` of the strong Wolfe conditions.
+const WOLFE_C1: f64 = 1e-4;
+/// Curvature constant `c₂` of the strong Wolfe conditions (the usual quasi-Newton choice).
+const WOLFE_C2: f64 = 0.9;
 /// Line-search trials per iteration before giving up on the direction.
 const MAX_LINE_SEARCH: usize = 40;
 
@@ -250,6 +259,236 @@ impl Memory {
     }
 }
 
+/// The current point of a line search and its search direction.
+struct Ray<'a> {
+    x: &'a [f64],
+    /// `f(x)`.
+    f: f64,
+    /// `∇f(x)`.
+    g: &'a [f64],
+    d: &'a [f64],
+    /// `∇f(x)ᵀd < 0`.
+    slope: f64,
+    bounds: &'a [(f64, f64)],
+}
+
+/// One line-search trial `φ(α) = f(P(x + α d))` and its one-sided slope `φ'(α)`; `f = +∞`
+/// (and `slope = NaN`) where the objective was not finite.
+#[derive(Debug, Clone, Copy)]
+struct Trial {
+    step: f64,
+    f: f64,
+    slope: f64,
+}
+
+/// Preallocated points of the line search: the latest trial and the best accepted one.
+struct LineSearchBuffers {
+    x_t: Vec<f64>,
+    g_t: Vec<f64>,
+    x_lo: Vec<f64>,
+    g_lo: Vec<f64>,
+}
+
+impl LineSearchBuffers {
+    fn new(n: usize) -> Self {
+        Self {
+            x_t: vec![0.0; n],
+            g_t: vec![0.0; n],
+            x_lo: vec![0.0; n],
+            g_lo: vec![0.0; n],
+        }
+    }
+}
+
+/// Minimiser of the cubic through `(a, fa, da)` and `(b, fb, db)` (Nocedal & Wright eq. 3.59),
+/// `None` when it has none.
+fn cubic_min(a: Trial, b: Trial) -> Option<f64> {
+    let d1 = a.slope + b.slope - 3.0 * (a.f - b.f) / (a.step - b.step);
+    let disc = d1 * d1 - a.slope * b.slope;
+    if disc.is_nan() || disc < 0.0 {
+        return None;
+    }
+    let d2 = (b.step - a.step).signum() * disc.sqrt();
+    let c = b.step - (b.step - a.step) * (b.slope + d2 - d1) / (b.slope - a.slope + 2.0 * d2);
+    c.is_finite().then_some(c)
+}
+
+/// Minimiser of the quadratic through `(a, fa, da)` and `(b, fb)`, `None` if it is concave.
+fn quadratic_min(a: Trial, b: Trial) -> Option<f64> {
+    let w = b.step - a.step;
+    let curv = b.f - a.f - a.slope * w;
+    let c = a.step - a.slope * w * w / (2.0 * curv);
+    (curv > 0.0 && c.is_finite()).then_some(c)
+}
+
+/// Next zoom trial between `lo` (lowest sufficient-decrease point) and `hi`: the cubic (or,
+/// without a usable slope at `hi`, quadratic) interpolant's minimiser, kept at least 10 % of the
+/// interval away from both ends; a quarter of the way from `lo` when `hi` was not finite.
+fn zoom_step(lo: Trial, hi: Trial) -> f64 {
+    let w = hi.step - lo.step;
+    if !hi.f.is_finite() {
+        return lo.step + 0.25 * w;
+    }
+    let cand = if hi.slope.is_finite() {
+        cubic_min(lo, hi).or_else(|| quadratic_min(lo, hi))
+    } else {
+        quadratic_min(lo, hi)
+    };
+    let (l, u) = {
+        let (p, q) = (lo.step + 0.1 * w, lo.step + 0.9 * w);
+        (p.min(q), p.max(q))
+    };
+    match cand {
+        Some(c) => c.clamp(l, u),
+        None => lo.step + 0.5 * w,
+    }
+}
+
+/// Line search for the strong Wolfe conditions along the projection arc `x(α) = P(x + α d)`
+/// (Nocedal & Wright Algorithms 3.5–3.6: bracketing by safeguarded cubic extrapolation, then
+/// zoom by safeguarded cubic interpolation), with `c₁ = 1e-4`, `c₂ = 0.9`:
+///
+/// - sufficient decrease `f(x(α)) ≤ f(x) + c₁ ∇f(x)ᵀ(x(α) − x)` (the projected Armijo test,
+///   `= c₁ α ∇f(x)ᵀd` before the first variable reaches its bound);
+/// - curvature `|φ'(α)| ≤ c₂ |φ'(0)|`, where `φ'(α) = Σ ∇f(x(α))ᵢ dᵢ` over the variables not
+///   (yet) on a bound at `α`.
+///
+/// Trial steps stop at the step where every moving variable sits on a bound (the arc is
+/// constant beyond it). A non-finite trial counts as `+∞` and shrinks the bracket. When the
+/// trial budget runs out, the lowest point with sufficient decrease found so far is taken.
+/// Returns its value (point and gradient in `ls.x_lo`, `ls.g_lo`), or `None` when no trial
+/// gave sufficient decrease.
+fn wolfe_search(
+    f: &mut dyn FnMut(&[f64], &mut [f64]) -> f64,
+    r: Ray<'_>,
+    step0: f64,
+    extrapolate: bool,
+    max_evals: usize,
+    ls: &mut LineSearchBuffers,
+    evals: &mut usize,
+) -> Option<f64> {
+    let n = r.x.len();
+    // Beyond `step_cap` every moving variable is on a bound.
+    let step_cap = (0..n)
+        .filter(|&i| r.d[i] != 0.0)
+        .map(|i| {
+            let (lo, hi) = r.bounds[i];
+            if r.d[i] > 0.0 {
+                (hi - r.x[i]) / r.d[i]
+            } else {
+                (lo - r.x[i]) / r.d[i]
+            }
+        })
+        .fold(0.0, f64::max);
+    let budget = max_evals.min(MAX_LINE_SEARCH);
+    let mut used = 0;
+    // Evaluates φ at `step` into `ls.x_t`/`ls.g_t`; `None` when the point does not move.
+    let mut eval = |step: f64, ls: &mut LineSearchBuffers| -> Option<(Trial, bool)> {
+        let mut moved = false;
+        let mut g_delta = 0.0;
+        for i in 0..n {
+            let (lo, hi) = r.bounds[i];
+            let v = r.x[i] + step * r.d[i];
+            ls.x_t[i] = project(v, (lo, hi));
+            let delta = ls.x_t[i] - r.x[i];
+            moved |= delta != 0.0;
+            g_delta += r.g[i] * delta;
+        }
+        if !moved {
+            return None;
+        }
+        let ft = f(&ls.x_t, &mut ls.g_t);
+        let finite = ft.is_finite() && ls.g_t.iter().all(|v| v.is_finite());
+        let t = if finite {
+            let slope = (0..n)
+                .filter(|&i| {
+                    let v = r.x[i] + step * r.d[i];
+                    v > r.bounds[i].0 && v < r.bounds[i].1
+                })
+                .map(|i| ls.g_t[i] * r.d[i])
+                .sum();
+            Trial { step, f: ft, slope }
+        } else {
+            Trial {
+                step,
+                f: f64::INFINITY,
+                slope: f64::NAN,
+            }
+        };
+        let sufficient = finite && g_delta < 0.0 && ft <= r.f + WOLFE_C1 * g_delta;
+        Some((t, sufficient))
+    };
+    let curvature_ok = |t: &Trial| t.slope.abs() <= WOLFE_C2 * r.slope.abs();
+
+    // `lo`: the lowest trial with sufficient decrease so far (step 0 = the current point). A
+    // trial is compared with the current point by the sufficient-decrease test alone, so at
+    // the limit of precision (`f` unchanged, `c₁ ∇fᵀs` below rounding) the step is still taken
+    // and the `ftol` test can end the run.
+    let mut lo = Trial {
+        step: 0.0,
+        f: r.f,
+        slope: r.slope,
+    };
+    let step_cap = if extrapolate { step_cap } else { step0 };
+    let mut step = step0.min(step_cap);
+    // Bracketing phase.
+    let mut hi = loop {
+        if used >= budget {
+            break None;
+        }
+        let Some((t, sufficient)) = eval(step, ls) else {
+            break None;
+        };
+        used += 1;
+        *evals += 1;
+        if !sufficient || (lo.step > 0.0 && t.f >= lo.f) {
+            break Some(t);
+        }
+        std::mem::swap(&mut ls.x_t, &mut ls.x_lo);
+        std::mem::swap(&mut ls.g_t, &mut ls.g_lo);
+        let prev = std::mem::replace(&mut lo, t);
+        if curvature_ok(&t) || step >= step_cap {
+            return Some(t.f);
+        }
+        if t.slope >= 0.0 {
+            break Some(prev);
+        }
+        // Extrapolate: the cubic's minimiser, kept within [1.1, 4] times the last increment.
+        let w = t.step - prev.step;
+        let (l, u) = (t.step + 1.1 * w, t.step + 4.0 * w);
+        step = cubic_min(prev, t)
+            .filter(|c| *c > t.step)
+            .unwrap_or(u)
+            .clamp(l, u)
+            .min(step_cap);
+    };
+    // Zoom phase: `lo` and `hi` bracket a strong Wolfe point.
+    while let Some(h) = hi {
+        if used >= budget || (h.step - lo.step).abs() <= 1e-12 * h.step.abs().max(lo.step.abs()) {
+            break;
+        }
+        let Some((t, sufficient)) = eval(zoom_step(lo, h), ls) else {
+            break;
+        };
+        used += 1;
+        *evals += 1;
+        if !sufficient || (lo.step > 0.0 && t.f >= lo.f) {
+            hi = Some(t);
+            continue;
+        }
+        std::mem::swap(&mut ls.x_t, &mut ls.x_lo);
+        std::mem::swap(&mut ls.g_t, &mut ls.g_lo);
+        if curvature_ok(&t) {
+            return Some(t.f);
+        }
+        if t.slope * (h.step - t.step) >= 0.0 {
+            hi = Some(lo);
+        }
+        lo = t;
+    }
+    (lo.step > 0.0).then_some(lo.f)
+}
+
 /// Minimises `f` over the box `bounds` from `x0` with projected L-BFGS (see the module docs).
 ///
 /// `f(x, grad)` returns the value and writes the gradient into `grad`. A non-finite value or
@@ -297,12 +536,11 @@ pub fn minimize_bounded(
     let mut mem = Memory::new(opts.memory, n);
     let mut free = vec![false; n];
     let mut d = vec![0.0; n];
-    let mut x_trial = vec![0.0; n];
-    let mut g_trial = vec![0.0; n];
+    let mut ls = LineSearchBuffers::new(n);
     let mut iters = 0;
     let mut converged = false;
 
-    'outer: loop {
+    loop {
         if projected_grad_norm(&x, &g, bounds) <= opts.pgtol {
             converged = true;
             break;
@@ -343,67 +581,44 @@ pub fn minimize_bounded(
 
         // Without curvature information, start with a unit-length step (as L-BFGS-B does).
         let d_norm = d.iter().map(|v| v * v).sum::<f64>().sqrt();
-        let mut step = if have_curvature {
+        let step0 = if have_curvature {
             1.0
         } else {
             (1.0 / d_norm).min(1.0)
         };
-        let mut accepted = false;
-        for _ in 0..MAX_LINE_SEARCH {
-            if evals >= opts.max_evals {
-                break 'outer;
-            }
-            let mut moved = false;
-            let mut g_delta = 0.0;
-            for i in 0..n {
-                x_trial[i] = project(x[i] + step * d[i], bounds[i]);
-                let delta = x_trial[i] - x[i];
-                moved |= delta != 0.0;
-                g_delta += g[i] * delta;
-            }
-            if !moved {
-                break;
-            }
-            let f_trial = f(&x_trial, &mut g_trial);
-            evals += 1;
-            let finite = f_trial.is_finite() && g_trial.iter().all(|v| v.is_finite());
-            if finite && g_delta < 0.0 && f_trial <= fx + ARMIJO_C1 * g_delta {
-                mem.push(&x_trial, &x, &g_trial, &g);
-                let reduction = fx - f_trial;
-                let scale = fx.abs().max(f_trial.abs()).max(1.0);
-                std::mem::swap(&mut x, &mut x_trial);
-                std::mem::swap(&mut g, &mut g_trial);
-                fx = f_trial;
-                iters += 1;
-                accepted = true;
-                if reduction <= opts.ftol * scale {
-                    converged = true;
-                    break 'outer;
-                }
-                break;
-            }
-            // Next step: safeguarded quadratic interpolation of φ(α) when the trial was
-            // finite and the path descends, otherwise a plain cut.
-            step = if finite && g_delta < 0.0 {
-                let slope = g_delta / step;
-                let denom = 2.0 * (f_trial - fx - slope * step);
-                let cand = -slope * step * step / denom;
-                if cand.is_finite() && denom > 0.0 {
-                    cand.clamp(0.1 * step, 0.5 * step)
-                } else {
-                    0.5 * step
-                }
-            } else {
-                0.25 * step
-            };
-        }
-        if !accepted {
+        let Some(f_new) = wolfe_search(
+            f,
+            Ray {
+                x: &x,
+                f: fx,
+                g: &g,
+                d: &d,
+                slope: gd,
+                bounds,
+            },
+            step0,
+            have_curvature,
+            opts.max_evals - evals,
+            &mut ls,
+            &mut evals,
+        ) else {
             if mem.len > 0 {
                 // The quasi-Newton model misled the search: forget it and retry with
                 // steepest descent from the same point.
                 mem.clear();
                 continue;
             }
+            break;
+        };
+        mem.push(&ls.x_lo, &x, &ls.g_lo, &g);
+        let reduction = fx - f_new;
+        let scale = fx.abs().max(f_new.abs()).max(1.0);
+        std::mem::swap(&mut x, &mut ls.x_lo);
+        std::mem::swap(&mut g, &mut ls.g_lo);
+        fx = f_new;
+        iters += 1;
+        if reduction <= opts.ftol * scale {
+            converged = true;
             break;
         }
     }

@@ -381,3 +381,113 @@ fn multistart_finds_global_minimum_and_is_reproducible() {
     let local = minimize_bounded(&mut f, &[0.9], &b, &o).unwrap();
     assert!(local.x[0] > 0.9);
 }
+
+/// Runs one line search from `x` along `d = −∇f(x)`; returns the accepted value, point and
+/// the number of evaluations.
+fn line_search(
+    f: &mut dyn FnMut(&[f64], &mut [f64]) -> f64,
+    x: &[f64],
+    bounds: &[(f64, f64)],
+    step0: f64,
+    extrapolate: bool,
+) -> (Option<f64>, Vec<f64>, usize) {
+    let n = x.len();
+    let mut g = vec![0.0; n];
+    let fx = f(x, &mut g);
+    let d: Vec<f64> = g.iter().map(|v| -v).collect();
+    let slope = -g.iter().map(|v| v * v).sum::<f64>();
+    let mut ls = LineSearchBuffers::new(n);
+    let mut evals = 0;
+    let ray = Ray {
+        x,
+        f: fx,
+        g: &g,
+        d: &d,
+        slope,
+        bounds,
+    };
+    let r = wolfe_search(f, ray, step0, extrapolate, 100, &mut ls, &mut evals);
+    (r, ls.x_lo.clone(), evals)
+}
+
+/// `φ(α) = α⁴/4 − α` from `x = 0` (`φ'(0) = −1`): the strong Wolfe steps with `c₂ = 0.9` are
+/// `|α³ − 1| ≤ 0.9`, i.e. `α ∈ [0.1^{1/3}, 1.9^{1/3}]`.
+fn quartic(x: &[f64], g: &mut [f64]) -> f64 {
+    g[0] = x[0].powi(3) - 1.0;
+    x[0].powi(4) / 4.0 - x[0]
+}
+
+fn assert_strong_wolfe_quartic(a: f64) {
+    let (lo, hi) = (0.1f64.cbrt(), 1.9f64.cbrt());
+    assert!(a >= lo && a <= hi, "step {a} outside [{lo}, {hi}]");
+    assert!(
+        a.powi(4) / 4.0 - a <= -WOLFE_C1 * a,
+        "no sufficient decrease at {a}"
+    );
+}
+
+#[test]
+fn wolfe_search_extrapolates_from_a_short_step() {
+    let (f, x, evals) = line_search(&mut quartic, &[0.0], &[FREE], 0.01, true);
+    assert_strong_wolfe_quartic(x[0]);
+    assert_eq!(f, Some(x[0].powi(4) / 4.0 - x[0]));
+    assert!(evals > 1, "the short step violates the curvature condition");
+    // Without extrapolation (first iteration) the short step itself is taken.
+    let (_, x, evals) = line_search(&mut quartic, &[0.0], &[FREE], 0.01, false);
+    assert_eq!((x[0], evals), (0.01, 1));
+}
+
+#[test]
+fn wolfe_search_zooms_back_from_an_overshoot() {
+    let (f, x, _) = line_search(&mut quartic, &[0.0], &[FREE], 10.0, true);
+    assert!(f.is_some());
+    assert_strong_wolfe_quartic(x[0]);
+}
+
+#[test]
+fn wolfe_search_stops_on_the_bound() {
+    // Every Wolfe step lies beyond the bound 0.3: the arc ends there with sufficient decrease.
+    let (f, x, _) = line_search(&mut quartic, &[0.0], &[(-1.0, 0.3)], 0.01, true);
+    assert_eq!(x[0], 0.3);
+    assert_eq!(f, Some(0.3f64.powi(4) / 4.0 - 0.3));
+}
+
+#[test]
+fn wolfe_search_backs_out_of_a_non_finite_region() {
+    let mut f = |x: &[f64], g: &mut [f64]| {
+        if x[0] > 0.7 {
+            g[0] = f64::NAN;
+            return f64::INFINITY;
+        }
+        quartic(x, g)
+    };
+    let (v, x, _) = line_search(&mut f, &[0.0], &[FREE], 10.0, true);
+    assert!(v.is_some_and(f64::is_finite));
+    assert!(x[0] <= 0.7 && x[0] >= 0.1f64.cbrt(), "{x:?}");
+}
+
+#[test]
+fn wolfe_search_is_exact_on_a_quadratic() {
+    // f = Σ aᵢ xᵢ²: along d = −g the minimiser is α* = gᵀg / (2 Σ aᵢ gᵢ²), and the cubic
+    // through the start and one overshooting trial reproduces the quadratic exactly.
+    let a = [1.0, 4.0, 9.0];
+    let mut f = |x: &[f64], g: &mut [f64]| {
+        let mut v = 0.0;
+        for i in 0..3 {
+            g[i] = 2.0 * a[i] * x[i];
+            v += a[i] * x[i] * x[i];
+        }
+        v
+    };
+    let x0 = [1.0, -0.5, 0.25];
+    let g0: Vec<f64> = (0..3).map(|i| 2.0 * a[i] * x0[i]).collect();
+    let gg: f64 = g0.iter().map(|v| v * v).sum();
+    let gag: f64 = (0..3).map(|i| a[i] * g0[i] * g0[i]).sum();
+    let alpha = gg / (2.0 * gag);
+    let (_, x, evals) = line_search(&mut f, &x0, &[FREE; 3], 5.0 * alpha, true);
+    assert_eq!(evals, 2);
+    for i in 0..3 {
+        let want = x0[i] - alpha * g0[i];
+        assert!((x[i] - want).abs() < 1e-12, "{x:?}");
+    }
+}
