@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 pub mod ch2;
 pub mod ch6;
 pub mod ch8;
+pub mod table;
 
 /// Every chapter `reproduce` knows, with a one-line description.
 pub const CHAPTERS: &[(&str, &str)] = &[
@@ -187,4 +188,17 @@ pub fn write_report(
     let json = serde_json::to_string_pretty(claims)?;
     std::fs::write(dir.join("claims.json"), json)?;
     Ok(())
+}
+
+/// Prints where an experiment wrote its results and each of its claims as PASS/FAIL.
+pub fn print_claims(dir: &Path, claims: &[Claim]) {
+    println!("wrote {}", dir.display());
+    for c in claims {
+        println!(
+            "  [{}] {} — {}",
+            if c.pass { "PASS" } else { "FAIL" },
+            c.claim,
+            c.ours
+        );
+    }
 }

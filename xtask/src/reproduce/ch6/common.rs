@@ -7,9 +7,9 @@ use bo_acquisition::prelude::*;
 use plotters::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use std::io::Write;
 use std::path::Path;
-use std::sync::Mutex;
+
+pub use crate::reproduce::table::{csv_table, md_table, mean_sd, pm, JsonlSink};
 use std::time::Instant;
 
 /// A method of a ch. 6 table: a BO acquisition that runs, or one reported as not run.
@@ -188,27 +188,6 @@ impl Trace {
     }
 }
 
-/// Appends JSON lines to one file from many threads.
-pub struct JsonlSink {
-    file: Mutex<std::fs::File>,
-}
-
-impl JsonlSink {
-    pub fn create(path: &Path) -> anyhow::Result<Self> {
-        let file =
-            std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
-        Ok(Self {
-            file: Mutex::new(file),
-        })
-    }
-
-    pub fn write(&self, value: &serde_json::Value) -> anyhow::Result<()> {
-        let mut f = self.file.lock().expect("log lock");
-        writeln!(f, "{value}")?;
-        Ok(())
-    }
-}
-
 /// What identifies a run in the JSONL log.
 pub struct RunTag<'a> {
     pub problem: &'a str,
@@ -277,20 +256,6 @@ pub fn run_bo(
         }))?;
     }
     Ok(trace)
-}
-
-/// Mean and sample standard deviation (0 for one value).
-pub fn mean_sd(v: &[f64]) -> (f64, f64) {
-    let n = v.len() as f64;
-    if v.is_empty() {
-        return (f64::NAN, f64::NAN);
-    }
-    let m = v.iter().sum::<f64>() / n;
-    if v.len() < 2 {
-        return (m, 0.0);
-    }
-    let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1.0);
-    (m, var.sqrt())
 }
 
 /// Per-iteration mean and SD over runs of equal length.
@@ -404,18 +369,6 @@ pub fn plot_panels(
     Ok(())
 }
 
-/// `mean±sd` with a precision that suits the magnitude.
-pub fn pm(m: f64, s: f64) -> String {
-    let digits = if m.abs() >= 100.0 {
-        1
-    } else if m.abs() >= 1.0 {
-        2
-    } else {
-        3
-    };
-    format!("{m:.digits$}±{s:.digits$}")
-}
-
 /// Writes `curves.csv`: problem, method, t, mean/SD of `r_t` and `R_t`.
 pub fn write_curves_csv(path: &Path, rows: &[CurveRow]) -> anyhow::Result<()> {
     let mut s = String::from("problem,method,t,r_mean,r_sd,R_mean,R_sd\n");
@@ -433,31 +386,6 @@ pub fn write_curves_csv(path: &Path, rows: &[CurveRow]) -> anyhow::Result<()> {
     }
     std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))?;
     Ok(())
-}
-
-/// A markdown table from a header and rows.
-pub fn md_table(header: &[String], rows: &[Vec<String>]) -> String {
-    let mut s = format!(
-        "| {} |\n|{}\n",
-        header.join(" | "),
-        "---|".repeat(header.len())
-    );
-    for r in rows {
-        s.push_str(&format!("| {} |\n", r.join(" | ")));
-    }
-    s
-}
-
-/// The same table as CSV (commas in cells replaced by semicolons).
-pub fn csv_table(header: &[String], rows: &[Vec<String>]) -> String {
-    let clean = |c: &String| c.replace(',', ";");
-    let mut s = header.iter().map(clean).collect::<Vec<_>>().join(",");
-    s.push('\n');
-    for r in rows {
-        s.push_str(&r.iter().map(clean).collect::<Vec<_>>().join(","));
-        s.push('\n');
-    }
-    s
 }
 
 /// Uniform random points of a box from one seed.

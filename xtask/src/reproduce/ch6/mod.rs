@@ -69,18 +69,7 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Outcome> {
                     .join(", ")
             ),
         };
-        println!(
-            "ch6 {exp}: wrote {}",
-            args.out.join("ch6").join(exp).display()
-        );
-        for c in &claims {
-            println!(
-                "  [{}] {} — {}",
-                if c.pass { "PASS" } else { "FAIL" },
-                c.claim,
-                c.ours
-            );
-        }
+        super::print_claims(&args.out.join("ch6").join(exp), &claims);
         outcome.claims.extend(claims);
     }
     Ok(outcome)

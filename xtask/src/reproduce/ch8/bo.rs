@@ -4,7 +4,7 @@
 //! against algorithm wall time.
 
 use super::util::{
-    md_table, median, plot_lines, run_batch, write_csv, BatchTrace, Jsonl, Panel, Tag,
+    md_table, median, plot_lines, run_batch, write_csv, BatchTrace, JsonlSink, Panel, Tag,
 };
 use crate::reproduce::{progress, sub_seed, ReproduceArgs};
 use bo_acquisition::Objective;
@@ -62,7 +62,7 @@ pub struct Suite {
 }
 
 pub fn run_suite(args: &ReproduceArgs, spec: SuiteSpec<'_>, dir: &Path) -> anyhow::Result<Suite> {
-    let log = Jsonl::create(&dir.join("runs.jsonl"))?;
+    let log = JsonlSink::create(&dir.join("runs.jsonl"))?;
     let n_run = spec
         .methods
         .iter()

@@ -7,7 +7,7 @@
 //! reported as mean ± sd over repeats.
 
 use super::util::{
-    labels_of, md_table, mean_sd, pair_agreement, pm, uniform_points, write_csv, Jsonl,
+    labels_of, md_table, mean_sd, pair_agreement, pm, uniform_points, write_csv, JsonlSink,
 };
 use super::{Prof, THESIS_T81, THESIS_T82, THESIS_T83};
 use crate::reproduce::{experiment_dir, progress, sub_seed, write_report, Claim, ReproduceArgs};
@@ -70,7 +70,7 @@ fn chain_stats(
 pub fn run(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
     let t0 = Instant::now();
     let dir = experiment_dir(args, "ch8", "e1")?;
-    let log = Jsonl::create(&dir.join("runs.jsonl"))?;
+    let log = JsonlSink::create(&dir.join("runs.jsonl"))?;
     // Jobs: (table, D, N, alpha, repeat).
     let mut jobs = Vec::new();
     for &d in &prof.e1_dims {

@@ -8,7 +8,7 @@
 //! (per-sweep cost is constant), and where it does not reach `N = 1500` its time there is
 //! extrapolated from a log-log fit, both said in the report.
 
-use super::util::{md_table, mean_sd, pair_agreement, plot_lines, write_csv, Jsonl, Panel};
+use super::util::{md_table, mean_sd, pair_agreement, plot_lines, write_csv, JsonlSink, Panel};
 use super::Prof;
 use crate::reproduce::{experiment_dir, progress, sub_seed, write_report, Claim, ReproduceArgs};
 use bo_acquisition::Objective;
@@ -152,7 +152,7 @@ fn loglog_fit(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
 pub fn run(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
     let t_start = Instant::now();
     let dir = experiment_dir(args, "ch8", "e4")?;
-    let log = Jsonl::create(&dir.join("runs.jsonl"))?;
+    let log = JsonlSink::create(&dir.join("runs.jsonl"))?;
     let cores = std::thread::available_parallelism()
         .map(|c| c.get())
         .unwrap_or(1);

@@ -2,7 +2,7 @@
 //! crossover connection of §4; the variance-starvation figure of §1.5 is not run) — spec
 //! ch. 8 §6 E9/E10.
 
-use super::util::{Jsonl, PALETTE};
+use super::util::{JsonlSink, PALETTE};
 use super::Prof;
 use crate::reproduce::{experiment_dir, sub_seed, write_report, Claim, ReproduceArgs};
 use bo_acquisition::Objective;
@@ -19,7 +19,7 @@ use std::time::Instant;
 pub fn e9(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
     let t0 = Instant::now();
     let dir = experiment_dir(args, "ch8", "e9")?;
-    let log = Jsonl::create(&dir.join("runs.jsonl"))?;
+    let log = JsonlSink::create(&dir.join("runs.jsonl"))?;
     let mut fc = AdditiveDrawConfig::ebo_laplace(2, 100);
     fc.groups = GroupRule::Fixed(vec![vec![0], vec![1]]);
     let f = AdditiveGpDraw::new(&fc, sub_seed(args.seed, "e9-fn", 0))?;

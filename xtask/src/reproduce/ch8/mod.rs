@@ -339,18 +339,7 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Outcome> {
             "e10" => e9e10::e10(args)?,
             other => not_run(args, other)?,
         };
-        println!(
-            "ch8 {exp}: wrote {}",
-            args.out.join("ch8").join(exp).display()
-        );
-        for c in &claims {
-            println!(
-                "  [{}] {} — {}",
-                if c.pass { "PASS" } else { "FAIL" },
-                c.claim,
-                c.ours
-            );
-        }
+        super::print_claims(&args.out.join("ch8").join(exp), &claims);
         outcome.claims.extend(claims);
     }
     Ok(outcome)

@@ -1,106 +1,15 @@
-//! Shared plumbing of the ch. 8 experiments: JSONL logs, CSV/markdown tables, statistics,
-//! the structure-recovery metrics of E1/E4 (spec ch. 8 §6 "Metrics"), a batch-BO runner that
+//! Shared plumbing of the ch. 8 experiments (logs, tables and statistics are
+//! [`crate::reproduce::table`]'s): the structure-recovery metrics of E1/E4 (spec ch. 8 §6 "Metrics"), a batch-BO runner that
 //! records best value and algorithm wall time per iteration, and line/partition figures.
 
-use anyhow::Context;
 use bo_acquisition::Objective;
 use ebo_ensemble::BatchOptimizer;
 use plotters::prelude::*;
 use rand::{Rng, RngCore};
-use std::io::Write;
 use std::path::Path;
-use std::sync::Mutex;
+
+pub use crate::reproduce::table::{md_table, mean_sd, median, pm, write_csv, JsonlSink};
 use std::time::Instant;
-
-/// Appends JSON lines to one file (thread-safe).
-pub struct Jsonl {
-    file: Mutex<std::fs::File>,
-}
-
-impl Jsonl {
-    pub fn create(path: &Path) -> anyhow::Result<Self> {
-        let file =
-            std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
-        Ok(Self {
-            file: Mutex::new(file),
-        })
-    }
-
-    pub fn write(&self, v: &serde_json::Value) -> anyhow::Result<()> {
-        let mut f = self.file.lock().expect("log lock");
-        writeln!(f, "{v}")?;
-        Ok(())
-    }
-}
-
-/// Mean and sample SD (0 for one value, NaN for none).
-pub fn mean_sd(v: &[f64]) -> (f64, f64) {
-    if v.is_empty() {
-        return (f64::NAN, f64::NAN);
-    }
-    let n = v.len() as f64;
-    let m = v.iter().sum::<f64>() / n;
-    if v.len() < 2 {
-        return (m, 0.0);
-    }
-    let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1.0);
-    (m, var.sqrt())
-}
-
-/// Median (NaN for none).
-pub fn median(v: &[f64]) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    let mut s = v.to_vec();
-    s.sort_by(|a, b| a.total_cmp(b));
-    let n = s.len();
-    if n % 2 == 1 {
-        s[n / 2]
-    } else {
-        0.5 * (s[n / 2 - 1] + s[n / 2])
-    }
-}
-
-/// `m±s` with two decimals.
-pub fn pm(m: f64, s: f64) -> String {
-    if m.is_finite() {
-        format!("{m:.2}±{s:.2}")
-    } else {
-        "–".into()
-    }
-}
-
-/// Writes a CSV (cells containing commas are quoted).
-pub fn write_csv(path: &Path, header: &[String], rows: &[Vec<String>]) -> anyhow::Result<()> {
-    let q = |c: &String| {
-        if c.contains(',') {
-            format!("\"{c}\"")
-        } else {
-            c.clone()
-        }
-    };
-    let mut s = header.iter().map(q).collect::<Vec<_>>().join(",");
-    s.push('\n');
-    for r in rows {
-        s.push_str(&r.iter().map(q).collect::<Vec<_>>().join(","));
-        s.push('\n');
-    }
-    std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
-}
-
-/// A markdown table.
-pub fn md_table(header: &[String], rows: &[Vec<String>]) -> String {
-    let mut s = format!("| {} |\n|", header.join(" | "));
-    for _ in header {
-        s.push_str("---|");
-    }
-    s.push('\n');
-    for r in rows {
-        s.push_str(&format!("| {} |\n", r.join(" | ")));
-    }
-    s
-}
 
 /// Pairwise agreement of a sampled grouping `z` with the truth `truth` (§6 E1 metrics):
 /// `(together, apart, rand)`: the fraction of truly-together pairs that `z` puts together
@@ -194,7 +103,7 @@ pub fn run_batch(
     batch: usize,
     noise_seed: u64,
     noise_free: bool,
-    log: &Jsonl,
+    log: &JsonlSink,
     tag: &Tag<'_>,
     mut progress: impl FnMut(),
 ) -> anyhow::Result<BatchTrace> {
