@@ -40,11 +40,18 @@ impl Local {
 
 impl Executor for Local {
     fn run_leaves(&self, tasks: &[LeafTask], cfg: &EboConfig, d: usize) -> Vec<Result<LeafResult>> {
+        // Largest leaves first (their Gibbs cost grows like n³), so that a big leaf does not
+        // start last and set the pace alone; results go back to task order. Every worker seeds
+        // itself from its task, so the order cannot change a result.
+        let mut order: Vec<usize> = (0..tasks.len()).collect();
+        order.sort_by_key(|&i| std::cmp::Reverse(tasks[i].y.len()));
         let go = || {
-            tasks
+            let mut out: Vec<(usize, Result<LeafResult>)> = order
                 .par_iter()
-                .map(|t| leaf_worker(t, cfg, d))
-                .collect::<Vec<_>>()
+                .map(|&i| (i, leaf_worker(&tasks[i], cfg, d)))
+                .collect();
+            out.sort_by_key(|p| p.0);
+            out.into_iter().map(|p| p.1).collect::<Vec<_>>()
         };
         match &self.pool {
             Some(p) => p.install(go),

@@ -47,22 +47,6 @@ pub(crate) fn gumbel(rng: &mut impl Rng) -> f64 {
     -(-u.ln()).ln()
 }
 
-/// Index of `argmax_i w_i + G_i` (Gumbel-max sampling from `softmax(w)`); entries `−∞` never
-/// win. `None` if every weight is `−∞` or NaN.
-pub(crate) fn gumbel_argmax(w: &[f64], rng: &mut impl Rng) -> Option<usize> {
-    let mut best: Option<(usize, f64)> = None;
-    for (i, &v) in w.iter().enumerate() {
-        let g = gumbel(rng);
-        if v.is_finite() {
-            let s = v + g;
-            if best.is_none_or(|(_, b)| s > b) {
-                best = Some((i, s));
-            }
-        }
-    }
-    best.map(|(i, _)| i)
-}
-
 /// A prior draw of `(z, k)` (ch. 8 §3.3–3.4): `θ ~ Dir(α)` over `M` labels, `z_d ~ Cat(θ)`
 /// resampled up to 100 times while its group is full (then the first label with room), and
 /// `λ_d ~ Gamma(β0, scale β1)`, `k_d ~ Poisson(λ_d)` clamped to `[k_min, k_max]`.
@@ -128,6 +112,12 @@ struct State<'a> {
     work: Mat<f64>,
     rhs: Mat<f64>,
     scratch: faer::dyn_stack::MemBuffer,
+    /// Reusable `n × n` buffers of the steps (candidate Gram / walked `E_d`, running winner,
+    /// the sum of the other groups, `exp(−|Δ_d|)`).
+    buf_a: Mat<f64>,
+    buf_b: Mat<f64>,
+    buf_base: Mat<f64>,
+    buf_step: Mat<f64>,
     /// `log p(y)` of the current `(z, k)` once a step has computed it: the candidate equal to
     /// the current state (current label in the z step, `k_d` itself in the k step) reuses it
     /// instead of refactorising an unchanged Gram.
@@ -135,30 +125,25 @@ struct State<'a> {
 }
 
 impl<'a> State<'a> {
-    fn absdiff(&self, dim: usize) -> Mat<f64> {
+    /// Writes `E_dim(k) = exp(−k |Δ_dim|)` (L1) or `Δ_dim²` (L2) into the lower triangle of
+    /// `out`.
+    fn fill_cache(&self, dim: usize, k: u32, out: &mut Mat<f64>) {
         let (n, d) = (self.n, self.d);
-        let mut m = Mat::<f64>::zeros(n, n);
         for c in 0..n {
             let xc = self.x[c * d + dim];
             for r in c..n {
-                m[(r, c)] = (self.x[r * d + dim] - xc).abs();
-            }
-        }
-        m
-    }
-
-    fn build_cache(&self, dim: usize, k: u32) -> Mat<f64> {
-        let mut m = self.absdiff(dim);
-        let n = self.n;
-        for c in 0..n {
-            for r in c..n {
-                let a = m[(r, c)];
-                m[(r, c)] = match self.norm {
+                let a = (self.x[r * d + dim] - xc).abs();
+                out[(r, c)] = match self.norm {
                     GroupNorm::L1 => (-f64::from(k) * a).exp(),
                     GroupNorm::L2 => a * a,
                 };
             }
         }
+    }
+
+    fn build_cache(&self, dim: usize, k: u32) -> Mat<f64> {
+        let mut m = Mat::<f64>::zeros(self.n, self.n);
+        self.fill_cache(dim, k, &mut m);
         m
     }
 
@@ -266,47 +251,106 @@ impl<'a> State<'a> {
         loglik_from_chol(&self.work, &self.ys, &mut self.rhs)
     }
 
-    /// `g ⊙ E_dim` (L1 mode: adding `dim` to a group with Gram `g`).
-    fn times_cache(&self, g: &Mat<f64>, e: &Mat<f64>) -> Mat<f64> {
-        let n = self.n;
-        let mut out = Mat::<f64>::zeros(n, n);
-        for c in 0..n {
+    /// Writes `g ⊙ e` into the lower triangle of `out` (L1 mode: adding a dimension with
+    /// cache `e` to a group with Gram `g`).
+    fn times_cache_into(&self, g: &Mat<f64>, e: &Mat<f64>, out: &mut Mat<f64>) {
+        for c in 0..self.n {
             let (gc, ec) = (&g.col_as_slice(c)[c..], &e.col_as_slice(c)[c..]);
             let o = &mut out.col_as_slice_mut(c)[c..];
             for i in 0..o.len() {
                 o[i] = gc[i] * ec[i];
             }
         }
-        out
     }
 
-    /// Sum of the Grams of every non-empty label except `skip`.
-    fn sum_except(&self, skip: Option<usize>) -> Mat<f64> {
+    /// Sum of the Grams of every non-empty label except `skip`, written into the lower
+    /// triangle of `out`.
+    fn sum_except_into(&self, skip: Option<usize>, out: &mut Mat<f64>) {
         let n = self.n;
-        let mut s = Mat::<f64>::zeros(n, n);
+        for c in 0..n {
+            out.col_as_slice_mut(c)[c..].fill(0.0);
+        }
         for (l, g) in self.grams.iter().enumerate() {
             if Some(l) == skip {
                 continue;
             }
             if let Some(g) = g {
-                add_lower(&mut s, g, 1.0);
+                add_lower(out, g, 1.0);
             }
         }
+    }
+
+    /// Sum of the Grams of every non-empty label except `skip`.
+    fn sum_except(&self, skip: Option<usize>) -> Mat<f64> {
+        let mut s = Mat::<f64>::zeros(self.n, self.n);
+        self.sum_except_into(skip, &mut s);
         s
+    }
+
+    /// `log p(y)` of `(base + rest ⊙ e)/kg + σ² I` (`rest = None`: `base + e`) without
+    /// forming the group Gram: the L1 cut-rate candidates (same floating-point operations as
+    /// forming `rest ⊙ e` first).
+    fn loglik_times(
+        &mut self,
+        base: &Mat<f64>,
+        rest: Option<&Mat<f64>>,
+        e: &Mat<f64>,
+        kg: usize,
+    ) -> f64 {
+        let n = self.n;
+        let inv = 1.0 / kg as f64;
+        for c in 0..n {
+            let (b, ec) = (&base.col_as_slice(c)[c..], &e.col_as_slice(c)[c..]);
+            let w = &mut self.work.col_as_slice_mut(c)[c..];
+            match rest {
+                Some(r) => {
+                    let r = &r.col_as_slice(c)[c..];
+                    for i in 0..w.len() {
+                        w[i] = (b[i] + r[i] * ec[i]) * inv;
+                    }
+                }
+                None => {
+                    for i in 0..w.len() {
+                        w[i] = (b[i] + ec[i]) * inv;
+                    }
+                }
+            }
+            w[0] += self.noise;
+        }
+        if cholesky_lower_with(&mut self.work, &mut self.scratch).is_none() {
+            return f64::NEG_INFINITY;
+        }
+        loglik_from_chol(&self.work, &self.ys, &mut self.rhs)
     }
 
     fn n_groups(&self) -> usize {
         self.grams.iter().filter(|g| g.is_some()).count()
     }
 
+    /// Takes a reusable `n × n` buffer out of `slot` (a fresh one if it is missing).
+    fn take_buf(slot: &mut Mat<f64>, n: usize) -> Mat<f64> {
+        let m = std::mem::replace(slot, Mat::new());
+        if m.nrows() == n && m.ncols() == n {
+            m
+        } else {
+            Mat::zeros(n, n)
+        }
+    }
+
+    /// One Gibbs step of `z_dim`. The Gumbel noise of every candidate is drawn up front in
+    /// candidate order, then `argmax_i w_i + G_i` over the finite `w_i` (Gumbel-max sampling from
+    /// `softmax(w)`) is tracked while the candidates are scored, so that only the running best
+    /// candidate's Gram is kept: two reusable buffers instead of one Gram per candidate.
     #[allow(clippy::needless_range_loop)]
     fn step_z(&mut self, dim: usize, cfg: &EboConfig, rng: &mut impl Rng) -> Result<()> {
+        let n = self.n;
         let m_labels = self.grams.len();
         let a = self.z[dim];
         let rest_a = self.dims_of(a, Some(dim));
         let gram_a_minus = (!rest_a.is_empty()).then(|| self.group_gram(&rest_a, None));
         // base = every group with dim removed
-        let mut base = self.sum_except(Some(a));
+        let mut base = Self::take_buf(&mut self.buf_base, n);
+        self.sum_except_into(Some(a), &mut base);
         if let Some(g) = &gram_a_minus {
             add_lower(&mut base, g, 1.0);
         }
@@ -317,85 +361,118 @@ impl<'a> State<'a> {
             }
         }
         let kg_minus = counts.iter().filter(|&&c| c > 0).count();
-        let mut labels = Vec::new();
-        let mut weights = Vec::new();
-        let mut lls = Vec::new();
-        let mut new_grams = Vec::new();
-        for l in 0..m_labels {
-            if counts[l] == 0 || counts[l] >= cfg.dim_limit {
-                continue;
-            }
+        let labels: Vec<usize> = (0..m_labels)
+            .filter(|&l| counts[l] > 0 && counts[l] < cfg.dim_limit)
+            .collect();
+        let empty = (kg_minus < m_labels).then(|| {
+            (0..m_labels)
+                .find(|&l| counts[l] == 0)
+                .expect("some label is empty")
+        });
+        let noise: Vec<f64> = (0..labels.len() + usize::from(empty.is_some()))
+            .map(|_| gumbel(rng))
+            .collect();
+        let mut cand = Self::take_buf(&mut self.buf_a, n);
+        let mut best_gram = Self::take_buf(&mut self.buf_b, n);
+        // (label, perturbed score, log-likelihood) of the running Gumbel-max winner.
+        let mut best: Option<(usize, f64, f64)> = None;
+        let mut offer =
+            |l: usize, w: f64, ll: f64, g: f64, cand: &mut Mat<f64>, bg: &mut Mat<f64>| {
+                if w.is_finite() {
+                    let s = w + g;
+                    if best.is_none_or(|(_, b, _)| s > b) {
+                        best = Some((l, s, ll));
+                        std::mem::swap(cand, bg);
+                    }
+                }
+            };
+        for (i, &l) in labels.iter().enumerate() {
             let taken = if l == a { None } else { self.grams[l].take() };
             let old = if l == a {
                 gram_a_minus.as_ref()
             } else {
                 taken.as_ref()
             };
-            let g_new = match (self.norm, old) {
-                (GroupNorm::L1, Some(g)) => self.times_cache(g, &self.cache[dim]),
+            match (self.norm, old) {
+                (GroupNorm::L1, Some(g)) => self.times_cache_into(g, &self.cache[dim], &mut cand),
                 _ => {
                     let mut dims = self.dims_of(l, Some(dim));
                     dims.push(dim);
-                    self.group_gram(&dims, None)
+                    cand = self.group_gram(&dims, None);
                 }
-            };
+            }
             let ll = match self.cur_ll {
                 // Moving `dim` back to its own group is the current state.
                 Some(cur) if l == a => {
                     #[cfg(debug_assertions)]
-                    check_cached(cur, self.loglik_combo(&base, old, &g_new, kg_minus));
+                    check_cached(cur, self.loglik_combo(&base, old, &cand, kg_minus));
                     cur
                 }
-                _ => self.loglik_combo(&base, old, &g_new, kg_minus),
+                _ => self.loglik_combo(&base, old, &cand, kg_minus),
             };
             if l != a {
                 self.grams[l] = taken;
             }
-            labels.push(l);
-            lls.push(ll);
-            weights.push(ll + (counts[l] as f64 + cfg.alpha).ln());
-            new_grams.push(g_new);
+            let w = ll + (counts[l] as f64 + cfg.alpha).ln();
+            offer(l, w, ll, noise[i], &mut cand, &mut best_gram);
         }
-        if kg_minus < m_labels {
-            let empty = (0..m_labels)
-                .find(|&l| counts[l] == 0)
-                .expect("some label is empty");
-            let g_new = self.group_gram(&[dim], None);
+        if let Some(empty) = empty {
+            match self.norm {
+                // `1 ⊙ E_dim`, exactly what `group_gram(&[dim])` forms in L1 mode.
+                GroupNorm::L1 => copy_lower(&mut cand, &self.cache[dim]),
+                GroupNorm::L2 => cand = self.group_gram(&[dim], None),
+            }
             let ll = match self.cur_ll {
                 // `dim` alone in its group: a new group is the current state (labels are
                 // exchangeable).
                 Some(cur) if counts[a] == 0 => {
                     #[cfg(debug_assertions)]
-                    check_cached(cur, self.loglik_combo(&base, None, &g_new, kg_minus + 1));
+                    check_cached(cur, self.loglik_combo(&base, None, &cand, kg_minus + 1));
                     cur
                 }
-                _ => self.loglik_combo(&base, None, &g_new, kg_minus + 1),
+                _ => self.loglik_combo(&base, None, &cand, kg_minus + 1),
             };
-            lls.push(ll);
             let prior = match cfg.new_group_prior {
                 NewGroupPrior::Collapsed => cfg.alpha.ln() + ((m_labels - kg_minus) as f64).ln(),
                 NewGroupPrior::Single => cfg.alpha.ln(),
             };
-            labels.push(empty);
-            weights.push(ll + prior);
-            new_grams.push(g_new);
+            offer(
+                empty,
+                ll + prior,
+                ll,
+                noise[labels.len()],
+                &mut cand,
+                &mut best_gram,
+            );
         }
-        let pick = gumbel_argmax(&weights, rng).ok_or_else(|| EboError::Numerical {
-            what: "leaf Gibbs step z",
-            reason: format!("no candidate label of dimension {dim} has a finite likelihood"),
-        })?;
-        let l = labels[pick];
-        self.cur_ll = Some(lls[pick]);
+        self.buf_base = base;
+        let Some((l, _, ll)) = best else {
+            return Err(EboError::Numerical {
+                what: "leaf Gibbs step z",
+                reason: format!("no candidate label of dimension {dim} has a finite likelihood"),
+            });
+        };
+        self.cur_ll = Some(ll);
         self.grams[a] = gram_a_minus;
         self.z[dim] = l;
-        self.grams[l] = Some(new_grams.swap_remove(pick));
+        let old = self.grams[l].replace(best_gram);
+        self.buf_a = cand;
+        if let Some(old) = old {
+            self.buf_b = old;
+        }
         Ok(())
     }
 
+    /// One Gibbs step of `k_dim`, with the Gumbel noise drawn up front as in
+    /// [`State::step_z`]. In L1 mode the candidates `E_dim(c)` are walked in one buffer
+    /// (`E(c+1) = E(c) ⊙ exp(−|Δ|)`), the group Gram is never formed per candidate
+    /// ([`State::loglik_times`]), and only the running winner's `E_dim` is copied.
     fn step_k(&mut self, dim: usize, cfg: &EboConfig, rng: &mut impl Rng) -> Result<()> {
+        let n = self.n;
         let g = self.z[dim];
         let dims = self.dims_of(g, None);
-        let base = self.sum_except(Some(g));
+        let mut base = Self::take_buf(&mut self.buf_base, n);
+        self.sum_except_into(Some(g), &mut base);
         let kg = self.n_groups();
         let rest_dims: Vec<usize> = dims.iter().copied().filter(|&x| x != dim).collect();
         let rest_gram = (!rest_dims.is_empty() && self.norm == GroupNorm::L1)
@@ -403,69 +480,99 @@ impl<'a> State<'a> {
         let kd = self.k[dim];
         let lo = kd.saturating_sub(cfg.k_window).max(cfg.k_min);
         let hi = kd.saturating_add(cfg.k_window).min(cfg.k_max);
-        let mut weights = Vec::new();
-        let mut lls = Vec::new();
-        let mut caches = Vec::new();
-        let mut grams = Vec::new();
-        let step = match self.norm {
+        let noise: Vec<f64> = (lo..=hi).map(|_| gumbel(rng)).collect();
+        // (candidate, perturbed score, log-likelihood) of the running Gumbel-max winner.
+        let mut best: Option<(u32, f64, f64)> = None;
+        let prior = |c: u32| log_cut_prior(c, cfg.cut_prior_shape, cfg.cut_prior_scale);
+        let result = match self.norm {
             GroupNorm::L1 => {
-                let mut a = self.absdiff(dim);
-                for cc in 0..self.n {
-                    for r in cc..self.n {
-                        a[(r, cc)] = (-a[(r, cc)]).exp();
+                let mut step = Self::take_buf(&mut self.buf_step, n);
+                let mut walk = Self::take_buf(&mut self.buf_a, n);
+                let mut best_cache = Self::take_buf(&mut self.buf_b, n);
+                self.fill_cache(dim, 1, &mut step);
+                for (i, c) in (lo..=hi).enumerate() {
+                    if i == 0 {
+                        self.fill_cache(dim, c, &mut walk);
+                    } else {
+                        for cc in 0..n {
+                            let s = &step.col_as_slice(cc)[cc..];
+                            let w = &mut walk.col_as_slice_mut(cc)[cc..];
+                            for r in 0..w.len() {
+                                w[r] *= s[r];
+                            }
+                        }
+                    }
+                    let ll = match self.cur_ll {
+                        Some(cur) if c == kd => {
+                            #[cfg(debug_assertions)]
+                            check_cached(
+                                cur,
+                                self.loglik_times(&base, rest_gram.as_ref(), &walk, kg),
+                            );
+                            cur
+                        }
+                        _ => self.loglik_times(&base, rest_gram.as_ref(), &walk, kg),
+                    };
+                    let w = ll + prior(c);
+                    if w.is_finite() {
+                        let s = w + noise[i];
+                        if best.is_none_or(|(_, b, _)| s > b) {
+                            best = Some((c, s, ll));
+                            copy_lower(&mut best_cache, &walk);
+                        }
                     }
                 }
-                a
+                self.buf_step = step;
+                self.buf_a = walk;
+                best.map(|(c, _, ll)| {
+                    // The winner's group Gram, `rest ⊙ E_dim(c)` (or `E_dim(c)` alone).
+                    let mut gram = self.grams[g]
+                        .take()
+                        .filter(|m| m.nrows() == n)
+                        .unwrap_or_else(|| Mat::zeros(n, n));
+                    match &rest_gram {
+                        Some(r) => self.times_cache_into(r, &best_cache, &mut gram),
+                        None => copy_lower(&mut gram, &best_cache),
+                    }
+                    self.grams[g] = Some(gram);
+                    self.buf_b = std::mem::replace(&mut self.cache[dim], best_cache);
+                    (c, ll)
+                })
             }
-            GroupNorm::L2 => Mat::zeros(0, 0),
-        };
-        let mut e_c: Option<Mat<f64>> = None;
-        for c in lo..=hi {
-            let cache = match self.norm {
-                GroupNorm::L1 => {
-                    let next = match e_c.take() {
-                        None => self.build_cache(dim, c),
-                        Some(mut prev) => {
-                            let n = self.n;
-                            for cc in 0..n {
-                                for r in cc..n {
-                                    prev[(r, cc)] *= step[(r, cc)];
-                                }
-                            }
-                            prev
+            GroupNorm::L2 => {
+                let mut best_gram = None;
+                for (i, c) in (lo..=hi).enumerate() {
+                    let gg = self.group_gram(&dims, Some((dim, &self.cache[dim], c)));
+                    let ll = match self.cur_ll {
+                        Some(cur) if c == kd => {
+                            #[cfg(debug_assertions)]
+                            check_cached(cur, self.loglik_combo(&base, None, &gg, kg));
+                            cur
                         }
+                        _ => self.loglik_combo(&base, None, &gg, kg),
                     };
-                    e_c = Some(next.clone());
-                    next
+                    let w = ll + prior(c);
+                    if w.is_finite() {
+                        let s = w + noise[i];
+                        if best.is_none_or(|(_, b, _)| s > b) {
+                            best = Some((c, s, ll));
+                            best_gram = Some(gg);
+                        }
+                    }
                 }
-                GroupNorm::L2 => self.cache[dim].clone(),
-            };
-            let gg = match (&rest_gram, self.norm) {
-                (Some(r), GroupNorm::L1) => self.times_cache(r, &cache),
-                (None, GroupNorm::L1) => cache.clone(),
-                _ => self.group_gram(&dims, Some((dim, &cache, c))),
-            };
-            let ll = match self.cur_ll {
-                Some(cur) if c == kd => {
-                    #[cfg(debug_assertions)]
-                    check_cached(cur, self.loglik_combo(&base, None, &gg, kg));
-                    cur
-                }
-                _ => self.loglik_combo(&base, None, &gg, kg),
-            };
-            lls.push(ll);
-            weights.push(ll + log_cut_prior(c, cfg.cut_prior_shape, cfg.cut_prior_scale));
-            caches.push(cache);
-            grams.push(gg);
-        }
-        let pick = gumbel_argmax(&weights, rng).ok_or_else(|| EboError::Numerical {
+                best.map(|(c, _, ll)| {
+                    self.grams[g] = best_gram;
+                    (c, ll)
+                })
+            }
+        };
+        self.buf_base = base;
+        let (c, ll) = result.ok_or_else(|| EboError::Numerical {
             what: "leaf Gibbs step k",
             reason: format!("no cut rate of dimension {dim} has a finite likelihood"),
         })?;
-        self.k[dim] = lo + pick as u32;
-        self.cur_ll = Some(lls[pick]);
-        self.cache[dim] = caches.swap_remove(pick);
-        self.grams[g] = Some(grams.swap_remove(pick));
+        self.k[dim] = c;
+        self.cur_ll = Some(ll);
         Ok(())
     }
 }
@@ -479,6 +586,13 @@ fn check_cached(cached: f64, fresh: f64) {
             || (cached == f64::NEG_INFINITY && fresh == f64::NEG_INFINITY),
         "cached log-likelihood {cached} of the current state differs from a fresh one {fresh}"
     );
+}
+
+/// Copies the lower triangle of `src` into `dst`.
+fn copy_lower(dst: &mut Mat<f64>, src: &Mat<f64>) {
+    for c in 0..src.nrows() {
+        dst.col_as_slice_mut(c)[c..].copy_from_slice(&src.col_as_slice(c)[c..]);
+    }
 }
 
 fn add_lower(dst: &mut Mat<f64>, src: &Mat<f64>, w: f64) {
@@ -532,6 +646,10 @@ pub fn leaf_gibbs(
         work: Mat::zeros(n, n),
         rhs: Mat::zeros(n, 1),
         scratch: cholesky_scratch(n),
+        buf_a: Mat::new(),
+        buf_b: Mat::new(),
+        buf_base: Mat::new(),
+        buf_step: Mat::new(),
         cur_ll: None,
     };
     st.cache = (0..d).map(|dd| st.build_cache(dd, st.k[dd])).collect();
@@ -685,6 +803,10 @@ pub fn sample_z_step(
         work: Mat::zeros(n, n),
         rhs: Mat::zeros(n, 1),
         scratch: cholesky_scratch(n),
+        buf_a: Mat::new(),
+        buf_b: Mat::new(),
+        buf_base: Mat::new(),
+        buf_step: Mat::new(),
         cur_ll: None,
     };
     st.cache = (0..d).map(|dd| st.build_cache(dd, st.k[dd])).collect();

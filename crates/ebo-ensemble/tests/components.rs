@@ -381,3 +381,47 @@ fn simulated_makespan_is_the_greedy_schedule() {
         assert!(m <= total / p as f64 + 0.028 + 1e-12, "LPT bound");
     }
 }
+
+#[test]
+fn local_executor_runs_big_leaves_first_but_returns_results_in_task_order() {
+    use ebo_ensemble::{leaf_worker, Executor, LeafTask, Local};
+    let d = 2;
+    let cfg = EboConfig {
+        gibbs_sweeps: 1,
+        opt_n: 50,
+        local_max_evals: 5,
+        ..EboConfig::illustration2d()
+    };
+    // Sizes deliberately out of order (and one empty leaf) so the size-sorted schedule differs
+    // from task order.
+    let tasks: Vec<LeafTask> = [5usize, 40, 0, 25, 12]
+        .iter()
+        .enumerate()
+        .map(|(j, &n)| {
+            let xs = points(n, d, 30 + j as u64);
+            LeafTask {
+                leaf: j,
+                iteration: 3,
+                lo: vec![0.0; d],
+                hi: vec![1.0; d],
+                x: xs.iter().flatten().copied().collect(),
+                y: xs.iter().map(|x| (4.0 * x[0]).sin() + x[1]).collect(),
+                quota: 3,
+                z0: vec![0, 1],
+                k0: vec![5, 5],
+                f_star: 3.0,
+            }
+        })
+        .collect();
+    let got = Local::with_threads(2).unwrap().run_leaves(&tasks, &cfg, d);
+    assert_eq!(got.len(), tasks.len());
+    for (t, r) in tasks.iter().zip(got) {
+        let r = r.unwrap();
+        assert_eq!(r.leaf, t.leaf);
+        // The same task run alone gives the same result: the schedule cannot change it.
+        let alone = leaf_worker(t, &cfg, d).unwrap();
+        assert_eq!(r.cands, alone.cands);
+        assert_eq!(r.z, alone.z);
+        assert_eq!(r.k, alone.k);
+    }
+}
