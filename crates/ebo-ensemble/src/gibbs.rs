@@ -211,6 +211,12 @@ impl<'a> State<'a> {
             }
             self.work[(c, c)] += self.noise;
         }
+        self.loglik_of_work()
+    }
+
+    /// `log p(y)` of the covariance in `work`'s lower triangle (−∞ when it is not positive
+    /// definite).
+    fn loglik_of_work(&mut self) -> f64 {
         if cholesky_lower_with(&mut self.work, &mut self.scratch).is_none() {
             return f64::NEG_INFINITY;
         }
@@ -245,10 +251,7 @@ impl<'a> State<'a> {
             }
             w[0] += self.noise;
         }
-        if cholesky_lower_with(&mut self.work, &mut self.scratch).is_none() {
-            return f64::NEG_INFINITY;
-        }
-        loglik_from_chol(&self.work, &self.ys, &mut self.rhs)
+        self.loglik_of_work()
     }
 
     /// Writes `g ⊙ e` into the lower triangle of `out` (L1 mode: adding a dimension with
@@ -317,10 +320,7 @@ impl<'a> State<'a> {
             }
             w[0] += self.noise;
         }
-        if cholesky_lower_with(&mut self.work, &mut self.scratch).is_none() {
-            return f64::NEG_INFINITY;
-        }
-        loglik_from_chol(&self.work, &self.ys, &mut self.rhs)
+        self.loglik_of_work()
     }
 
     fn n_groups(&self) -> usize {

@@ -29,6 +29,16 @@ impl JsonlSink {
     }
 }
 
+/// What identifies a run in an experiment's JSONL log.
+pub struct RunTag<'a> {
+    /// The problem (objective) name.
+    pub problem: &'a str,
+    /// The method's table label.
+    pub method: &'a str,
+    /// The repeat index.
+    pub repeat: usize,
+}
+
 /// Mean and sample standard deviation (SD 0 for one value, both NaN for none).
 pub fn mean_sd(v: &[f64]) -> (f64, f64) {
     if v.is_empty() {

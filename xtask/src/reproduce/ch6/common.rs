@@ -9,7 +9,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::path::Path;
 
-pub use crate::reproduce::table::{csv_table, md_table, mean_sd, pm, JsonlSink};
+pub use crate::reproduce::table::{csv_table, md_table, mean_sd, pm, JsonlSink, RunTag};
 use std::time::Instant;
 
 /// A method of a ch. 6 table: a BO acquisition that runs, or one reported as not run.
@@ -186,13 +186,6 @@ impl Trace {
             .chain(self.f_rec.iter().flatten())
             .fold(self.best_init, |a, &b| a.max(b))
     }
-}
-
-/// What identifies a run in the JSONL log.
-pub struct RunTag<'a> {
-    pub problem: &'a str,
-    pub method: &'a str,
-    pub repeat: usize,
 }
 
 /// One BO run of `budget.iterations` iterations after telling the shared initial design

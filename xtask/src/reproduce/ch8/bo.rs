@@ -4,7 +4,7 @@
 //! against algorithm wall time.
 
 use super::util::{
-    md_table, median, plot_lines, run_batch, write_csv, BatchTrace, JsonlSink, Panel, Tag,
+    md_table, median, plot_lines, run_batch, write_csv, BatchTrace, JsonlSink, Panel, RunTag,
 };
 use crate::reproduce::{progress, sub_seed, ReproduceArgs};
 use bo_acquisition::Objective;
@@ -129,7 +129,7 @@ pub fn run_suite(args: &ReproduceArgs, spec: SuiteSpec<'_>, dir: &Path) -> anyho
                                 noise_seed,
                                 spec.noise_free,
                                 &log,
-                                &Tag {
+                                &RunTag {
                                     problem: pname,
                                     method: label,
                                     repeat: r,

@@ -8,7 +8,7 @@ use plotters::prelude::*;
 use rand::{Rng, RngCore};
 use std::path::Path;
 
-pub use crate::reproduce::table::{md_table, mean_sd, median, pm, write_csv, JsonlSink};
+pub use crate::reproduce::table::{md_table, mean_sd, median, pm, write_csv, JsonlSink, RunTag};
 use std::time::Instant;
 
 /// Pairwise agreement of a sampled grouping `z` with the truth `truth` (§6 E1 metrics):
@@ -82,13 +82,6 @@ pub struct BatchTrace {
     pub failures: usize,
 }
 
-/// What identifies a run in the JSONL log.
-pub struct Tag<'a> {
-    pub problem: &'a str,
-    pub method: &'a str,
-    pub repeat: usize,
-}
-
 /// Tells the initial design, then runs `iterations` batches of `batch` points: every point is
 /// evaluated with a noise stream keyed by `(noise_seed, t, b)` (so every method sees the same
 /// noise at the same iteration and batch slot), in parallel. `noise_free` gives the
@@ -104,7 +97,7 @@ pub fn run_batch(
     noise_seed: u64,
     noise_free: bool,
     log: &JsonlSink,
-    tag: &Tag<'_>,
+    tag: &RunTag<'_>,
     mut progress: impl FnMut(),
 ) -> anyhow::Result<BatchTrace> {
     use rayon::prelude::*;
