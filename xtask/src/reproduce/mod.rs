@@ -202,3 +202,20 @@ pub fn print_claims(dir: &Path, claims: &[Claim]) {
         );
     }
 }
+
+/// Line colours of every reproduction figure (the matplotlib "tab10" cycle).
+pub const PALETTE: [plotters::style::RGBColor; 10] = {
+    use plotters::style::RGBColor;
+    [
+        RGBColor(31, 119, 180),
+        RGBColor(255, 127, 14),
+        RGBColor(44, 160, 44),
+        RGBColor(214, 39, 40),
+        RGBColor(148, 103, 189),
+        RGBColor(140, 86, 75),
+        RGBColor(227, 119, 194),
+        RGBColor(127, 127, 127),
+        RGBColor(188, 189, 34),
+        RGBColor(23, 190, 207),
+    ]
+};

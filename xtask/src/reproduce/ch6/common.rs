@@ -5,6 +5,8 @@
 use anyhow::Context;
 use bo_acquisition::prelude::*;
 use plotters::prelude::*;
+
+use crate::reproduce::PALETTE;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::path::Path;
@@ -265,19 +267,6 @@ pub struct Curve {
     pub mean: Vec<f64>,
     pub sd: Vec<f64>,
 }
-
-const PALETTE: [RGBColor; 10] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-    RGBColor(127, 127, 127),
-    RGBColor(188, 189, 34),
-    RGBColor(23, 190, 207),
-];
 
 /// A PNG with one panel per `(title, y label, curves)`, each curve with its ±1 SD band.
 pub fn plot_panels(

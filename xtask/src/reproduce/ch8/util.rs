@@ -5,6 +5,8 @@
 use bo_acquisition::Objective;
 use ebo_ensemble::BatchOptimizer;
 use plotters::prelude::*;
+
+pub use crate::reproduce::PALETTE;
 use rand::{Rng, RngCore};
 use std::path::Path;
 
@@ -176,17 +178,6 @@ pub fn noise_rng(seed: u64, t: u64, b: u64) -> rand_chacha::ChaCha8Rng {
     let _ = r.next_u64();
     r
 }
-
-pub const PALETTE: [RGBColor; 8] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-    RGBColor(127, 127, 127),
-];
 
 /// One panel of a line figure: title, x label, y label, curves `(label, points)`.
 pub struct Panel {
