@@ -5,6 +5,7 @@ use crate::ebo::{BatchOptimizer, Failure};
 use crate::error::{check_finite, ensure, EboError, Result};
 use crate::laplace::cholesky_lower;
 use crate::rng::{stream, Purpose};
+use crate::sobol::Sobol;
 use bo_acquisition::{from_unit, to_unit};
 use faer::Mat;
 use gp_core::fit::{fit_ml2, Ml2Options};
@@ -263,17 +264,17 @@ impl BatchOptimizer for Cem {
 pub struct TurboConfig {
     /// Initial design size per (re)start (`2D` if `None`).
     pub n_init: Option<usize>,
-    /// Initial side length (0.8).
+    /// Initial side length `L_init` (0.8).
     pub length_init: f64,
-    /// Restart below this (0.5⁷).
+    /// Restart below this, `L_min` (2⁻⁷).
     pub length_min: f64,
-    /// Largest side length (1.6).
+    /// Largest side length `L_max` (1.6).
     pub length_max: f64,
-    /// Successes before expanding (3).
+    /// Successes before expanding, `τ_succ` (3).
     pub success_tolerance: usize,
     /// Candidates per Thompson draw (`min(100 D, 5000)` if `None`).
     pub n_candidates: Option<usize>,
-    /// The GP is fitted to at most this many points nearest to the centre [I] (exact GP cost).
+    /// The GP is fitted to at most this many points nearest to the centre \[I\] (exact GP cost).
     pub max_gp_points: usize,
     /// Seed.
     pub seed: u64,
@@ -294,38 +295,176 @@ impl Default for TurboConfig {
     }
 }
 
-/// The `i`-th point (from 1) of the Halton sequence in `d` dims.
-fn halton(i: u64, d: usize) -> Vec<f64> {
-    let mut primes = Vec::with_capacity(d);
-    let mut c = 2u64;
-    while primes.len() < d {
-        if primes.iter().all(|p| c % p != 0) {
-            primes.push(c);
+/// Length-scale range of TuRBO's GP (the reference implementation's constraint
+/// `[0.005, 2.0]` on the unit cube), applied to the fitted ARD length scales before they shape
+/// the trust region.
+const TURBO_LENGTHSCALE_RANGE: (f64, f64) = (0.005, 2.0);
+
+/// What one batch did to the trust region ([`TrustRegion::update`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TrustRegionEvent {
+    /// Counters moved, `L` unchanged.
+    None,
+    /// `τ_succ` consecutive successes: `L ← min(2L, L_max)`.
+    Expanded,
+    /// `τ_fail` consecutive failures: `L ← L/2`.
+    Shrunk,
+    /// `L` fell below `L_min`: the region restarts at `L_init` with fresh data.
+    Restarted,
+}
+
+/// The trust-region state of TuRBO-1 (Eriksson et al. 2019, §2): side length `L` and the
+/// success / failure counters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrustRegion {
+    /// Side length `L` (before the ARD weights).
+    pub length: f64,
+    /// Consecutive successful batches.
+    pub successes: usize,
+    /// Consecutive failed batches.
+    pub failures: usize,
+    /// Restarts so far.
+    pub restarts: usize,
+}
+
+impl TrustRegion {
+    /// A fresh region of side `L_init`.
+    pub fn new(config: &TurboConfig) -> Self {
+        Self {
+            length: config.length_init,
+            successes: 0,
+            failures: 0,
+            restarts: 0,
         }
-        c += 1;
     }
-    primes
-        .iter()
-        .map(|&b| {
-            let (mut f, mut r, mut k) = (1.0, 0.0, i);
-            while k > 0 {
-                f /= b as f64;
-                r += f * (k % b) as f64;
-                k /= b;
+
+    /// `τ_fail = ceil(max(4/B, D/B))` for batch size `B` and dimension `D`.
+    pub fn failure_tolerance(batch: usize, dim: usize) -> usize {
+        let b = batch.max(1) as f64;
+        ((4.0 / b).max(dim as f64 / b)).ceil() as usize
+    }
+
+    /// A batch is a success if its best value beats the region's best by more than
+    /// `10⁻³ |best|` (the paper's "improves upon the incumbent" with the reference
+    /// implementation's tolerance).
+    pub fn is_success(batch_best: f64, best_before: f64) -> bool {
+        batch_best > best_before + 1e-3 * best_before.abs()
+    }
+
+    /// Counter logic after one batch of size `batch`: a success increments the success
+    /// counter and zeroes the failure counter, a failure the opposite; `τ_succ` successes
+    /// double `L` (capped at `L_max`) and zero the counter, `τ_fail` failures halve `L` and
+    /// zero the counter; `L < L_min` restarts the region at `L_init` with both counters zero.
+    pub fn update(
+        &mut self,
+        success: bool,
+        batch: usize,
+        dim: usize,
+        config: &TurboConfig,
+    ) -> TrustRegionEvent {
+        if success {
+            self.successes += 1;
+            self.failures = 0;
+        } else {
+            self.successes = 0;
+            self.failures += 1;
+        }
+        let mut event = TrustRegionEvent::None;
+        if self.successes >= config.success_tolerance {
+            self.length = (2.0 * self.length).min(config.length_max);
+            self.successes = 0;
+            event = TrustRegionEvent::Expanded;
+        } else if self.failures >= Self::failure_tolerance(batch, dim) {
+            self.length /= 2.0;
+            self.failures = 0;
+            event = TrustRegionEvent::Shrunk;
+        }
+        if self.length < config.length_min {
+            self.restarts += 1;
+            self.length = config.length_init;
+            self.successes = 0;
+            self.failures = 0;
+            event = TrustRegionEvent::Restarted;
+        }
+        event
+    }
+
+    /// The region's box `[lo, hi]` in the unit cube around `center`: side `L · w_i` per
+    /// dimension with `w = ℓ / (Π_j ℓ_j)^{1/D}` from the ARD length scales `ℓ` (clamped to
+    /// `[0.005, 2]`), clipped to `[0, 1]`.
+    pub fn bounds(&self, center: &[f64], lengthscales: &[f64]) -> (Vec<f64>, Vec<f64>) {
+        let d = center.len();
+        let (a, b) = TURBO_LENGTHSCALE_RANGE;
+        let ls: Vec<f64> = lengthscales.iter().map(|v| v.clamp(a, b)).collect();
+        let gmean = (ls.iter().map(|v| v.ln()).sum::<f64>() / d as f64).exp();
+        let half: Vec<f64> = ls.iter().map(|v| v / gmean * self.length / 2.0).collect();
+        let lo = (0..d).map(|j| (center[j] - half[j]).max(0.0)).collect();
+        let hi = (0..d).map(|j| (center[j] + half[j]).min(1.0)).collect();
+        (lo, hi)
+    }
+}
+
+/// A Latin hypercube of `n` points in `[0, 1]^d` (TuRBO's initial design): in every
+/// coordinate, one point uniformly inside each of the `n` cells of width `1/n`.
+pub fn latin_hypercube(n: usize, d: usize, rng: &mut impl Rng) -> Vec<Vec<f64>> {
+    let mut pts = vec![vec![0.0; d]; n];
+    for j in 0..d {
+        let mut perm: Vec<usize> = (0..n).collect();
+        for i in (1..n).rev() {
+            perm.swap(i, rng.random_range(0..=i));
+        }
+        for (p, &c) in pts.iter_mut().zip(&perm) {
+            p[j] = (c as f64 + rng.random::<f64>()) / n as f64;
+        }
+    }
+    pts
+}
+
+/// TuRBO-1 candidates (Eriksson et al. 2019, §2 and the reference implementation): `n_cand`
+/// points of a scrambled Sobol' sequence ([`crate::sobol`]) mapped into `[lo, hi]`; each
+/// coordinate of a candidate takes the Sobol' value with probability `min(1, 20/D)` and keeps
+/// the centre's value otherwise (at least one coordinate always changes).
+pub fn turbo_candidates(
+    center: &[f64],
+    lo: &[f64],
+    hi: &[f64],
+    n_cand: usize,
+    rng: &mut impl Rng,
+) -> Result<Vec<Vec<f64>>> {
+    let d = center.len();
+    let mut sobol = Sobol::scrambled(d, rng)?;
+    let p_perturb = (20.0 / d as f64).min(1.0);
+    (0..n_cand)
+        .map(|_| {
+            let u = sobol.next_point()?;
+            let mut mask: Vec<bool> = (0..d).map(|_| rng.random::<f64>() <= p_perturb).collect();
+            if !mask.iter().any(|&m| m) {
+                mask[rng.random_range(0..d)] = true;
             }
-            r
+            Ok((0..d)
+                .map(|j| {
+                    if mask[j] {
+                        lo[j] + u[j] * (hi[j] - lo[j])
+                    } else {
+                        center[j]
+                    }
+                })
+                .collect())
         })
         .collect()
 }
 
-/// TuRBO-1: one trust region centred at the best point, side lengths `L · w_i` with
-/// `w = ℓ / (Π ℓ)^{1/D}` from an ARD Matérn-5/2 GP, Thompson sampling over quasi-random
-/// candidates in the region (each coordinate perturbed with probability `min(1, 20/D)`),
-/// success/failure counters (expand ×2 after `τ_s` successes, halve after
-/// `τ_f = ceil(max(4/B, D/B))` failures) and a restart when `L < L_min`.
+/// TuRBO-1 (Eriksson et al. 2019): one trust region centred at the best point of the current
+/// restart, side lengths `L · w_i` with `w = ℓ / (Π ℓ)^{1/D}` from an ARD Matérn-5/2 GP
+/// (standardised `y`, type-II ML), Thompson sampling over [`turbo_candidates`] (scrambled
+/// Sobol' points; each batch point is the argmax of one joint posterior draw, without
+/// repeats), the success/failure counters of [`TrustRegion`] (`τ_succ = 3`,
+/// `τ_fail = ceil(max(4/B, D/B))`, `L_init = 0.8`, `L_min = 2⁻⁷`, `L_max = 1.6`) and a restart
+/// with a fresh Latin-hypercube design when `L < L_min`.
 ///
-/// Gap: the candidates are a randomly shifted Halton sequence, not the scrambled Sobol
-/// sequence of the paper.
+/// \[I\]: the initial design of a (re)start is handed out as Latin hypercubes of the asked batch
+/// size until `n_init` points of the restart are told; the GP sees at most `max_gp_points`
+/// observations nearest to the centre.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Turbo {
     config: TurboConfig,
@@ -334,17 +473,14 @@ pub struct Turbo {
     y: Vec<f64>,
     /// Index of the first observation of the current restart.
     start: usize,
-    length: f64,
-    successes: usize,
-    failures_count: usize,
+    region: TrustRegion,
     iteration: u64,
     pending: Option<Pending>,
     failures: Vec<Failure>,
-    restarts: usize,
 }
 
 impl Turbo {
-    /// A fresh run on `bounds`.
+    /// A fresh run on `bounds` (at most [`crate::sobol::MAX_DIM`] dimensions).
     pub fn new(bounds: Vec<(f64, f64)>, config: TurboConfig) -> Result<Self> {
         ensure(
             config.length_min > 0.0
@@ -358,30 +494,48 @@ impl Turbo {
                 )
             },
         )?;
+        ensure(
+            config.success_tolerance >= 1,
+            "TurboConfig::success_tolerance",
+            || "0: must be ≥ 1".into(),
+        )?;
+        ensure(
+            !bounds.is_empty() && bounds.len() <= crate::sobol::MAX_DIM,
+            "TuRBO dimension",
+            || {
+                format!(
+                    "{}: the Sobol' candidates support 1..={} dimensions",
+                    bounds.len(),
+                    crate::sobol::MAX_DIM
+                )
+            },
+        )?;
         Ok(Self {
-            length: config.length_init,
+            region: TrustRegion::new(&config),
             config,
             bounds,
             x: Vec::new(),
             y: Vec::new(),
             start: 0,
-            successes: 0,
-            failures_count: 0,
             iteration: 0,
             pending: None,
             failures: Vec::new(),
-            restarts: 0,
         })
     }
 
     /// Current trust-region side length `L`.
     pub fn length(&self) -> f64 {
-        self.length
+        self.region.length
+    }
+
+    /// The trust-region state.
+    pub fn region(&self) -> &TrustRegion {
+        &self.region
     }
 
     /// Number of restarts so far.
     pub fn restarts(&self) -> usize {
-        self.restarts
+        self.region.restarts
     }
 
     fn n_init(&self) -> usize {
@@ -393,9 +547,7 @@ impl Turbo {
         let mut rng = stream(self.config.seed, self.iteration + 1, 0, Purpose::Baseline);
         let local_n = self.y.len() - self.start;
         if local_n < self.n_init() {
-            return Ok((0..n)
-                .map(|_| (0..d).map(|_| rng.random()).collect())
-                .collect());
+            return Ok(latin_hypercube(n, d, &mut rng));
         }
         let (xs, ys) = (&self.x[self.start..], &self.y[self.start..]);
         let ib = (0..ys.len())
@@ -432,41 +584,13 @@ impl Turbo {
             .iter()
             .map(|v| v.exp())
             .collect();
-        let gmean = (ls.iter().map(|v| v.ln()).sum::<f64>() / d as f64).exp();
-        let w: Vec<f64> = ls.iter().map(|v| v / gmean).collect();
-        let lo: Vec<f64> = (0..d)
-            .map(|j| (center[j] - w[j] * self.length / 2.0).max(0.0))
-            .collect();
-        let hi: Vec<f64> = (0..d)
-            .map(|j| (center[j] + w[j] * self.length / 2.0).min(1.0))
-            .collect();
+        let (lo, hi) = self.region.bounds(&center, &ls);
         let n_cand = self
             .config
             .n_candidates
             .unwrap_or((100 * d).min(5000))
             .max(n);
-        let shift: Vec<f64> = (0..d).map(|_| rng.random()).collect();
-        let p_perturb = (20.0 / d as f64).min(1.0);
-        let offset = rng.random_range(0..1_000_000u64);
-        let cands: Vec<Vec<f64>> = (0..n_cand)
-            .map(|i| {
-                let h = halton(offset + i as u64 + 1, d);
-                let mut mask: Vec<bool> = (0..d).map(|_| rng.random::<f64>() < p_perturb).collect();
-                if !mask.iter().any(|&m| m) {
-                    mask[rng.random_range(0..d)] = true;
-                }
-                (0..d)
-                    .map(|j| {
-                        if mask[j] {
-                            let u = (h[j] + shift[j]).fract();
-                            lo[j] + u * (hi[j] - lo[j])
-                        } else {
-                            center[j]
-                        }
-                    })
-                    .collect()
-            })
-            .collect();
+        let cands = turbo_candidates(&center, &lo, &hi, n_cand, &mut rng)?;
         let cm = Mat::from_fn(n_cand, d, |i, j| cands[i][j]);
         let samples = gp.sample_posterior(cm.as_ref(), n, &mut rng)?;
         let mut taken = vec![false; n_cand];
@@ -492,28 +616,12 @@ impl Turbo {
                 .fold(f64::NEG_INFINITY, f64::max);
         let local_before = self.y.len() - self.start - p.ys.iter().flatten().count();
         if local_before >= self.n_init() {
-            let tau_fail = ((4.0 / b as f64).max(d as f64 / b as f64)).ceil() as usize;
-            if batch_best > best_before + 1e-3 * best_before.abs() {
-                self.successes += 1;
-                self.failures_count = 0;
-            } else {
-                self.successes = 0;
-                self.failures_count += 1;
-            }
-            if self.successes >= self.config.success_tolerance {
-                self.length = (2.0 * self.length).min(self.config.length_max);
-                self.successes = 0;
-            } else if self.failures_count >= tau_fail {
-                self.length /= 2.0;
-                self.failures_count = 0;
-            }
-            if self.length < self.config.length_min {
+            let success = TrustRegion::is_success(batch_best, best_before);
+            if self.region.update(success, b, d, &self.config) == TrustRegionEvent::Restarted {
                 tracing::info!(
-                    restart = self.restarts + 1,
+                    restart = self.region.restarts,
                     "TuRBO trust region collapsed; restarting"
                 );
-                self.restarts += 1;
-                self.length = self.config.length_init;
                 self.start = self.y.len();
             }
         }

@@ -18,8 +18,7 @@
 //! Everything works on the unit cube; asked and told points are in the objective's units.
 //!
 //! Not implemented yet: the sparse tile back-ends of §3.3 (`TileCoding`, `MondrianGrid`; the
-//! exact Laplace back-end, their `L → ∞` limit and the default, is), per-layer cut counts;
-//! the SVGP baselines keep kernel hyper-parameters fixed (no SGD on them, §7 [I]).
+//! exact Laplace back-end, their `L → ∞` limit and the default, is), per-layer cut counts.
 
 #![warn(missing_docs)]
 
@@ -39,6 +38,7 @@ pub mod mondrian;
 pub mod mpi_exec;
 pub mod rng;
 pub mod skl;
+pub mod sobol;
 pub mod svgp;
 pub mod sync;
 

@@ -1,19 +1,37 @@
 //! Sparse variational GP (Hensman, Fusi, Lawrence 2013, "GPs for big data") and the BO-SVI /
 //! BO-Add-SVI baselines of ch. 8 §7.
 //!
+//! Kernel: `κ(x, x') = s² · κ_L(x, x')` with `κ_L` the additive Laplace kernel of
+//! [`AdditiveLaplace`] (unit variance, per-dimension rates `k_d`), noise variance `σ²`.
 //! `q(u) = N(m, S)` over the function values at `M` inducing inputs `Z` (a random subset of
 //! the data, fixed). Bound (§7):
 //! `L = Σ_i [ln N(y_i | a_iᵀm, σ²) − (k_ii − a_iᵀk_i + a_iᵀ S a_i)/(2σ²)] − KL(q(u) ‖ p(u))`,
-//! `a_i = K_mm⁻¹ k_i`. `q(u)` is fitted by natural-gradient steps on minibatches: with
-//! natural parameters `θ₁ = S⁻¹m`, `Θ₂ = S⁻¹`, the minibatch estimate of the optimum is
-//! `Θ̂₂ = K⁻¹ + (n/b) K⁻¹K_mb K_bm K⁻¹/σ²`, `θ̂₁ = (n/b) K⁻¹ K_mb y_b / σ²`, and a step of size
-//! `ρ` is `θ ← (1 − ρ) θ + ρ θ̂` (for the Gaussian likelihood a full-batch step with `ρ = 1`
-//! lands on the optimum, Titsias' bound). Prediction
-//! `μ = a_*ᵀ m`, `σ² = k_** − a_*ᵀ k_* + a_*ᵀ S a_*`.
+//! `a_i = K_mm⁻¹ k_i`; its minibatch estimator scales the sum over a batch of `b` by `n/b`.
 //!
-//! Simplification (allowed by §7 [I]): kernel hyper-parameters are fixed (no momentum SGD on
-//! their log values) and inducing inputs are not optimised; the acquisition is the
-//! random-search part of §3.5 (no L-BFGS refinement of a block).
+//! Fitting (§7: "natural-gradient steps on (m, S) plus momentum SGD on kernel log-parameters
+//! with inducing points fixed"): each iteration draws a minibatch and
+//! 1. takes a natural-gradient step on `q(u)`: with natural parameters `θ₁ = S⁻¹m`,
+//!    `Θ₂ = S⁻¹`, the minibatch estimate of the optimum is
+//!    `Θ̂₂ = K⁻¹ + (n/b) K⁻¹K_mb K_bm K⁻¹/σ²`, `θ̂₁ = (n/b) K⁻¹ K_mb y_b / σ²`, and a step of size
+//!    `ρ` is `θ ← (1 − ρ) θ + ρ θ̂` (for the Gaussian likelihood a full-batch step with `ρ = 1`
+//!    lands on the optimum, Titsias' bound);
+//! 2. takes a momentum-SGD step (`v ← μ v + η g`, `φ ← φ + v`) on the log-parameters
+//!    `φ = (ln k_1 … ln k_D, ln s², ln σ²)` along the analytic gradient `g` of the minibatch
+//!    bound at fixed `(m, S)` ([`Svgp::elbo_grad`]), divided by `n` (the bound per
+//!    observation \[I\]: the §7 step 0.1 on the raw sum, whose gradient grows with `n`, diverges),
+//!    each coordinate's step capped at `0.5` \[I\], and the result clamped to a box.
+//!
+//! Prediction `μ = a_*ᵀ m`, `σ² = k_** − a_*ᵀ k_* + a_*ᵀ S a_*`. The acquisition is `η` with
+//! `f*` minimised by §3.5's block-coordinate search over the kernel's groups (random points
+//! per block, then projected L-BFGS-B from the best of them).
+//!
+//! ## Gradient of the bound (fixed `m`, `S`)
+//! With `A = K⁻¹K_mb`, `r = y − Aᵀm`, `β = K⁻¹m`, `B = K⁻¹SA`, `c = n/b`, a kernel parameter
+//! enters through `K_mb`, `K = K_mm` and `k_ii`:
+//! `∂L = ⟨∂K_mb, G_mb⟩ + ⟨∂K, G_mm⟩ − (c/2σ²) Σ_i ∂k_ii`, where
+//! `G_mb = (c/σ²)(β rᵀ + A − B)` and
+//! `G_mm = (c/σ²)(B Aᵀ − β (A r)ᵀ − ½ A Aᵀ) − ½ (K⁻¹ − K⁻¹SK⁻¹ − ββᵀ)`;
+//! `∂L/∂ln σ² = c Σ_i [−½ + (r_i² + k_ii − a_iᵀk_i + a_iᵀSa_i)/(2σ²)]`.
 
 use crate::config::GroupNorm;
 use crate::ebo::{BatchOptimizer, Failure};
@@ -25,17 +43,28 @@ use faer::linalg::triangular_solve::{
     solve_lower_triangular_in_place, solve_upper_triangular_in_place,
 };
 use faer::{Mat, Par};
+use gp_core::optim::{minimize_bounded, LbfgsbOptions};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-/// A sparse variational GP with a fixed [`AdditiveLaplace`] kernel (unit prior variance).
+/// Relative jitter: `K_mm = s² (C_mm + 10⁻⁸ I)`.
+const JITTER: f64 = 1e-8;
+
+/// Box of the log-parameters during SGD \[I\]: rates `k_d ∈ [10⁻², 10³]`, `s² ∈ [10⁻⁴, 10⁴]`,
+/// `σ² ∈ [10⁻⁸, 10⁴]` (unit-cube inputs, `y` in its own units).
+const LOG_RATE_RANGE: (f64, f64) = (-4.605_170_185_988_091, 6.907_755_278_982_137);
+const LOG_SIGNAL_RANGE: (f64, f64) = (-9.210_340_371_976_184, 9.210_340_371_976_184);
+const LOG_NOISE_RANGE: (f64, f64) = (-18.420_680_743_952_367, 9.210_340_371_976_184);
+
+/// A sparse variational GP with an [`AdditiveLaplace`] kernel times a signal variance.
 #[derive(Debug, Clone)]
 pub struct Svgp {
     kernel: AdditiveLaplace,
+    signal_var: f64,
     /// Inducing inputs (unit cube).
     z: Vec<Vec<f64>>,
     noise_var: f64,
-    /// `L Lᵀ = K_mm + jitter I`.
+    /// `L Lᵀ = K_mm`.
     l: Mat<f64>,
     /// `K_mm⁻¹`.
     kinv: Mat<f64>,
@@ -45,6 +74,8 @@ pub struct Svgp {
     /// Moment parameters (kept in sync).
     mean: Vec<f64>,
     cov: Mat<f64>,
+    /// `ln |S|`.
+    ln_det_s: f64,
 }
 
 fn chol(a: &Mat<f64>, what: &'static str) -> Result<Mat<f64>> {
@@ -75,9 +106,59 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
+/// Adds `w · ∂κ_L(a, b)/∂ln k_d` into `grad[d]` for every `d`; returns `κ_L(a, b)`.
+fn kernel_with_rate_grad(
+    k: &AdditiveLaplace,
+    a: &[f64],
+    b: &[f64],
+    w: f64,
+    grad: &mut [f64],
+) -> f64 {
+    let kg = k.groups.len() as f64;
+    let mut value = 0.0;
+    for g in &k.groups {
+        match k.norm {
+            GroupNorm::L1 => {
+                let s: f64 = g.iter().map(|&d| k.rates[d] * (a[d] - b[d]).abs()).sum();
+                let c = (-s).exp() / kg;
+                value += c;
+                for &d in g {
+                    grad[d] -= w * c * k.rates[d] * (a[d] - b[d]).abs();
+                }
+            }
+            GroupNorm::L2 => {
+                let s2: f64 = g
+                    .iter()
+                    .map(|&d| (k.rates[d] * (a[d] - b[d])).powi(2))
+                    .sum();
+                let r = s2.sqrt();
+                let c = (-r).exp() / kg;
+                value += c;
+                if r > 0.0 {
+                    for &d in g {
+                        grad[d] -= w * c * (k.rates[d] * (a[d] - b[d])).powi(2) / r;
+                    }
+                }
+            }
+        }
+    }
+    value
+}
+
 impl Svgp {
-    /// A model with inducing inputs `z`, `q(u) = p(u)` (`m = 0`, `S = K_mm`).
+    /// A model with unit signal variance, inducing inputs `z`, `q(u) = p(u)` (`m = 0`,
+    /// `S = K_mm`).
     pub fn new(kernel: AdditiveLaplace, z: Vec<Vec<f64>>, noise_var: f64) -> Result<Self> {
+        Self::with_signal(kernel, 1.0, z, noise_var)
+    }
+
+    /// [`Svgp::new`] with signal variance `s²`.
+    pub fn with_signal(
+        kernel: AdditiveLaplace,
+        signal_var: f64,
+        z: Vec<Vec<f64>>,
+        noise_var: f64,
+    ) -> Result<Self> {
         ensure(!z.is_empty(), "Svgp inducing points", || {
             "none given".into()
         })?;
@@ -86,24 +167,52 @@ impl Svgp {
             "Svgp noise_var",
             || format!("{noise_var} must be positive"),
         )?;
+        ensure(
+            signal_var > 0.0 && signal_var.is_finite(),
+            "Svgp signal_var",
+            || format!("{signal_var} must be positive"),
+        )?;
+        ensure(
+            kernel.rates.iter().all(|r| *r > 0.0 && r.is_finite()),
+            "Svgp kernel rates",
+            || format!("{:?} must be positive", kernel.rates),
+        )?;
         let m = z.len();
-        let jitter = 1e-8;
-        let kmm = Mat::from_fn(m, m, |i, j| {
-            kernel.eval(&z[i], &z[j]) + if i == j { jitter } else { 0.0 }
-        });
-        let l = chol(&kmm, "SVGP K_mm")?;
-        let kinv = inverse_from_chol(&l);
-        Ok(Self {
+        let mut gp = Self {
             kernel,
+            signal_var,
             z,
             noise_var,
-            l,
-            prec: kinv.clone(),
-            kinv,
+            l: Mat::zeros(m, m),
+            kinv: Mat::zeros(m, m),
             theta1: vec![0.0; m],
+            prec: Mat::zeros(m, m),
             mean: vec![0.0; m],
-            cov: kmm,
-        })
+            cov: Mat::zeros(m, m),
+            ln_det_s: 0.0,
+        };
+        let kmm = gp.refresh_kmm()?;
+        gp.prec = gp.kinv.clone();
+        gp.cov = kmm;
+        gp.ln_det_s = (0..m).map(|i| 2.0 * gp.l[(i, i)].ln()).sum();
+        Ok(gp)
+    }
+
+    /// Recomputes `L` and `K⁻¹` from the current kernel; returns `K_mm`.
+    fn refresh_kmm(&mut self) -> Result<Mat<f64>> {
+        let m = self.z.len();
+        let mut kmm = Mat::<f64>::zeros(m, m);
+        for j in 0..m {
+            kmm[(j, j)] = self.signal_var * (self.kernel.eval(&self.z[j], &self.z[j]) + JITTER);
+            for i in j + 1..m {
+                let v = self.signal_var * self.kernel.eval(&self.z[i], &self.z[j]);
+                kmm[(i, j)] = v;
+                kmm[(j, i)] = v;
+            }
+        }
+        self.l = chol(&kmm, "SVGP K_mm")?;
+        self.kinv = inverse_from_chol(&self.l);
+        Ok(kmm)
     }
 
     /// Number of inducing points.
@@ -111,36 +220,99 @@ impl Svgp {
         self.z.len()
     }
 
-    /// The kernel.
+    /// The kernel (unit variance part).
     pub fn kernel(&self) -> &AdditiveLaplace {
         &self.kernel
     }
 
+    /// Signal variance `s²`.
+    pub fn signal_var(&self) -> f64 {
+        self.signal_var
+    }
+
+    /// Noise variance `σ²`.
+    pub fn noise_var(&self) -> f64 {
+        self.noise_var
+    }
+
+    /// Variational mean `m` and covariance `S` of `q(u)`.
+    pub fn q(&self) -> (&[f64], &Mat<f64>) {
+        (&self.mean, &self.cov)
+    }
+
+    /// The log-parameters `(ln k_1 … ln k_D, ln s², ln σ²)`.
+    pub fn log_params(&self) -> Vec<f64> {
+        let mut p: Vec<f64> = self.kernel.rates.iter().map(|r| r.ln()).collect();
+        p.push(self.signal_var.ln());
+        p.push(self.noise_var.ln());
+        p
+    }
+
+    /// Sets the log-parameters (order of [`Svgp::log_params`]) keeping `q(u) = N(m, S)`.
+    pub fn set_log_params(&mut self, p: &[f64]) -> Result<()> {
+        let d = self.kernel.rates.len();
+        if p.len() != d + 2 {
+            return Err(EboError::DimensionMismatch {
+                what: "SVGP log-parameters",
+                expected: d + 2,
+                got: p.len(),
+            });
+        }
+        check_finite("SVGP log-parameters", p)?;
+        let old = (self.kernel.rates.clone(), self.signal_var, self.noise_var);
+        for (r, v) in self.kernel.rates.iter_mut().zip(p) {
+            *r = v.exp();
+        }
+        self.signal_var = p[d].exp();
+        self.noise_var = p[d + 1].exp();
+        if let Err(e) = self.refresh_kmm() {
+            (self.kernel.rates, self.signal_var, self.noise_var) = old;
+            self.refresh_kmm()?;
+            return Err(e);
+        }
+        Ok(())
+    }
+
+    /// `κ(a, b) = s² κ_L(a, b)`.
+    fn k(&self, a: &[f64], b: &[f64]) -> f64 {
+        self.signal_var * self.kernel.eval(a, b)
+    }
+
     /// `K_mm⁻¹ k(Z, x)` for every `x` of `xs`, as columns (M × b).
     fn a_cols(&self, xs: &[&[f64]]) -> Mat<f64> {
+        self.kmb_and_a(xs).1
+    }
+
+    /// `K_mb = k(Z, xs)` and `A = K_mm⁻¹ K_mb`.
+    fn kmb_and_a(&self, xs: &[&[f64]]) -> (Mat<f64>, Mat<f64>) {
         let m = self.z.len();
-        let mut a = Mat::from_fn(m, xs.len(), |i, c| self.kernel.eval(&self.z[i], xs[c]));
+        let kmb = Mat::from_fn(m, xs.len(), |i, c| self.k(&self.z[i], xs[c]));
+        let mut a = kmb.clone();
         solve_lower_triangular_in_place(self.l.as_ref(), a.as_mut(), Par::Seq);
         solve_upper_triangular_in_place(self.l.transpose(), a.as_mut(), Par::Seq);
-        a
+        (kmb, a)
     }
 
     /// One natural-gradient step of size `rho` on the minibatch `(xb, yb)` drawn from `n`
     /// observations.
     pub fn natural_step(&mut self, xb: &[&[f64]], yb: &[f64], n: usize, rho: f64) -> Result<()> {
-        let m = self.z.len();
         let b = yb.len();
         ensure(b > 0 && xb.len() == b, "Svgp minibatch", || {
             format!("{} inputs and {b} outputs", xb.len())
         })?;
-        let scale = n as f64 / b as f64 / self.noise_var;
-        // K_mb: A = K⁻¹ K_mb, then K⁻¹ K_mb K_bm K⁻¹ = A Aᵀ.
         let a = self.a_cols(xb);
+        self.natural_step_with(&a, yb, n, rho)
+    }
+
+    fn natural_step_with(&mut self, a: &Mat<f64>, yb: &[f64], n: usize, rho: f64) -> Result<()> {
+        let m = self.z.len();
+        let b = yb.len();
+        let scale = n as f64 / b as f64 / self.noise_var;
         for i in 0..m {
             let t1: f64 = (0..b).map(|c| a[(i, c)] * yb[c]).sum::<f64>() * scale;
             self.theta1[i] = (1.0 - rho) * self.theta1[i] + rho * t1;
         }
-        let aat = &a * a.transpose();
+        let aat = a * a.transpose();
         for i in 0..m {
             for j in 0..m {
                 let target = self.kinv[(i, j)] + scale * aat[(i, j)];
@@ -149,6 +321,7 @@ impl Svgp {
         }
         let lp = chol(&self.prec, "SVGP S⁻¹")?;
         self.cov = inverse_from_chol(&lp);
+        self.ln_det_s = -(0..m).map(|i| 2.0 * lp[(i, i)].ln()).sum::<f64>();
         self.mean = matvec(&self.cov, &self.theta1);
         Ok(())
     }
@@ -164,9 +337,7 @@ impl Svgp {
         }
         let quad = dot(&self.mean, &matvec(&self.kinv, &self.mean));
         let ldk: f64 = (0..m).map(|i| 2.0 * self.l[(i, i)].ln()).sum();
-        let ls = chol(&self.cov, "SVGP S")?;
-        let lds: f64 = (0..m).map(|i| 2.0 * ls[(i, i)].ln()).sum();
-        Ok(0.5 * (tr + quad - m as f64 + ldk - lds))
+        Ok(0.5 * (tr + quad - m as f64 + ldk - self.ln_det_s))
     }
 
     /// The bound of §7 on all of `(x, y)`.
@@ -178,8 +349,8 @@ impl Svgp {
         for (c, xi) in x.iter().enumerate() {
             let ac: Vec<f64> = a.col(c).iter().copied().collect();
             let mu = dot(&ac, &self.mean);
-            let ki: Vec<f64> = self.z.iter().map(|zj| self.kernel.eval(zj, xi)).collect();
-            let kii = self.kernel.eval(xi, xi);
+            let ki: Vec<f64> = self.z.iter().map(|zj| self.k(zj, xi)).collect();
+            let kii = self.k(xi, xi);
             let qii = dot(&ac, &ki);
             let sa = matvec(&self.cov, &ac);
             let r = y[c] - mu;
@@ -190,13 +361,153 @@ impl Svgp {
         Ok(sum - self.kl()?)
     }
 
+    /// The minibatch estimate of the bound, `(n/b) Σ_{i∈batch} ℓ_i − KL`, and its analytic
+    /// gradient with respect to [`Svgp::log_params`] at fixed `q(u)` (module docs). With the
+    /// whole data set and `n = b` it is the bound itself.
+    pub fn elbo_grad(&self, xb: &[&[f64]], yb: &[f64], n: usize) -> Result<(f64, Vec<f64>)> {
+        let b = yb.len();
+        ensure(b > 0 && xb.len() == b, "Svgp minibatch", || {
+            format!("{} inputs and {b} outputs", xb.len())
+        })?;
+        let (kmb, a) = self.kmb_and_a(xb);
+        self.elbo_grad_with(&kmb, &a, xb, yb, n)
+    }
+
+    fn elbo_grad_with(
+        &self,
+        kmb: &Mat<f64>,
+        a: &Mat<f64>,
+        xb: &[&[f64]],
+        yb: &[f64],
+        n: usize,
+    ) -> Result<(f64, Vec<f64>)> {
+        let m = self.z.len();
+        let b = yb.len();
+        let d = self.kernel.rates.len();
+        let s2n = self.noise_var;
+        let c = n as f64 / b as f64;
+        let beta = matvec(&self.kinv, &self.mean);
+        let sa = &self.cov * a;
+        let bm = &self.kinv * &sa;
+        // Per-point terms.
+        let mut value = 0.0;
+        let mut dnoise = 0.0;
+        let mut r = vec![0.0; b];
+        for i in 0..b {
+            let (mut mu, mut q, mut asa) = (0.0, 0.0, 0.0);
+            for j in 0..m {
+                mu += a[(j, i)] * self.mean[j];
+                q += a[(j, i)] * kmb[(j, i)];
+                asa += a[(j, i)] * sa[(j, i)];
+            }
+            r[i] = yb[i] - mu;
+            let rest = r[i] * r[i] + self.signal_var - q + asa;
+            value += -0.5 * (LN_2PI + s2n.ln()) - rest / (2.0 * s2n);
+            dnoise += -0.5 + rest / (2.0 * s2n);
+        }
+        value = c * value - self.kl()?;
+        dnoise *= c;
+        // G_mb = (c/σ²)(β rᵀ + A − B).
+        let g_mb = Mat::from_fn(m, b, |j, i| {
+            c / s2n * (beta[j] * r[i] + a[(j, i)] - bm[(j, i)])
+        });
+        // G_mm = (c/σ²)(B Aᵀ − β (A r)ᵀ − ½ A Aᵀ) − ½ (K⁻¹ − K⁻¹SK⁻¹ − ββᵀ).
+        let ar = matvec(a, &r);
+        let bat = &bm * a.transpose();
+        let aat = a * a.transpose();
+        let ksk = &self.kinv * &self.cov * &self.kinv;
+        let g_mm = Mat::from_fn(m, m, |j, l| {
+            c / s2n * (bat[(j, l)] - beta[j] * ar[l] - 0.5 * aat[(j, l)])
+                - 0.5 * (self.kinv[(j, l)] - ksk[(j, l)] - beta[j] * beta[l])
+        });
+        let mut grad = vec![0.0; d + 2];
+        // Rates: ∂K = s² ∂C (the jitter does not depend on k). Signal variance: ∂K_mb = K_mb,
+        // ∂K = K_mm (jitter included), ∂k_ii = k_ii.
+        let mut gr = vec![0.0; d];
+        let mut gs = 0.0;
+        for i in 0..b {
+            for j in 0..m {
+                let w = g_mb[(j, i)] * self.signal_var;
+                gs += w * kernel_with_rate_grad(&self.kernel, &self.z[j], xb[i], w, &mut gr);
+            }
+        }
+        // ∂K is symmetric with a constant diagonal: pairs j < l count G_jl + G_lj.
+        for j in 0..m {
+            gs += g_mm[(j, j)] * self.signal_var * (1.0 + JITTER);
+            for l in j + 1..m {
+                let w = (g_mm[(j, l)] + g_mm[(l, j)]) * self.signal_var;
+                let kv = kernel_with_rate_grad(&self.kernel, &self.z[j], &self.z[l], w, &mut gr);
+                gs += w * kv;
+            }
+        }
+        grad[..d].copy_from_slice(&gr);
+        grad[d] = gs - c / (2.0 * s2n) * b as f64 * self.signal_var;
+        grad[d + 1] = dnoise;
+        Ok((value, grad))
+    }
+
+    /// One iteration of §7's fit on the minibatch `(xb, yb)` of `n` observations: a
+    /// natural-gradient step of size `rho` on `q(u)`, then (if `hyper` is given) a
+    /// momentum-SGD step on the log-parameters along `∇L/n` (module docs), clamped to the
+    /// parameter box (a step whose `K_mm` is not positive definite is rejected: parameters
+    /// kept, velocity zeroed). Returns the minibatch bound estimate before the hyper-parameter step
+    /// (`None` without one).
+    pub fn svi_step(
+        &mut self,
+        xb: &[&[f64]],
+        yb: &[f64],
+        n: usize,
+        rho: f64,
+        hyper: Option<&mut Momentum>,
+    ) -> Result<Option<f64>> {
+        let b = yb.len();
+        ensure(b > 0 && xb.len() == b, "Svgp minibatch", || {
+            format!("{} inputs and {b} outputs", xb.len())
+        })?;
+        let (kmb, a) = self.kmb_and_a(xb);
+        self.natural_step_with(&a, yb, n, rho)?;
+        let Some(mom) = hyper else {
+            return Ok(None);
+        };
+        let (value, grad) = self.elbo_grad_with(&kmb, &a, xb, yb, n)?;
+        let d = self.kernel.rates.len();
+        if mom.velocity.len() != d + 2 {
+            mom.velocity = vec![0.0; d + 2];
+        }
+        let mut p = self.log_params();
+        for (k, (pk, gk)) in p.iter_mut().zip(&grad).enumerate() {
+            let v = (mom.momentum * mom.velocity[k] + mom.step * gk / n as f64)
+                .clamp(-mom.max_step, mom.max_step);
+            mom.velocity[k] = v;
+            let (lo, hi) = if k < d {
+                LOG_RATE_RANGE
+            } else if k == d {
+                LOG_SIGNAL_RANGE
+            } else {
+                LOG_NOISE_RANGE
+            };
+            let new = (*pk + v).clamp(lo, hi);
+            if new != *pk + v {
+                mom.velocity[k] = 0.0;
+            }
+            *pk = new;
+        }
+        if let Err(e) = self.set_log_params(&p) {
+            // K_mm of the proposed parameters is numerically singular (e.g. all rates tiny):
+            // keep the current parameters and restart the momentum.
+            tracing::debug!(error = %e, "SVGP hyper-parameter step rejected");
+            mom.velocity.fill(0.0);
+        }
+        Ok(Some(value))
+    }
+
     /// Posterior mean and latent variance of `f(x)`.
     pub fn predict(&self, x: &[f64]) -> (f64, f64) {
         let a = self.a_cols(&[x]);
         let ac: Vec<f64> = a.col(0).iter().copied().collect();
-        let k: Vec<f64> = self.z.iter().map(|zj| self.kernel.eval(zj, x)).collect();
+        let k: Vec<f64> = self.z.iter().map(|zj| self.k(zj, x)).collect();
         let mu = dot(&ac, &self.mean);
-        let var = self.kernel.eval(x, x) - dot(&ac, &k) + dot(&ac, &matvec(&self.cov, &ac));
+        let var = self.k(x, x) - dot(&ac, &k) + dot(&ac, &matvec(&self.cov, &ac));
         (mu, var.max(0.0))
     }
 
@@ -204,44 +515,114 @@ impl Svgp {
     pub fn eta_many(&self, xs: &[Vec<f64>], f_star: f64) -> Vec<f64> {
         let refs: Vec<&[f64]> = xs.iter().map(|v| v.as_slice()).collect();
         let a = self.a_cols(&refs);
+        let sa = &self.cov * &a;
         xs.iter()
             .enumerate()
             .map(|(c, x)| {
-                let ac: Vec<f64> = a.col(c).iter().copied().collect();
-                let k: Vec<f64> = self.z.iter().map(|zj| self.kernel.eval(zj, x)).collect();
-                let mu = dot(&ac, &self.mean);
-                let var = (self.kernel.eval(x, x) - dot(&ac, &k)
-                    + dot(&ac, &matvec(&self.cov, &ac)))
-                .max(0.0);
+                let (mut mu, mut q, mut asa) = (0.0, 0.0, 0.0);
+                for j in 0..self.z.len() {
+                    mu += a[(j, c)] * self.mean[j];
+                    q += a[(j, c)] * self.k(&self.z[j], x);
+                    asa += a[(j, c)] * sa[(j, c)];
+                }
+                let var = (self.k(x, x) - q + asa).max(0.0);
                 (f_star - mu) / (var + self.noise_var).sqrt()
             })
             .collect()
     }
 }
 
+/// Momentum-SGD state for the kernel log-parameters (§7: step 0.1, momentum 0.9).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Momentum {
+    /// Step size `η`.
+    pub step: f64,
+    /// Momentum `μ`.
+    pub momentum: f64,
+    /// Velocity `v` (resized to the parameter count on first use).
+    pub velocity: Vec<f64>,
+    /// Largest change of one log-parameter per step, `|v_k| ≤ max_step` \[I\] (0.5: the
+    /// minibatch gradients of a bound far from its optimum are large, and without a cap the
+    /// first steps throw `σ²` and `s²` orders of magnitude away).
+    pub max_step: f64,
+}
+
+impl Momentum {
+    /// Zero velocity.
+    pub fn new(step: f64, momentum: f64) -> Self {
+        Self {
+            step,
+            momentum,
+            velocity: Vec::new(),
+            max_step: 0.5,
+        }
+    }
+}
+
+impl Svgp {
+    /// The minibatch estimate `(n/b) Σ_{i∈batch} ℓ_i − KL` of the bound on `(x, y)` drawn from
+    /// `n` observations (the bound itself when `(x, y)` is all of the data and `n = b`).
+    pub fn elbo_estimate(&self, x: &[Vec<f64>], y: &[f64], n: usize) -> Result<f64> {
+        ensure(
+            !y.is_empty() && x.len() == y.len(),
+            "Svgp minibatch",
+            || format!("{} inputs and {} outputs", x.len(), y.len()),
+        )?;
+        let kl = self.kl()?;
+        let data = self.elbo(x, y)? + kl;
+        Ok(n as f64 / y.len() as f64 * data - kl)
+    }
+}
+
+fn default_true() -> bool {
+    true
+}
+fn default_hyper_step() -> f64 {
+    0.1
+}
+fn default_momentum() -> f64 {
+    0.9
+}
+fn default_max_step() -> f64 {
+    0.5
+}
+fn default_one() -> f64 {
+    1.0
+}
+fn default_local_max_evals() -> usize {
+    60
+}
+fn default_eval_points() -> usize {
+    1000
+}
+
 /// BO-SVI / BO-Add-SVI settings (ch. 8 §7; E5 uses 100 iterations, push/rover 500).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SviConfig {
-    /// Additive kernel with a random grouping per outer loop (BO-Add-SVI) or one isotropic
-    /// group (BO-SVI).
+    /// Additive kernel with a random grouping per outer loop (BO-Add-SVI) or one group over
+    /// all dimensions (BO-SVI).
     pub additive: bool,
     /// Inducing points (200), a random subset of the data.
     pub n_inducing: usize,
-    /// Minibatch size (100).
+    /// Minibatch size (100); the data term is scaled by `n / minibatch`.
     pub minibatch: usize,
-    /// Natural-gradient iterations per BO step (BO-SVI: 500, or 100 in E5).
+    /// BO-SVI: iterations per BO step (500, or 100 in E5).
     pub iterations: usize,
     /// BO-Add-SVI: random groupings tried per BO step (3), each with `inner_iterations`.
     pub outer_loops: usize,
     /// BO-Add-SVI: iterations per grouping (50).
     pub inner_iterations: usize,
-    /// Natural-gradient step size (0.1).
+    /// Natural-gradient step size `ρ` on `q(u)` (0.1).
     pub step: f64,
-    /// Laplace rate per dimension of the kernel [I] (fixed).
-    pub rate: u32,
+    /// Initial Laplace rate `k_d` of every dimension (unit cube) \[I\]. `None`: the kernel
+    /// distance of two uniform points is about 1 — `k_d = sqrt(6/D)` for BO-SVI (one L2
+    /// group over `D` dims, `E‖Δ‖² = D/6`) and `k_d = 1` for BO-Add-SVI (L1 groups of at
+    /// most `dim_limit` dims, `E|Δ_d| = 1/3`); a rate of 10 in 60 dims makes every pair of
+    /// points independent and leaves SGD no gradient.
+    pub rate: Option<f64>,
     /// Largest group of the random groupings (3).
     pub dim_limit: usize,
-    /// Observation noise sd.
+    /// Observation noise sd in the units of `y` (the initial `σ`).
     pub noise_sd: f64,
     /// `f*` of `η`.
     pub f_star: f64,
@@ -249,11 +630,40 @@ pub struct SviConfig {
     pub opt_n: usize,
     /// Seed.
     pub seed: u64,
+    /// Momentum SGD on the kernel log-parameters (rates, `s²`, `σ²`); `false` keeps them at
+    /// their initial values.
+    #[serde(default = "default_true")]
+    pub learn_hyper: bool,
+    /// SGD step size on the log-parameters (0.1, on the bound per observation).
+    #[serde(default = "default_hyper_step")]
+    pub hyper_step: f64,
+    /// SGD momentum (0.9).
+    #[serde(default = "default_momentum")]
+    pub momentum: f64,
+    /// Cap on the change of one log-parameter per SGD step \[I\] (0.5; [`Momentum::max_step`]).
+    #[serde(default = "default_max_step")]
+    pub hyper_max_step: f64,
+    /// Initial signal variance `s²` (1).
+    #[serde(default = "default_one")]
+    pub signal_var: f64,
+    /// Objective evaluations of the L-BFGS-B refinement per block of the acquisition (§3.5).
+    #[serde(default = "default_local_max_evals")]
+    pub local_max_evals: usize,
+    /// BO-Add-SVI: observations (a random subset, the same for every grouping) on which the
+    /// groupings' bounds are estimated and compared \[I\].
+    #[serde(default = "default_eval_points")]
+    pub eval_points: usize,
+    /// Fit the SVGP to `(y − mean)/sd` (and `η` with `f*` mapped likewise) \[I\]; `false` puts
+    /// the zero-mean prior on raw `y` like EBO's parity default (§9 item 15). On by default:
+    /// §7 does not say, and with raw rewards far from 0 the zero-mean model spends `s²` and
+    /// `σ²` on the offset.
+    #[serde(default = "default_true")]
+    pub standardize_y: bool,
 }
 
 impl SviConfig {
     /// The §7 settings: 200 inducing points, minibatch 100, 500 iterations (BO-SVI) or
-    /// 3 × 50 (BO-Add-SVI), step 0.1.
+    /// 3 × 50 (BO-Add-SVI), natural-gradient step 0.1, SGD step 0.1 with momentum 0.9.
     pub fn new(additive: bool, noise_sd: f64, f_star: f64) -> Self {
         Self {
             additive,
@@ -263,17 +673,26 @@ impl SviConfig {
             outer_loops: 3,
             inner_iterations: 50,
             step: 0.1,
-            rate: 10,
+            rate: None,
             dim_limit: 3,
             noise_sd,
             f_star,
             opt_n: 1000,
             seed: 0,
+            learn_hyper: true,
+            hyper_step: 0.1,
+            momentum: 0.9,
+            hyper_max_step: 0.5,
+            signal_var: 1.0,
+            local_max_evals: 60,
+            eval_points: 1000,
+            standardize_y: true,
         }
     }
 }
 
-/// BO-SVI / BO-Add-SVI as an ask/tell batch optimiser (ch. 8 §7).
+/// BO-SVI / BO-Add-SVI as an ask/tell batch optimiser (ch. 8 §7). The kernel
+/// log-parameters learnt at one BO step start the next one.
 #[derive(Debug, Clone)]
 pub struct SviOptimizer {
     config: SviConfig,
@@ -283,6 +702,8 @@ pub struct SviOptimizer {
     iteration: u64,
     pending: Vec<Vec<f64>>,
     failures: Vec<Failure>,
+    /// Log-parameters of the last model (warm start).
+    hyper: Option<Vec<f64>>,
 }
 
 /// A random grouping with groups of at most `limit` dims.
@@ -307,6 +728,9 @@ fn random_groups(d: usize, limit: usize, rng: &mut impl Rng) -> Vec<usize> {
 impl SviOptimizer {
     /// A fresh run.
     pub fn new(bounds: Vec<(f64, f64)>, config: SviConfig) -> Result<Self> {
+        ensure(!bounds.is_empty(), "SviOptimizer bounds", || {
+            "no dimensions".into()
+        })?;
         ensure(
             config.n_inducing >= 1 && config.minibatch >= 1,
             "SviConfig",
@@ -317,6 +741,36 @@ impl SviOptimizer {
             "SviConfig::step",
             || format!("{} must lie in (0, 1]", config.step),
         )?;
+        ensure(
+            config.hyper_step > 0.0 && config.hyper_step.is_finite(),
+            "SviConfig::hyper_step",
+            || format!("{} must be positive", config.hyper_step),
+        )?;
+        ensure(
+            (0.0..1.0).contains(&config.momentum),
+            "SviConfig::momentum",
+            || format!("{} must lie in [0, 1)", config.momentum),
+        )?;
+        ensure(
+            config.hyper_max_step > 0.0 && config.hyper_max_step.is_finite(),
+            "SviConfig::hyper_max_step",
+            || format!("{} must be positive", config.hyper_max_step),
+        )?;
+        ensure(
+            config.signal_var > 0.0 && config.signal_var.is_finite(),
+            "SviConfig::signal_var",
+            || format!("{} must be positive", config.signal_var),
+        )?;
+        ensure(
+            config.noise_sd > 0.0 && config.noise_sd.is_finite(),
+            "SviConfig::noise_sd",
+            || format!("{} must be positive", config.noise_sd),
+        )?;
+        if let Some(r) = config.rate {
+            ensure(r > 0.0 && r.is_finite(), "SviConfig::rate", || {
+                format!("{r} must be positive")
+            })?;
+        }
         Ok(Self {
             config,
             bounds,
@@ -325,10 +779,45 @@ impl SviOptimizer {
             iteration: 0,
             pending: Vec::new(),
             failures: Vec::new(),
+            hyper: None,
         })
     }
 
-    fn fit(&self, z: &[usize], iterations: usize, rng: &mut impl Rng) -> Result<Svgp> {
+    /// `(mean, sd)` with `y = mean + sd · ỹ` for the model's outputs `ỹ` (`(0, 1)` unless
+    /// `standardize_y`; sd 1 for fewer than 2 or constant observations).
+    pub fn y_scaling(&self) -> (f64, f64) {
+        let n = self.y.len();
+        if !self.config.standardize_y || n < 2 {
+            return (0.0, 1.0);
+        }
+        let mean = self.y.iter().sum::<f64>() / n as f64;
+        let var = self.y.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64;
+        let sd = var.sqrt();
+        (mean, if sd > 0.0 && sd.is_finite() { sd } else { 1.0 })
+    }
+
+    /// The log-parameters `(ln k_1 … ln k_D, ln s², ln σ²)` the next model starts from (model
+    /// units, [`SviOptimizer::y_scaling`]): the last model's, or the configured start.
+    pub fn log_params(&self) -> Vec<f64> {
+        self.hyper.clone().unwrap_or_else(|| {
+            let d = self.bounds.len();
+            let rate = self.config.rate.unwrap_or(if self.config.additive {
+                1.0
+            } else {
+                (6.0 / d as f64).sqrt()
+            });
+            let sd = self.y_scaling().1;
+            let mut p = vec![rate.ln(); d];
+            p.push(self.config.signal_var.ln());
+            p.push((self.config.noise_sd / sd).powi(2).ln());
+            p
+        })
+    }
+
+    /// A model of grouping `z` trained for `iterations` §7 iterations on the model outputs
+    /// `ys` from the current log-parameters, with fresh inducing inputs (a random subset of
+    /// the data).
+    fn fit(&self, z: &[usize], iterations: usize, ys: &[f64], rng: &mut impl Rng) -> Result<Svgp> {
         let d = self.bounds.len();
         let n = self.x.len();
         let norm = if self.config.additive {
@@ -336,7 +825,11 @@ impl SviOptimizer {
         } else {
             GroupNorm::L2
         };
-        let kernel = AdditiveLaplace::new(z, &vec![self.config.rate; d], norm);
+        let p = self.log_params();
+        let mut kernel = AdditiveLaplace::new(z, &vec![1; d], norm);
+        for (r, v) in kernel.rates.iter_mut().zip(&p) {
+            *r = v.exp();
+        }
         let mut idx: Vec<usize> = (0..n).collect();
         let m = self.config.n_inducing.min(n);
         for i in 0..m {
@@ -344,35 +837,47 @@ impl SviOptimizer {
             idx.swap(i, j);
         }
         let inducing: Vec<Vec<f64>> = idx[..m].iter().map(|&i| self.x[i].clone()).collect();
-        let noise = self.config.noise_sd * self.config.noise_sd;
-        let mut gp = Svgp::new(kernel, inducing, noise)?;
+        let mut gp = Svgp::with_signal(kernel, p[d].exp(), inducing, p[d + 1].exp())?;
         let b = self.config.minibatch.min(n);
+        let mut mom = Momentum::new(self.config.hyper_step, self.config.momentum);
+        mom.max_step = self.config.hyper_max_step;
         for _ in 0..iterations {
             let batch: Vec<usize> = (0..b).map(|_| rng.random_range(0..n)).collect();
             let xb: Vec<&[f64]> = batch.iter().map(|&i| self.x[i].as_slice()).collect();
-            let yb: Vec<f64> = batch.iter().map(|&i| self.y[i]).collect();
-            gp.natural_step(&xb, &yb, n, self.config.step)?;
+            let yb: Vec<f64> = batch.iter().map(|&i| ys[i]).collect();
+            let hyper = self.config.learn_hyper.then_some(&mut mom);
+            gp.svi_step(&xb, &yb, n, self.config.step, hyper)?;
         }
         Ok(gp)
     }
 
-    /// The model of the next BO step: BO-SVI fits one isotropic model; BO-Add-SVI draws
-    /// `outer_loops` random groupings and keeps the one with the best bound.
+    /// The model of the next BO step: BO-SVI trains one model whose single group holds every
+    /// dimension; BO-Add-SVI draws `outer_loops` random groupings, trains each for
+    /// `inner_iterations`, and keeps the one with the best bound (estimated on one random
+    /// subset of `eval_points` observations shared by all groupings). The model is in the
+    /// units of [`SviOptimizer::y_scaling`].
     pub fn model(&self, rng: &mut impl Rng) -> Result<Svgp> {
         let d = self.bounds.len();
+        let n = self.x.len();
+        ensure(n >= 1, "SVGP model", || "no observations yet".into())?;
+        let (mean, sd) = self.y_scaling();
+        let yt: Vec<f64> = self.y.iter().map(|v| (v - mean) / sd).collect();
         if !self.config.additive {
-            return self.fit(&vec![0; d], self.config.iterations, rng);
+            return self.fit(&vec![0; d], self.config.iterations, &yt, rng);
         }
+        let ne = self.config.eval_points.clamp(1, n);
+        let mut idx: Vec<usize> = (0..n).collect();
+        for i in 0..ne {
+            let j = rng.random_range(i..n);
+            idx.swap(i, j);
+        }
+        let xs: Vec<Vec<f64>> = idx[..ne].iter().map(|&i| self.x[i].clone()).collect();
+        let ys: Vec<f64> = idx[..ne].iter().map(|&i| yt[i]).collect();
         let mut best: Option<(f64, Svgp)> = None;
         for _ in 0..self.config.outer_loops.max(1) {
             let z = random_groups(d, self.config.dim_limit, rng);
-            let gp = self.fit(&z, self.config.inner_iterations, rng)?;
-            let sub: Vec<usize> = (0..self.config.minibatch.min(self.x.len()) * 5)
-                .map(|_| rng.random_range(0..self.x.len()))
-                .collect();
-            let xs: Vec<Vec<f64>> = sub.iter().map(|&i| self.x[i].clone()).collect();
-            let ys: Vec<f64> = sub.iter().map(|&i| self.y[i]).collect();
-            let e = gp.elbo(&xs, &ys)?;
+            let gp = self.fit(&z, self.config.inner_iterations, &yt, rng)?;
+            let e = gp.elbo_estimate(&xs, &ys, n)?;
             if best.as_ref().is_none_or(|(b, _)| e > *b) {
                 best = Some((e, gp));
             }
@@ -381,20 +886,21 @@ impl SviOptimizer {
     }
 }
 
-/// `n` candidates by one block-coordinate pass of random search on `η` over the kernel's
-/// groups (§3.5 without the L-BFGS refinement): the best `ceil(n/2)` values of each block
-/// and random others.
-fn block_random_batch(
+/// `n` candidates by one pass of §3.5's block-coordinate search on `η` over the kernel's
+/// groups in random order: per block `opt_n` random values, a projected L-BFGS-B run
+/// (central finite-difference gradients, `local_max_evals` evaluations) from the best of
+/// them; the rows take the best `ceil(n/2)` block values and random others.
+pub fn svgp_block_batch(
     gp: &Svgp,
-    d: usize,
     n: usize,
     f_star: f64,
     opt_n: usize,
+    local_max_evals: usize,
     rng: &mut impl Rng,
 ) -> Vec<Vec<f64>> {
-    let anchor: Vec<f64> = (0..d).map(|_| rng.random::<f64>()).collect();
+    let d = gp.kernel().rates.len();
+    let mut anchor: Vec<f64> = (0..d).map(|_| rng.random::<f64>()).collect();
     let mut rows = vec![anchor.clone(); n];
-    let mut anchor = anchor;
     let groups = gp.kernel().groups.clone();
     let mut order: Vec<usize> = (0..groups.len()).collect();
     for i in (1..order.len()).rev() {
@@ -404,18 +910,58 @@ fn block_random_batch(
     let opt_n = opt_n.max(2 * n);
     for &m in &order {
         let dims = &groups[m];
-        let pts: Vec<Vec<f64>> = (0..opt_n)
-            .map(|_| {
-                let mut p = anchor.clone();
-                for &j in dims {
-                    p[j] = rng.random::<f64>();
-                }
-                p
-            })
+        let embed = |u: &[f64]| -> Vec<f64> {
+            let mut p = anchor.clone();
+            for (&j, &v) in dims.iter().zip(u) {
+                p[j] = v;
+            }
+            p
+        };
+        let mut us: Vec<Vec<f64>> = (0..opt_n)
+            .map(|_| dims.iter().map(|_| rng.random::<f64>()).collect())
             .collect();
-        let eta = gp.eta_many(&pts, f_star);
-        let mut idx: Vec<usize> = (0..opt_n).collect();
-        idx.sort_by(|&a, &b| eta[a].total_cmp(&eta[b]).then(a.cmp(&b)));
+        let pts: Vec<Vec<f64>> = us.iter().map(|u| embed(u)).collect();
+        let mut g = gp.eta_many(&pts, f_star);
+        let best0 = (0..us.len())
+            .min_by(|&a, &b| g[a].total_cmp(&g[b]))
+            .expect("opt_n ≥ 2");
+        if local_max_evals > 0 {
+            let bounds = vec![(0.0, 1.0); dims.len()];
+            let opts = LbfgsbOptions {
+                max_evals: local_max_evals,
+                ..LbfgsbOptions::default()
+            };
+            let mut f = |u: &[f64], grad: &mut [f64]| -> f64 {
+                let h = 1e-6;
+                let mut pts = vec![embed(u)];
+                for j in 0..u.len() {
+                    let mut a = u.to_vec();
+                    let mut b = u.to_vec();
+                    a[j] = (u[j] + h).min(1.0);
+                    b[j] = (u[j] - h).max(0.0);
+                    pts.push(embed(&a));
+                    pts.push(embed(&b));
+                }
+                let v = gp.eta_many(&pts, f_star);
+                for j in 0..u.len() {
+                    let step = pts[1 + 2 * j][dims[j]] - pts[2 + 2 * j][dims[j]];
+                    grad[j] = if step > 0.0 {
+                        (v[1 + 2 * j] - v[2 + 2 * j]) / step
+                    } else {
+                        0.0
+                    };
+                }
+                v[0]
+            };
+            if let Ok(res) = minimize_bounded(&mut f, &us[best0], &bounds, &opts) {
+                if res.f.is_finite() && res.f <= g[best0] {
+                    us.push(res.x);
+                    g.push(res.f);
+                }
+            }
+        }
+        let mut idx: Vec<usize> = (0..us.len()).collect();
+        idx.sort_by(|&a, &b| g[a].total_cmp(&g[b]).then(a.cmp(&b)));
         let mut chosen: Vec<usize> = idx[..keep].to_vec();
         let mut rest = idx[keep..].to_vec();
         for i in 0..(n - keep).min(rest.len()) {
@@ -424,8 +970,9 @@ fn block_random_batch(
         }
         chosen.extend(rest.into_iter().take(n - keep));
         for (r, row) in rows.iter_mut().enumerate() {
-            for &j in dims {
-                row[j] = pts[chosen[r % chosen.len()]][j];
+            let u = &us[chosen[r % chosen.len()]];
+            for (&j, &v) in dims.iter().zip(u) {
+                row[j] = v;
             }
         }
         for &j in dims {
@@ -452,7 +999,16 @@ impl BatchOptimizer for SviOptimizer {
                 .collect()
         } else {
             let gp = self.model(&mut rng)?;
-            block_random_batch(&gp, d, n, self.config.f_star, self.config.opt_n, &mut rng)
+            self.hyper = Some(gp.log_params());
+            let (mean, sd) = self.y_scaling();
+            svgp_block_batch(
+                &gp,
+                n,
+                (self.config.f_star - mean) / sd,
+                self.config.opt_n,
+                self.config.local_max_evals,
+                &mut rng,
+            )
         };
         self.pending = unit.iter().map(|u| from_unit(&self.bounds, u)).collect();
         Ok(self.pending.clone())
