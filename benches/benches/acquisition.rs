@@ -2,7 +2,8 @@
 //! thesis ch. 6 §6.4) on a 6-D problem with 50 observations and 10 000 candidates, for MES-G
 //! with K = 100 (issue 3 target: ≤ 20 ms on the 2-core machine) and for EI (Table 6.1 ratio
 //! MES-G(100)/EI ≤ 2.5). The objective is a smooth 6-D test function on the unit cube
-//! (Hartmann-6-like scale), so the bench does not depend on bo-benchmarks.
+//! (Hartmann-6-like scale), so the bench does not depend on bo-benchmarks. Also one MES-R
+//! selection (K = 100 and 10) at the E1 quick sizes (`bench_mes_r`).
 
 use bo_acquisition::{BoConfig, BoOptimizer, Method, ProblemSpec};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
@@ -54,5 +55,42 @@ fn bench_selection(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_selection);
+/// One MES-R(K) selection at the E1 quick sizes of the ch. 6 reproduction (3-D, SE s² = 5,
+/// ℓ = 0.0625, noise 0.01², 20 observations, 1000 candidates, 1000 random features per
+/// posterior sample): K fresh-basis samples, each maximised (1000 candidates + L-BFGS), then
+/// the MES optimisation. The stages are broken down by
+/// `cargo run --release -p bo-acquisition --features entropy-baselines --example profile_entropy`.
+fn bench_mes_r(c: &mut Criterion) {
+    let d = 3;
+    let mut g = c.benchmark_group("bo_selection_3d_n20_m1000_mes_r");
+    g.sample_size(10);
+    for k in [100, 10] {
+        let spec = ProblemSpec {
+            name: "smooth-3d".into(),
+            bounds: vec![(0.0, 1.0); d],
+        };
+        let mut cfg = BoConfig::new(Method::MesRff { k }, d);
+        cfg.kernel = gp_core::SeArd::isotropic(5.0, 0.0625, d).expect("kernel");
+        cfg.noise_var = 1e-4;
+        cfg.n_init = 20;
+        cfg.n_candidates = 1000;
+        cfg.optimizer.n_random = 1000;
+        cfg.rff.optimizer.n_random = 1000;
+        let mut opt = BoOptimizer::new(spec, cfg).expect("valid config");
+        let x = uniform_points(20, d, 13);
+        for i in 0..20 {
+            let p: Vec<f64> = (0..d).map(|j| x[(i, j)]).collect();
+            opt.tell(&p, objective(&p)).expect("in-bounds point");
+        }
+        g.bench_with_input(BenchmarkId::new("mes_r", k), &k, |b, _| {
+            b.iter(|| {
+                let mut o = opt.clone();
+                black_box(o.ask().expect("selection"))
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench_selection, bench_mes_r);
 criterion_main!(benches);

@@ -84,7 +84,15 @@ fn every_method_finds_the_optimum_of_a_quadratic() {
     ] {
         // GP-UCB's theoretical λ_t (≈ 5–6 here) explores far more than the target-value
         // methods (ch. 6 §3, "a loose union-bound target"), so it gets a longer budget.
-        let budget = if method == Method::Ucb { 40 } else { 30 };
+        // MES-R with K = 2 is a noisy target (two random-feature maxima, floored at
+        // y_max + 0.1): over seeds 1–12 its best after 30 evaluations reached −5e-3 only 7
+        // times (median ≈ −4e-3), after 40 evaluations every time (all ≥ −1.4e-3); so it
+        // gets 40 too rather than a budget that passes by the luck of one seed.
+        let budget = if matches!(method, Method::Ucb | Method::MesRff { .. }) {
+            40
+        } else {
+            30
+        };
         let obj = Quadratic::new();
         let state = run(&obj, config(method), budget).unwrap();
         assert_eq!(state.y.len(), budget);

@@ -7,7 +7,7 @@ mod es;
 mod pes;
 
 pub use es::{Es, EsConfig};
-pub use pes::{soft_exceed, truncated_below_star_var, Pes, PesConfig};
+pub use pes::{soft_exceed, truncated_below_star_var, Pes, PesConfig, StarMoments};
 
 #[cfg(test)]
 mod tests;

@@ -3,33 +3,48 @@
 //! variance of `f(x)` under a Gaussian approximation of `p(f(x) | D, x*_i)` and the `x*_i` are
 //! argmaxes of random-feature posterior samples (§2.6(d), keeping the argmax).
 //!
-//! The approximation of `p(f(x) | D, x*)` follows the paper's construction:
-//! 1. condition the GP exactly on `∇f(x*) = 0` (derivative observations of the SE-ARD kernel);
-//! 2. the factor `Φ((f(x*) − y_max)/σ)` ("`f(x*)` exceeds the observed maximum", soft through
-//!    the noise) is moment-matched on the marginal of `f(x*)` — with this single factor on
-//!    `f(x*)` the EP fixed point is reached in one update;
+//! The approximation of `p(f(x) | D, x*)` follows the paper's construction (spec §2.7:
+//! "`∇f(x*) = 0`; the Hessian at `x*` is diagonal and negative; `f(x*)` exceeds the observed
+//! maximum; `f(x) < f(x*)`"):
+//! 1. condition the GP exactly on `∇f(x*) = 0` and on the off-diagonal Hessian entries
+//!    `∂²f(x*)/∂x_p∂x_q = 0`, `p < q` (derivative observations of the SE-ARD kernel);
+//! 2. on `z = (f(x*), ∂²f(x*)/∂x_1², …, ∂²f(x*)/∂x_d²)` — Gaussian `N(μ₀, Σ₀)` after step 1 —
+//!    run EP with the factors `Φ((f(x*) − y_max)/σ)` ("`f(x*)` exceeds the observed maximum",
+//!    soft through the noise) and `𝟙[∂²f(x*)/∂x_p² < 0]` ("the diagonal is negative"), giving
+//!    `q(z) = N(μ, Σ)`; every `f(x)` follows `z` through the Gaussian conditional
+//!    `f(x) | z` of step 1, so `q(f(x), z)` is Gaussian with
+//!    `E f(x) = m(x) + cᵀΣ₀⁻¹(μ − μ₀)`, `Var f(x) = v(x) + cᵀ(Σ₀⁻¹ΣΣ₀⁻¹ − Σ₀⁻¹)c`,
+//!    `Cov(f(x), f(x*)) = cᵀΣ₀⁻¹Σe₀`, `c = Cov(f(x), z)` after step 1;
 //! 3. the factor `𝟙[f(x) < f(x*)]` is moment-matched on the pair `(f(x), f(x*))` (the paper's
 //!    one-step EP for the test point), giving
 //!    `v_i(x) = v' − β(β + α)(v' − c')²/s`, `α = (m*' − m')/√s`, `β = ψ(α)/Ψ(α)`,
 //!    `s = v*' + v' − 2c'`.
 //!
-//! **Not implemented:** the paper's Hessian constraints at `x*` (diagonal negative, off-diagonal
-//! zero); this PES conditions on the gradient only. Gradients in `x` are central finite
+//! [`PesConfig::hessian`] = `false` drops the Hessian conditions (then `z = f(x*)` alone and
+//! the EP of step 2 is one exact moment match). Gradients in `x` are central finite
 //! differences, not analytic.
 
 use crate::acquisition::Acquisition;
 use crate::error::{ensure, AcqError, Result};
 use crate::max_value::{RffMaxSampler, SampleContext};
-use crate::optimize::maximize;
 use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
 use faer::{Mat, MatRef, Par};
 use gp_core::stats::inv_mills;
 use gp_core::{cholesky_with_jitter, ExactGp, JitterPolicy, Kernel, SeArd, Surrogate};
 use rand::RngCore;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// Floor on variances (relative to the signal variance) that the EP steps divide by.
 const VAR_FLOOR: f64 = 1e-12;
+/// EP sweeps over the factors on `z` at most, and the convergence tolerance on the site
+/// parameters (relative to the cavity scale).
+const EP_MAX_SWEEPS: usize = 200;
+const EP_TOL: f64 = 1e-10;
+
+fn yes() -> bool {
+    true
+}
 
 /// Settings of PES.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -39,34 +54,58 @@ pub struct PesConfig {
     pub sampler: RffMaxSampler,
     /// Central finite-difference step for `∇α` (unit-cube units, 1e-6).
     pub fd_step: f64,
+    /// Condition on the Hessian at `x*` being diagonal (off-diagonal entries = 0) and negative
+    /// (EP factors on the diagonal), as the paper does (true).
+    #[serde(default = "yes")]
+    pub hessian: bool,
 }
 
 impl Default for PesConfig {
-    /// 1000 random features per `x*` sample, the §6.2 optimiser, step 1e-6.
+    /// 1000 random features per `x*` sample, the §6.2 optimiser, step 1e-6, Hessian
+    /// conditions on.
     fn default() -> Self {
         Self {
             sampler: RffMaxSampler::default(),
             fd_step: 1e-6,
+            hessian: true,
         }
     }
+}
+
+/// Moments of `z = (f(x*), diag ∇²f(x*))` for one `x*` (model units): after the exact
+/// conditions (step 1 of the module docs) and after EP (step 2).
+#[derive(Debug, Clone, PartialEq)]
+pub struct StarMoments {
+    /// `μ₀`: given `D`, `∇f(x*) = 0` and the off-diagonal Hessian `= 0`.
+    pub prior_mean: Vec<f64>,
+    /// `Σ₀` (row-major, `(1+d)²`, or `1` without Hessian conditions).
+    pub prior_cov: Vec<f64>,
+    /// `μ` of the EP approximation `q(z)`.
+    pub mean: Vec<f64>,
+    /// `Σ` of `q(z)` (row-major).
+    pub cov: Vec<f64>,
+    /// EP sweeps used.
+    pub sweeps: usize,
 }
 
 /// The GP conditioned on one `x*` (model units).
 #[derive(Debug, Clone)]
 struct StarPosterior {
     x_star: Vec<f64>,
-    /// Cholesky factor of the covariance of `[y(X); ∇f(x*)]` ((n+d)²).
+    /// Cholesky factor of the covariance of the exact conditions
+    /// `A = [y(X); ∇f(x*); ∂²f(x*)/∂x_p∂x_q (p < q)]`.
     chol: Mat<f64>,
     /// `L⁻¹ [y; 0]`.
     r: Vec<f64>,
-    /// `L⁻¹ Cov([y; ∇f(x*)], f(x*))`.
-    u_star: Vec<f64>,
-    /// `f(x*)` given `D` and `∇f(x*) = 0`: mean and variance.
-    m0: f64,
-    v0: f64,
-    /// ... and after the factor `Φ((f(x*) − y_max)/σ)`.
-    m1: f64,
-    v1: f64,
+    /// `L⁻¹ Cov(A, z)` (`na × nz`).
+    u: Mat<f64>,
+    /// `Σ₀⁻¹(μ − μ₀)`.
+    g: Vec<f64>,
+    /// `Σ₀⁻¹ΣΣ₀⁻¹ − Σ₀⁻¹` (`nz × nz`).
+    dmat: Mat<f64>,
+    /// `Σ₀⁻¹ Σ e₀`.
+    h: Vec<f64>,
+    moments: StarMoments,
 }
 
 /// One hyperparameter sample with its `x*` samples.
@@ -85,29 +124,157 @@ pub struct Pes<'a> {
     fd_step: f64,
 }
 
-/// `Cov(f(a), ∂f(b)/∂b_p) = k(a, b)(a_p − b_p)/ℓ_p²` for SE-ARD.
-fn cross_grad(kernel: &SeArd, a: &[f64], b: &[f64], out: &mut [f64]) -> f64 {
-    let k = kernel.eval(a, b);
-    for (p, o) in out.iter_mut().enumerate() {
-        let l = kernel.lengthscales[p];
-        *o = k * (a[p] - b[p]) / (l * l);
+/// The index pairs `p < q` of the off-diagonal Hessian conditions (none without Hessian).
+fn off_pairs(d: usize, hessian: bool) -> Vec<(usize, usize)> {
+    if !hessian {
+        return Vec::new();
     }
-    k
+    (0..d)
+        .flat_map(|p| (p + 1..d).map(move |q| (p, q)))
+        .collect()
+}
+
+/// For a point `a ≠ x*` (or any point): `Cov(f(a), ·)` of the derivative conditions
+/// `[∂_p f(x*); ∂²f(x*)/∂x_p∂x_q (p < q)]` into `extra`, and of `z = [f(x*); ∂²f(x*)/∂x_p²]`
+/// into `zc`. SE-ARD with `k = k(a, x*)`, `r_p = (a_p − x*_p)/ℓ_p²`:
+/// `Cov(f(a), ∂_p f(x*)) = k r_p`, `Cov(f(a), ∂²_{pq} f(x*)) = k (r_p r_q − δ_pq/ℓ_p²)`.
+fn point_covs(
+    kernel: &SeArd,
+    a: &[f64],
+    x_star: &[f64],
+    pairs: &[(usize, usize)],
+    hessian: bool,
+    extra: &mut [f64],
+    zc: &mut [f64],
+) {
+    let d = a.len();
+    let k = kernel.eval(a, x_star);
+    let mut r = [0.0f64; 64];
+    let mut rv = Vec::new();
+    let r: &mut [f64] = if d <= 64 {
+        &mut r[..d]
+    } else {
+        rv.resize(d, 0.0);
+        &mut rv
+    };
+    for p in 0..d {
+        let l2 = kernel.lengthscales[p] * kernel.lengthscales[p];
+        r[p] = (a[p] - x_star[p]) / l2;
+        extra[p] = k * r[p];
+    }
+    for (e, &(p, q)) in extra[d..].iter_mut().zip(pairs) {
+        *e = k * r[p] * r[q];
+    }
+    zc[0] = k;
+    if hessian {
+        for p in 0..d {
+            let l2 = kernel.lengthscales[p] * kernel.lengthscales[p];
+            zc[1 + p] = k * (r[p] * r[p] - 1.0 / l2);
+        }
+    }
+}
+
+/// Inverse of a small symmetric positive definite matrix (Cholesky with jitter).
+fn spd_inverse(a: &Mat<f64>, what: &'static str) -> Result<Mat<f64>> {
+    let n = a.nrows();
+    let (l, _) = cholesky_with_jitter(a.clone(), JitterPolicy::default()).map_err(|e| {
+        AcqError::Numerical {
+            what,
+            reason: format!("{e}"),
+        }
+    })?;
+    let mut inv = Mat::<f64>::identity(n, n);
+    solve_lower_triangular_in_place(l.as_ref(), inv.as_mut(), Par::Seq);
+    // (L Lᵀ)⁻¹ = L⁻ᵀ L⁻¹.
+    Ok(inv.transpose() * &inv)
+}
+
+/// EP (step 2 of the module docs) on `z ~ N(μ₀, Σ₀)` with the factor
+/// `Φ((z₀ − η)/σ)` and, for `j ≥ 1`, `𝟙[z_j < 0]`: sequential site updates in natural
+/// parameters until the sites move less than [`EP_TOL`]. Returns `(μ, Σ, sweeps)`.
+fn ep_on_z(
+    mu0: &[f64],
+    sigma0: &Mat<f64>,
+    p0: &Mat<f64>,
+    eta: f64,
+    noise_var: f64,
+) -> Result<(Vec<f64>, Mat<f64>, usize)> {
+    let nz = mu0.len();
+    let p0mu0: Vec<f64> = (0..nz)
+        .map(|i| (0..nz).map(|j| p0[(i, j)] * mu0[j]).sum())
+        .collect();
+    let mut tau = vec![0.0; nz];
+    let mut nu = vec![0.0; nz];
+    let posterior = |tau: &[f64], nu: &[f64]| -> Result<(Vec<f64>, Mat<f64>)> {
+        let prec = Mat::from_fn(nz, nz, |i, j| {
+            p0[(i, j)] + if i == j { tau[i] } else { 0.0 }
+        });
+        let cov = spd_inverse(&prec, "PES EP posterior of (f(x*), diag Hessian)")?;
+        let mean = (0..nz)
+            .map(|i| (0..nz).map(|j| cov[(i, j)] * (p0mu0[j] + nu[j])).sum())
+            .collect();
+        Ok((mean, cov))
+    };
+    let (mut mu, mut cov) = (mu0.to_vec(), sigma0.clone());
+    for sweep in 1..=EP_MAX_SWEEPS {
+        let mut change = 0.0f64;
+        for j in 0..nz {
+            let vjj = cov[(j, j)];
+            let tau_c = 1.0 / vjj - tau[j];
+            let nu_c = mu[j] / vjj - nu[j];
+            if tau_c.is_nan() || tau_c <= 0.0 {
+                // A cavity without positive precision: leave this site as it is.
+                continue;
+            }
+            let (m_c, v_c) = (nu_c / tau_c, 1.0 / tau_c);
+            let (m_new, v_new) = if j == 0 {
+                soft_exceed(m_c, v_c, eta, noise_var)
+            } else {
+                // z_j < 0: the truncation of −z_j at 0 (soft_exceed without noise).
+                let (m, v) = soft_exceed(-m_c, v_c, 0.0, 0.0);
+                (-m, v)
+            };
+            let v_new = v_new.max(VAR_FLOOR * v_c);
+            let tau_new = (1.0 / v_new - tau_c).max(0.0);
+            let nu_new = m_new / v_new - nu_c;
+            change = change
+                .max((tau_new - tau[j]).abs() * v_c)
+                .max((nu_new - nu[j]).abs() * v_c.sqrt());
+            tau[j] = tau_new;
+            nu[j] = nu_new;
+            (mu, cov) = posterior(&tau, &nu)?;
+        }
+        ensure(
+            mu.iter().all(|v| v.is_finite()),
+            "PES EP on (f(x*), diag Hessian)",
+            || format!("non-finite EP mean {mu:?}"),
+        )?;
+        if change < EP_TOL {
+            return Ok((mu, cov, sweep));
+        }
+    }
+    Ok((mu, cov, EP_MAX_SWEEPS))
 }
 
 impl StarPosterior {
-    fn new(gp: &ExactGp<SeArd>, x_star: Vec<f64>, y_max_model: f64) -> Result<Self> {
+    fn new(gp: &ExactGp<SeArd>, x_star: Vec<f64>, y_max_model: f64, hessian: bool) -> Result<Self> {
         let kernel = gp.kernel();
         let (n, d) = (gp.n(), gp.dim());
         let noise = gp.model_noise_var();
         let s2 = kernel.signal_var;
+        let pairs = off_pairs(d, hessian);
+        let ne = d + pairs.len();
+        let na = n + ne;
+        let nz = if hessian { 1 + d } else { 1 };
         let x = gp.x();
-        let row = |i: usize| -> Vec<f64> { (0..d).map(|j| x[(i, j)]).collect() };
-        let rows: Vec<Vec<f64>> = (0..n).map(row).collect();
-        let na = n + d;
+        let rows: Vec<Vec<f64>> = (0..n)
+            .map(|i| (0..d).map(|j| x[(i, j)]).collect())
+            .collect();
+        let inv_l2: Vec<f64> = kernel.lengthscales.iter().map(|l| 1.0 / (l * l)).collect();
         let mut a = Mat::zeros(na, na);
-        let mut g = vec![0.0; d];
-        let mut c_star = vec![0.0; na];
+        let mut kaz = Mat::zeros(na, nz);
+        let mut extra = vec![0.0; ne];
+        let mut zc = vec![0.0; nz];
         for i in 0..n {
             for j in 0..=i {
                 let k = kernel.eval(&rows[i], &rows[j]);
@@ -115,45 +282,101 @@ impl StarPosterior {
                 a[(j, i)] = k;
             }
             a[(i, i)] += noise;
-            c_star[i] = cross_grad(kernel, &rows[i], &x_star, &mut g);
-            for p in 0..d {
-                a[(i, n + p)] = g[p];
-                a[(n + p, i)] = g[p];
+            point_covs(
+                kernel, &rows[i], &x_star, &pairs, hessian, &mut extra, &mut zc,
+            );
+            for (e, &v) in extra.iter().enumerate() {
+                a[(i, n + e)] = v;
+                a[(n + e, i)] = v;
+            }
+            for (c, &v) in zc.iter().enumerate() {
+                kaz[(i, c)] = v;
             }
         }
+        // Derivative conditions among themselves: Var ∂_p f = s²/ℓ_p²,
+        // Var ∂²_{pq} f = s²/(ℓ_p² ℓ_q²) (p ≠ q), all other covariances 0 at one point.
         for p in 0..d {
-            let l = kernel.lengthscales[p];
-            a[(n + p, n + p)] = s2 / (l * l);
+            a[(n + p, n + p)] = s2 * inv_l2[p];
         }
+        for (e, &(p, q)) in pairs.iter().enumerate() {
+            a[(n + d + e, n + d + e)] = s2 * inv_l2[p] * inv_l2[q];
+        }
+        // Cov(z, z): Var f = s², Cov(f, ∂²_pp f) = −s²/ℓ_p²,
+        // Cov(∂²_pp f, ∂²_qq f) = s²(1/(ℓ_p² ℓ_q²) + 2δ_pq/ℓ_p⁴).
+        let kzz = Mat::from_fn(nz, nz, |i, j| match (i, j) {
+            (0, 0) => s2,
+            (0, q) | (q, 0) => -s2 * inv_l2[q - 1],
+            (p, q) => {
+                let (p, q) = (p - 1, q - 1);
+                s2 * (inv_l2[p] * inv_l2[q]
+                    + if p == q {
+                        2.0 * inv_l2[p] * inv_l2[p]
+                    } else {
+                        0.0
+                    })
+            }
+        });
         let (chol, _) = cholesky_with_jitter(a, JitterPolicy::default())?;
         let scaling = gp.scaling();
-        let mut rhs = Mat::zeros(na, 2);
+        let mut rhs = Mat::zeros(na, 1 + nz);
         for (i, &y) in gp.y().iter().enumerate() {
             rhs[(i, 0)] = scaling.to_model(y);
         }
-        for (i, &c) in c_star.iter().enumerate() {
-            rhs[(i, 1)] = c;
+        for i in 0..na {
+            for c in 0..nz {
+                rhs[(i, 1 + c)] = kaz[(i, c)];
+            }
         }
         solve_lower_triangular_in_place(chol.as_ref(), rhs.as_mut(), Par::Seq);
         let r: Vec<f64> = (0..na).map(|i| rhs[(i, 0)]).collect();
-        let u_star: Vec<f64> = (0..na).map(|i| rhs[(i, 1)]).collect();
-        let m0: f64 = r.iter().zip(&u_star).map(|(a, b)| a * b).sum();
-        let v0 = (s2 - u_star.iter().map(|u| u * u).sum::<f64>()).max(VAR_FLOOR * s2);
-        let (m1, v1) = soft_exceed(m0, v0, y_max_model, noise);
+        let u = Mat::from_fn(na, nz, |i, c| rhs[(i, 1 + c)]);
+        let mu0: Vec<f64> = (0..nz)
+            .map(|c| (0..na).map(|i| u[(i, c)] * r[i]).sum())
+            .collect();
+        let mut sigma0 = Mat::from_fn(nz, nz, |p, q| {
+            kzz[(p, q)] - (0..na).map(|i| u[(i, p)] * u[(i, q)]).sum::<f64>()
+        });
+        for p in 0..nz {
+            let floor = VAR_FLOOR * kzz[(p, p)];
+            if sigma0[(p, p)] < floor {
+                sigma0[(p, p)] = floor;
+            }
+        }
+        let p0 = spd_inverse(&sigma0, "PES covariance of (f(x*), diag Hessian) given D")?;
+        let (mu, cov, sweeps) = ep_on_z(&mu0, &sigma0, &p0, y_max_model, noise)?;
         ensure(
-            m0.is_finite() && m1.is_finite() && v1.is_finite(),
+            mu0.iter().chain(&mu).all(|v| v.is_finite()),
             "PES x* posterior",
-            || format!("non-finite moments at x* = {x_star:?}: m0 {m0}, m1 {m1}, v1 {v1}"),
+            || format!("non-finite moments at x* = {x_star:?}: μ₀ {mu0:?}, μ {mu:?}"),
         )?;
+        let diff: Vec<f64> = mu.iter().zip(&mu0).map(|(a, b)| a - b).collect();
+        let g: Vec<f64> = (0..nz)
+            .map(|i| (0..nz).map(|j| p0[(i, j)] * diff[j]).sum())
+            .collect();
+        let p0s = &p0 * &cov;
+        let dmat = &p0s * &p0 - &p0;
+        let h: Vec<f64> = (0..nz).map(|i| p0s[(i, 0)]).collect();
+        let flat = |m: &Mat<f64>| -> Vec<f64> {
+            (0..nz)
+                .flat_map(|i| (0..nz).map(move |j| m[(i, j)]))
+                .collect()
+        };
+        let moments = StarMoments {
+            prior_mean: mu0,
+            prior_cov: flat(&sigma0),
+            mean: mu,
+            cov: flat(&cov),
+            sweeps,
+        };
         Ok(Self {
             x_star,
             chol,
             r,
-            u_star,
-            m0,
-            v0,
-            m1,
-            v1: v1.max(VAR_FLOOR * s2),
+            u,
+            g,
+            dmat,
+            h,
+            moments,
         })
     }
 }
@@ -177,6 +400,134 @@ pub fn truncated_below_star_var(m: f64, v: f64, m_star: f64, v_star: f64, c: f64
     let alpha = (m_star - m) / s.sqrt();
     let beta = inv_mills(alpha);
     (v - beta * (beta + alpha) * (v - c) * (v - c) / s).max(0.0)
+}
+
+/// Per query point: moments of `f(x)` for one `x*` (model units).
+struct TestMoments {
+    /// Mean and variance after the exact conditions (step 1).
+    m_a: Vec<f64>,
+    v_a: Vec<f64>,
+    /// Mean, variance and covariance with `f(x*)` under `q` (step 2).
+    mean: Vec<f64>,
+    var: Vec<f64>,
+    cov: Vec<f64>,
+}
+
+/// `K(X, xs)` (`n × m`), shared by all `x*` of a member.
+fn data_cross(gp: &ExactGp<SeArd>, xs: MatRef<'_, f64>) -> Mat<f64> {
+    let kernel = gp.kernel();
+    let (n, d) = (gp.n(), gp.dim());
+    let x = gp.x();
+    let rows: Vec<Vec<f64>> = (0..n)
+        .map(|i| (0..d).map(|j| x[(i, j)]).collect())
+        .collect();
+    let mut out = Mat::zeros(n, xs.nrows());
+    let mut xi = vec![0.0; d];
+    for c in 0..xs.nrows() {
+        for (j, v) in xi.iter_mut().enumerate() {
+            *v = xs[(c, j)];
+        }
+        for (i, row) in rows.iter().enumerate() {
+            out[(i, c)] = kernel.eval(row, &xi);
+        }
+    }
+    out
+}
+
+/// The moments of `f(x)` at every row of `xs` given one `x*` (steps 1–2 of the module docs);
+/// `kx = K(X, xs)` from [`data_cross`].
+fn test_moments(
+    gp: &ExactGp<SeArd>,
+    star: &StarPosterior,
+    kx: MatRef<'_, f64>,
+    xs: MatRef<'_, f64>,
+) -> TestMoments {
+    let kernel = gp.kernel();
+    let (n, d, m) = (gp.n(), gp.dim(), xs.nrows());
+    let na = star.r.len();
+    let nz = star.g.len();
+    let hessian = nz > 1;
+    let pairs = off_pairs(d, hessian);
+    let mut cross = Mat::zeros(na, m);
+    let mut kz = Mat::zeros(nz, m);
+    let mut xi = vec![0.0; d];
+    let mut extra = vec![0.0; na - n];
+    let mut zc = vec![0.0; nz];
+    for c in 0..m {
+        for (j, v) in xi.iter_mut().enumerate() {
+            *v = xs[(c, j)];
+        }
+        for i in 0..n {
+            cross[(i, c)] = kx[(i, c)];
+        }
+        point_covs(
+            kernel,
+            &xi,
+            &star.x_star,
+            &pairs,
+            hessian,
+            &mut extra,
+            &mut zc,
+        );
+        for (e, &v) in extra.iter().enumerate() {
+            cross[(n + e, c)] = v;
+        }
+        for (p, &v) in zc.iter().enumerate() {
+            kz[(p, c)] = v;
+        }
+    }
+    solve_lower_triangular_in_place(star.chol.as_ref(), cross.as_mut(), Par::Seq);
+    let s2 = kernel.signal_var;
+    let mut out = TestMoments {
+        m_a: Vec::with_capacity(m),
+        v_a: Vec::with_capacity(m),
+        mean: Vec::with_capacity(m),
+        var: Vec::with_capacity(m),
+        cov: Vec::with_capacity(m),
+    };
+    let mut cz = vec![0.0; nz];
+    for c in 0..m {
+        let col = cross.col(c);
+        let (mut mean, mut ww) = (0.0, 0.0);
+        for p in 0..nz {
+            cz[p] = kz[(p, c)];
+        }
+        for i in 0..na {
+            let w = col[i];
+            mean += w * star.r[i];
+            ww += w * w;
+            for (p, z) in cz.iter_mut().enumerate() {
+                *z -= w * star.u[(i, p)];
+            }
+        }
+        let var = (s2 - ww).max(0.0);
+        let mut quad = 0.0;
+        for p in 0..nz {
+            let row: f64 = (0..nz).map(|q| star.dmat[(p, q)] * cz[q]).sum();
+            quad += cz[p] * row;
+        }
+        let dot = |v: &[f64]| -> f64 { cz.iter().zip(v).map(|(a, b)| a * b).sum() };
+        out.m_a.push(mean);
+        out.v_a.push(var);
+        out.mean.push(mean + dot(&star.g));
+        out.var.push((var + quad).max(0.0));
+        out.cov.push(dot(&star.h));
+    }
+    out
+}
+
+/// `v_j(x)` at every row of `xs`: the three PES steps of the module docs (model units).
+fn constrained_vars(
+    gp: &ExactGp<SeArd>,
+    star: &StarPosterior,
+    kx: MatRef<'_, f64>,
+    xs: MatRef<'_, f64>,
+) -> Vec<f64> {
+    let t = test_moments(gp, star, kx, xs);
+    let (m_star, v_star) = (star.moments.mean[0], star.moments.cov[0].max(0.0));
+    (0..xs.nrows())
+        .map(|c| truncated_below_star_var(t.mean[c], t.var[c], m_star, v_star, t.cov[c]))
+        .collect()
 }
 
 impl<'a> Pes<'a> {
@@ -217,19 +568,22 @@ impl<'a> Pes<'a> {
                     got: gp.dim(),
                 });
             }
+            for xs in &stars {
+                if xs.len() != d {
+                    return Err(AcqError::DimensionMismatch {
+                        what: "PES x* sample",
+                        expected: d,
+                        got: xs.len(),
+                    });
+                }
+                for &v in xs {
+                    crate::error::ensure_finite("PES x* sample", v)?;
+                }
+            }
             let y_max_model = gp.scaling().to_model(y_max);
             let stars = stars
-                .into_iter()
-                .map(|xs| {
-                    if xs.len() != d {
-                        return Err(AcqError::DimensionMismatch {
-                            what: "PES x* sample",
-                            expected: d,
-                            got: xs.len(),
-                        });
-                    }
-                    StarPosterior::new(gp, xs, y_max_model)
-                })
+                .into_par_iter()
+                .map(|xs| StarPosterior::new(gp, xs, y_max_model, cfg.hessian))
                 .collect::<Result<Vec<_>>>()?;
             out.push(PesMember { gp, stars });
         }
@@ -240,7 +594,8 @@ impl<'a> Pes<'a> {
     }
 
     /// Draws `k ≥ 1` argmax samples `x*` of `gp` (ch. 6 §2.7 [X]): per sample a fresh RFF
-    /// posterior sample maximised by the §6.2 optimiser seeded with the observed inputs.
+    /// posterior sample maximised by the §6.2 optimiser seeded with the observed inputs
+    /// ([`RffMaxSampler::sample_maxima`]: one stream per sample, in parallel).
     pub fn sample_x_stars(
         gp: &ExactGp<SeArd>,
         ctx: &SampleContext<'_>,
@@ -251,15 +606,12 @@ impl<'a> Pes<'a> {
         ensure(k >= 1, "PES number of x* samples K", || {
             "K = 0: need at least one sample".into()
         })?;
-        let seeds: Vec<Vec<f64>> = (0..ctx.x_obs.nrows())
-            .map(|i| (0..ctx.x_obs.ncols()).map(|j| ctx.x_obs[(i, j)]).collect())
-            .collect();
-        (0..k)
-            .map(|_| {
-                let f = cfg.sampler.draw_function(gp, rng)?;
-                Ok(maximize(&f, ctx.bounds, &seeds, &cfg.sampler.optimizer, rng)?.x)
-            })
-            .collect()
+        Ok(cfg
+            .sampler
+            .sample_maxima(gp, ctx, k, rng)?
+            .into_iter()
+            .map(|m| m.x)
+            .collect())
     }
 
     /// The `x*` samples of member `i`.
@@ -271,20 +623,46 @@ impl<'a> Pes<'a> {
             .collect()
     }
 
-    /// Mean and variance of `f(x)` given `D` and `∇f(x*) = 0` for member `i`, sample `j`
-    /// (model units; exposed for tests of the derivative conditioning).
+    /// Moments of `z = (f(x*), diag ∇²f(x*))` for member `i`, sample `j`, before and after
+    /// EP (model units; exposed for tests of the Hessian conditions).
+    pub fn star_moments(&self, i: usize, j: usize) -> &StarMoments {
+        &self.members[i].stars[j].moments
+    }
+
+    /// Mean and variance of `f(x)` given `D`, `∇f(x*) = 0` and (with Hessian conditions) the
+    /// off-diagonal Hessian `= 0`, for member `i`, sample `j` (step 1; model units).
     pub fn gradient_conditioned(&self, i: usize, j: usize, x: &[f64]) -> Result<(f64, f64)> {
-        let mem = &self.members[i];
-        let xs = Mat::from_fn(1, x.len(), |_, c| x[c]);
-        let (m, v, _) = star_moments(mem.gp, &mem.stars[j], xs.as_ref())?;
-        Ok((m[0], v[0]))
+        let t = self.point_moments(i, j, x)?;
+        Ok((t.m_a[0], t.v_a[0]))
+    }
+
+    /// Mean and variance of `f(x)` under the EP approximation of step 2 (all conditions on
+    /// `x*`, before `f(x) < f(x*)`), member `i`, sample `j` (model units).
+    pub fn ep_conditioned(&self, i: usize, j: usize, x: &[f64]) -> Result<(f64, f64)> {
+        let t = self.point_moments(i, j, x)?;
+        Ok((t.mean[0], t.var[0]))
     }
 
     /// `v_j(x)` of the module docs for member `i`, sample `j` (model units).
     pub fn constrained_var(&self, i: usize, j: usize, x: &[f64]) -> Result<f64> {
+        self.check_cols(x.len())?;
         let mem = &self.members[i];
         let xs = Mat::from_fn(1, x.len(), |_, c| x[c]);
-        Ok(constrained_vars(mem.gp, &mem.stars[j], xs.as_ref())?[0])
+        let kx = data_cross(mem.gp, xs.as_ref());
+        Ok(constrained_vars(mem.gp, &mem.stars[j], kx.as_ref(), xs.as_ref())[0])
+    }
+
+    fn point_moments(&self, i: usize, j: usize, x: &[f64]) -> Result<TestMoments> {
+        self.check_cols(x.len())?;
+        let mem = &self.members[i];
+        let xs = Mat::from_fn(1, x.len(), |_, c| x[c]);
+        let kx = data_cross(mem.gp, xs.as_ref());
+        Ok(test_moments(
+            mem.gp,
+            &mem.stars[j],
+            kx.as_ref(),
+            xs.as_ref(),
+        ))
     }
 
     fn check_cols(&self, n: usize) -> Result<()> {
@@ -298,80 +676,6 @@ impl<'a> Pes<'a> {
             })
         }
     }
-}
-
-/// For each row `x` of `xs`: `(m_x, v_x, c_x)` = mean and variance of `f(x)` and its covariance
-/// with `f(x*)`, given `D` and `∇f(x*) = 0` (model units).
-fn star_moments(
-    gp: &ExactGp<SeArd>,
-    star: &StarPosterior,
-    xs: MatRef<'_, f64>,
-) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
-    let kernel = gp.kernel();
-    let (n, d, m) = (gp.n(), gp.dim(), xs.nrows());
-    let na = n + d;
-    let x = gp.x();
-    let mut cross = Mat::zeros(na, m);
-    let mut xi = vec![0.0; d];
-    let mut row = vec![0.0; d];
-    let mut g = vec![0.0; d];
-    let mut k_star = vec![0.0; m];
-    for c in 0..m {
-        for (j, v) in xi.iter_mut().enumerate() {
-            *v = xs[(c, j)];
-        }
-        for i in 0..n {
-            for (j, v) in row.iter_mut().enumerate() {
-                *v = x[(i, j)];
-            }
-            cross[(i, c)] = kernel.eval(&row, &xi);
-        }
-        k_star[c] = cross_grad(kernel, &xi, &star.x_star, &mut g);
-        for p in 0..d {
-            cross[(n + p, c)] = g[p];
-        }
-    }
-    solve_lower_triangular_in_place(star.chol.as_ref(), cross.as_mut(), Par::Seq);
-    let s2 = kernel.signal_var;
-    let mut means = Vec::with_capacity(m);
-    let mut vars = Vec::with_capacity(m);
-    let mut covs = Vec::with_capacity(m);
-    for (c, &ks) in k_star.iter().enumerate() {
-        let col = cross.col(c);
-        let (mut mean, mut ww, mut wu) = (0.0, 0.0, 0.0);
-        for i in 0..na {
-            let w = col[i];
-            mean += w * star.r[i];
-            ww += w * w;
-            wu += w * star.u_star[i];
-        }
-        means.push(mean);
-        vars.push((s2 - ww).max(0.0));
-        covs.push(ks - wu);
-    }
-    Ok((means, vars, covs))
-}
-
-/// `v_j(x)` at every row of `xs`: the three PES steps of the module docs (model units).
-fn constrained_vars(
-    gp: &ExactGp<SeArd>,
-    star: &StarPosterior,
-    xs: MatRef<'_, f64>,
-) -> Result<Vec<f64>> {
-    let (means, vars, covs) = star_moments(gp, star, xs)?;
-    Ok(means
-        .iter()
-        .zip(&vars)
-        .zip(&covs)
-        .map(|((&m, &v), &c)| {
-            // Update (f(x), f(x*)) for the moment-matched factor on f(x*) (step 2).
-            let b = c / star.v0;
-            let m_x = m + b * (star.m1 - star.m0);
-            let v_x = (v - b * c + b * b * star.v1).max(0.0);
-            let c_x = b * star.v1;
-            truncated_below_star_var(m_x, v_x, star.m1, star.v1, c_x)
-        })
-        .collect())
 }
 
 impl Acquisition for Pes<'_> {
@@ -412,6 +716,8 @@ impl Acquisition for Pes<'_> {
         Ok(v[2 * d])
     }
 
+    /// The `x*` samples of a member in parallel (rayon); their terms are summed in sample
+    /// order, so the value does not depend on the number of threads.
     fn values_many(&self, xs: MatRef<'_, f64>) -> Result<Vec<f64>> {
         self.check_cols(xs.ncols())?;
         let m = xs.nrows();
@@ -421,11 +727,22 @@ impl Acquisition for Pes<'_> {
             let noise = mem.gp.model_noise_var();
             let s = mem.gp.scaling().scale;
             let (_, latent) = mem.gp.predict_many(xs)?;
+            let kx = data_cross(mem.gp, xs);
+            let terms: Vec<Vec<f64>> = mem
+                .stars
+                .par_iter()
+                .map(|star| {
+                    constrained_vars(mem.gp, star, kx.as_ref(), xs)
+                        .into_iter()
+                        .map(|v| 0.5 * (v + noise).ln())
+                        .collect()
+                })
+                .collect();
             let k = mem.stars.len() as f64;
             let mut total = vec![0.0; m];
-            for star in &mem.stars {
-                for (t, v) in total.iter_mut().zip(constrained_vars(mem.gp, star, xs)?) {
-                    *t += 0.5 * (v + noise).ln();
+            for t in &terms {
+                for (a, b) in total.iter_mut().zip(t) {
+                    *a += b;
                 }
             }
             for ((o, &lat), t) in out.iter_mut().zip(&latent).zip(&total) {

@@ -248,3 +248,225 @@ fn es_prefers_the_promising_side_and_checks_input() {
     };
     assert!(Es::new(&[&gp], 1.0, &[(0.0, 1.0)], &bad, &mut rng).is_err());
 }
+
+/// Second central difference of `m` at `x` along `e_p` and `e_q` (`p = q`: `∂²/∂x_p²`).
+fn second_difference(m: &dyn Fn(&[f64]) -> f64, x: &[f64], p: usize, q: usize, h: f64) -> f64 {
+    let at = |dp: f64, dq: f64| {
+        let mut y = x.to_vec();
+        y[p] += dp;
+        y[q] += dq;
+        m(&y)
+    };
+    if p == q {
+        (at(h, 0.0) - 2.0 * m(x) + at(-h, 0.0)) / (h * h)
+    } else {
+        (at(h, h) - at(h, -h) - at(-h, h) + at(-h, -h)) / (4.0 * h * h)
+    }
+}
+
+/// The Hessian conditions of PES (spec §2.7) on a 1-D problem whose x* sits in a valley of
+/// the data (the unconstrained curvature there is positive):
+/// - `μ₀` of `f''(x*)` equals the curvature of the gradient-conditioned posterior mean
+///   (two independent code paths: the `z` covariances and the test-point covariances);
+/// - the EP moments of `(f(x*), f''(x*))` match weighted Monte Carlo from `N(μ₀, Σ₀)` with the
+///   factors `Φ((f* − y_max)/σ)·𝟙[f'' < 0]`;
+/// - the EP-conditioned posterior of `f` has zero slope at x* and curvature equal to the EP
+///   mean of `f''(x*)`, which is negative — without the Hessian conditions it stays positive.
+#[test]
+fn hessian_conditions_match_monte_carlo_and_bend_the_mean_down() {
+    let gp = gp_1d(&[0.1, 0.3, 0.7, 0.9], &[0.8, 0.1, 0.2, 0.9], 0.15, 1e-4);
+    let x_star = 0.5;
+    let cfg = PesConfig::default();
+    assert!(cfg.hessian);
+    // y_max half a prior sd above the mean of f(x*), so that both factors bite.
+    let probe = Pes::new(&[&gp], vec![vec![vec![x_star]]], 0.0, &cfg).unwrap();
+    let p0 = probe.star_moments(0, 0);
+    let sc = gp.scaling();
+    let y_max = sc.mean + sc.scale * (p0.prior_mean[0] + 0.5 * p0.prior_cov[0].sqrt());
+    let pes = Pes::new(&[&gp], vec![vec![vec![x_star]]], y_max, &cfg).unwrap();
+    let mo = pes.star_moments(0, 0);
+    assert_eq!(mo.prior_mean.len(), 2);
+    let h = 1e-3;
+    let grad_mean = |x: &[f64]| pes.gradient_conditioned(0, 0, x).unwrap().0;
+    let curv0 = second_difference(&grad_mean, &[x_star], 0, 0, h);
+    assert!(curv0 > 1.0, "unconstrained curvature at x* {curv0}");
+    assert!(
+        (mo.prior_mean[1] - curv0).abs() < 1e-3 * curv0,
+        "μ₀ of f''(x*) {} vs curvature of the conditioned mean {curv0}",
+        mo.prior_mean[1]
+    );
+    // Weighted Monte Carlo of the tilted distribution N(μ₀, Σ₀)·Φ((f* − η)/σ)·𝟙[f'' < 0].
+    let sigma = gp.model_noise_var().sqrt();
+    let tilted = |m0: &[f64], s: &[f64], eta: f64| {
+        let l11 = s[0].sqrt();
+        let l21 = s[2] / l11;
+        let l22 = (s[3] - l21 * l21).sqrt();
+        let mut rng = ChaCha8Rng::seed_from_u64(12);
+        let mut acc = [0.0f64; 5]; // w, w f, w h, w f², w h²
+        for _ in 0..400_000 {
+            let (a, b) = (normal(&mut rng), normal(&mut rng));
+            let f = m0[0] + l11 * a;
+            let hh = m0[1] + l21 * a + l22 * b;
+            if hh >= 0.0 {
+                continue;
+            }
+            let w = norm_cdf((f - eta) / sigma);
+            for (v, t) in acc.iter_mut().zip([1.0, f, hh, f * f, hh * hh]) {
+                *v += w * t;
+            }
+        }
+        let mean = [acc[1] / acc[0], acc[2] / acc[0]];
+        let var = [
+            acc[3] / acc[0] - mean[0].powi(2),
+            acc[4] / acc[0] - mean[1].powi(2),
+        ];
+        (mean, var)
+    };
+    // (i) y_max far below: the f(x*) factor is 1, one factor remains, and EP is exact.
+    let low = Pes::new(&[&gp], vec![vec![vec![x_star]]], sc.mean - 1e3, &cfg).unwrap();
+    let lo = low.star_moments(0, 0);
+    let (mc_mean, mc_var) = tilted(&lo.prior_mean, &lo.prior_cov, sc.to_model(sc.mean - 1e3));
+    for i in 0..2 {
+        let sd = mc_var[i].sqrt();
+        assert!(
+            (lo.mean[i] - mc_mean[i]).abs() < 0.01 * sd,
+            "{i}: {lo:?} vs {mc_mean:?}"
+        );
+        assert!(
+            (lo.cov[3 * i] - mc_var[i]).abs() < 0.02 * mc_var[i],
+            "{i}: {lo:?} vs {mc_var:?}"
+        );
+    }
+    // (ii) Both factors: EP is an approximation (f(x*) and f''(x*) are strongly correlated
+    // here, ρ ≈ −0.94); means within 5% and variances within 25% of the tilted ones.
+    let (mc_mean, mc_var) = tilted(&mo.prior_mean, &mo.prior_cov, sc.to_model(y_max));
+    for i in 0..2 {
+        let sd = mc_var[i].sqrt();
+        assert!(
+            (mo.mean[i] - mc_mean[i]).abs() < 0.05 * sd,
+            "component {i}: EP mean {} vs MC {} (sd {sd})",
+            mo.mean[i],
+            mc_mean[i]
+        );
+        let v_ep = mo.cov[3 * i];
+        assert!(
+            (v_ep - mc_var[i]).abs() < 0.25 * mc_var[i],
+            "component {i}: EP var {v_ep} vs MC {}",
+            mc_var[i]
+        );
+    }
+    assert!(mo.mean[1] < 0.0 && mo.sweeps < 200, "{mo:?}");
+    // The EP-conditioned posterior of f: flat at x*, curvature = EP mean of f''(x*) < 0.
+    let ep_mean = |x: &[f64]| pes.ep_conditioned(0, 0, x).unwrap().0;
+    let hs = 1e-5;
+    let slope = (ep_mean(&[x_star + hs]) - ep_mean(&[x_star - hs])) / (2.0 * hs);
+    let free = (gp.predict(&[x_star + hs]).unwrap().0 - gp.predict(&[x_star - hs]).unwrap().0)
+        / (2.0 * hs * sc.scale);
+    let curv = second_difference(&ep_mean, &[x_star], 0, 0, h);
+    assert!(free.abs() > 0.1, "unconditioned slope {free}");
+    assert!(slope.abs() < 1e-6, "slope at x* {slope}");
+    assert!(
+        (curv - mo.mean[1]).abs() < 1e-3 * mo.mean[1].abs(),
+        "curvature {curv} vs EP mean of f''(x*) {}",
+        mo.mean[1]
+    );
+    let (m_star, v_star) = pes.ep_conditioned(0, 0, &[x_star]).unwrap();
+    assert!((m_star - mo.mean[0]).abs() < 1e-9 && (v_star - mo.cov[0]).abs() < 1e-9);
+    // Without the Hessian conditions only f(x*) is tilted and f''(x*) follows it by linear
+    // regression, μ₀_h + (Σ₀_hf/Σ₀_ff)(E_q f* − μ₀_f): higher than with the conditions.
+    let no_h = PesConfig {
+        hessian: false,
+        ..cfg
+    };
+    let pes0 = Pes::new(&[&gp], vec![vec![vec![x_star]]], y_max, &no_h).unwrap();
+    let mo0 = pes0.star_moments(0, 0);
+    assert_eq!(mo0.mean.len(), 1);
+    let regression =
+        mo.prior_mean[1] + mo.prior_cov[2] / mo.prior_cov[0] * (mo0.mean[0] - mo.prior_mean[0]);
+    let ep0 = |x: &[f64]| pes0.ep_conditioned(0, 0, x).unwrap().0;
+    let curv_no_h = second_difference(&ep0, &[x_star], 0, 0, h);
+    assert!(
+        (curv_no_h - regression).abs() < 1e-3 * regression.abs(),
+        "{curv_no_h} vs {regression}"
+    );
+    assert!(curv < curv_no_h, "{curv} vs {curv_no_h}");
+    // With y_max far below, only the Hessian factor acts: the mean turns concave at x*
+    // (curvature = EP mean of f''(x*) < 0), and without the conditions it stays convex
+    // (curvature μ₀_h = curv0 > 0).
+    let low_mean = |x: &[f64]| low.ep_conditioned(0, 0, x).unwrap().0;
+    let curv_low = second_difference(&low_mean, &[x_star], 0, 0, h);
+    assert!(lo.mean[1] < 0.0);
+    assert!(
+        (curv_low - lo.mean[1]).abs() < 1e-3 * lo.mean[1].abs(),
+        "{curv_low} vs {lo:?}"
+    );
+    let low0 = Pes::new(&[&gp], vec![vec![vec![x_star]]], sc.mean - 1e3, &no_h).unwrap();
+    let low0_mean = |x: &[f64]| low0.ep_conditioned(0, 0, x).unwrap().0;
+    let curv_low0 = second_difference(&low0_mean, &[x_star], 0, 0, h);
+    assert!(
+        (curv_low0 - curv0).abs() < 1e-3 * curv0,
+        "{curv_low0} vs {curv0}"
+    );
+}
+
+/// 2-D: the off-diagonal Hessian entry at x* is conditioned to zero (the mixed second
+/// difference of the conditioned mean vanishes, and does not without the Hessian
+/// conditions), and both diagonal curvatures of the EP-conditioned mean equal the EP means
+/// of `∂²f(x*)/∂x_p²`, which are negative.
+#[test]
+fn hessian_off_diagonal_is_zero_and_diagonal_negative_in_2d() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let n = 12;
+    let x = Mat::from_fn(n, 2, |_, _| rng.random::<f64>());
+    let y: Vec<f64> = (0..n)
+        .map(|i| (3.0 * x[(i, 0)] + 2.0 * x[(i, 1)]).sin() * (4.0 * x[(i, 0)] * x[(i, 1)]).cos())
+        .collect();
+    let gp = ExactGp::fit(
+        SeArd::new(1.0, vec![0.2, 0.3]).unwrap(),
+        x.as_ref(),
+        &y,
+        1e-4,
+        FitOptions::default(),
+    )
+    .unwrap();
+    let x_star = vec![0.42, 0.61];
+    let y_max = y.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let h = 1e-3;
+    let mixed = |hessian: bool| {
+        let cfg = PesConfig {
+            hessian,
+            ..PesConfig::default()
+        };
+        let pes = Pes::new(&[&gp], vec![vec![x_star.clone()]], y_max, &cfg).unwrap();
+        let m = |p: &[f64]| pes.gradient_conditioned(0, 0, p).unwrap().0;
+        second_difference(&m, &x_star, 0, 1, h)
+    };
+    let (with, without) = (mixed(true), mixed(false));
+    assert!(
+        without.abs() > 0.1,
+        "unconstrained mixed curvature {without}"
+    );
+    assert!(
+        with.abs() < 1e-4 * without.abs(),
+        "conditioned mixed curvature {with}"
+    );
+    let pes = Pes::new(
+        &[&gp],
+        vec![vec![x_star.clone()]],
+        y_max,
+        &PesConfig::default(),
+    )
+    .unwrap();
+    let mo = pes.star_moments(0, 0);
+    let ep_mean = |p: &[f64]| pes.ep_conditioned(0, 0, p).unwrap().0;
+    for p in 0..2 {
+        let curv = second_difference(&ep_mean, &x_star, p, p, h);
+        assert!(mo.mean[1 + p] < 0.0, "{mo:?}");
+        assert!(
+            (curv - mo.mean[1 + p]).abs() < 1e-3 * mo.mean[1 + p].abs() + 1e-6,
+            "∂²/∂x{p}²: {curv} vs EP mean {}",
+            mo.mean[1 + p]
+        );
+    }
+    assert!(second_difference(&ep_mean, &x_star, 0, 1, h).abs() < 1e-4 * without.abs());
+}

@@ -5,6 +5,7 @@
 mod gumbel;
 mod mean_field;
 mod rff;
+mod trig;
 
 pub use gumbel::{
     ExactCdfSampler, GumbelFit, GumbelLocation, GumbelOutcome, GumbelSampler, QuartileSearch,

@@ -362,3 +362,166 @@ fn log_cdf_slope_matches_finite_differences() {
         "{slope} vs {fd}"
     );
 }
+
+/// The old evaluation path: a sample evaluated through gp-core's `RffSample` (libm `cos`,
+/// one GEMM per row chunk), for comparison with [`RffSampleFn`]'s vectorised evaluator.
+struct GpCoreSample(RffSampleFn);
+
+impl crate::acquisition::Acquisition for GpCoreSample {
+    fn dim(&self) -> usize {
+        self.0.sample.dim()
+    }
+    fn value(&self, x: &[f64]) -> crate::error::Result<f64> {
+        let s = &self.0.scaling;
+        Ok(s.mean + s.scale * self.0.sample.value(x)?)
+    }
+    fn value_grad(&self, x: &[f64], grad: &mut [f64]) -> crate::error::Result<f64> {
+        let s = &self.0.scaling;
+        let v = self.0.sample.value_grad(x, grad)?;
+        for g in grad.iter_mut() {
+            *g *= s.scale;
+        }
+        Ok(s.mean + s.scale * v)
+    }
+    fn values_many(&self, xs: faer::MatRef<'_, f64>) -> crate::error::Result<Vec<f64>> {
+        let s = &self.0.scaling;
+        Ok(self
+            .0
+            .sample
+            .value_many(xs)?
+            .into_iter()
+            .map(|v| s.mean + s.scale * v)
+            .collect())
+    }
+}
+
+/// The vectorised evaluator of a posterior function sample (values, batched values and the
+/// analytic gradient) agrees with gp-core's `RffSample` to round-off, the gradient also with
+/// central differences; for a plain and an additive (3 groups) feature map.
+#[test]
+fn rff_sample_evaluator_matches_gp_core() {
+    use crate::acquisition::Acquisition;
+    let gp = random_gp(31, 12, 3, 0.0625, 1e-4);
+    let sampler = RffMaxSampler::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let f = sampler.draw_function(&gp, &mut rng).unwrap();
+    let feats = gp_core::RandomFourierFeatures::additive(
+        vec![vec![0], vec![1, 2], vec![3]],
+        vec![
+            gp_core::SpectralDensity::SquaredExponential {
+                signal_var: 1.0,
+                lengthscales: vec![0.2],
+            },
+            gp_core::SpectralDensity::SquaredExponential {
+                signal_var: 2.0,
+                lengthscales: vec![0.1, 0.3],
+            },
+            gp_core::SpectralDensity::SquaredExponential {
+                signal_var: 0.5,
+                lengthscales: vec![0.05],
+            },
+        ],
+        300,
+        &mut rng,
+    )
+    .unwrap();
+    let additive = RffSampleFn {
+        sample: gp_core::RffSample::prior(feats, &mut rng),
+        scaling: f.scaling,
+    };
+    for (f, d) in [(f, 3), (additive, 4)] {
+        let xs = cands(4, 257, d);
+        let fast = f.values_many(xs.as_ref()).unwrap();
+        let reference = GpCoreSample(f.clone());
+        let slow = reference.values_many(xs.as_ref()).unwrap();
+        let scale = slow.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+        for (a, b) in fast.iter().zip(&slow) {
+            assert!((a - b).abs() < 1e-12 * scale, "{a} vs {b}");
+        }
+        for i in [0, 100, 256] {
+            let x: Vec<f64> = (0..d).map(|j| xs[(i, j)]).collect();
+            let (mut g, mut g_ref) = (vec![0.0; d], vec![0.0; d]);
+            let v = f.value_grad(&x, &mut g).unwrap();
+            let v_ref = reference.value_grad(&x, &mut g_ref).unwrap();
+            assert!((v - v_ref).abs() < 1e-12 * scale && (v - fast[i]).abs() < 1e-12 * scale);
+            assert!((f.value(&x).unwrap() - v).abs() < 1e-12 * scale);
+            let gs = g_ref.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+            for j in 0..d {
+                assert!((g[j] - g_ref[j]).abs() < 1e-11 * gs, "{g:?} vs {g_ref:?}");
+                let h = 1e-6;
+                let (mut xp, mut xm) = (x.clone(), x.clone());
+                xp[j] += h;
+                xm[j] -= h;
+                let fd = (f.value(&xp).unwrap() - f.value(&xm).unwrap()) / (2.0 * h);
+                assert!((g[j] - fd).abs() < 1e-5 * gs, "∂{j}: {} vs FD {fd}", g[j]);
+            }
+        }
+        assert!(f.value(&vec![0.5; d + 1]).is_err());
+        assert!(f.values_many(cands(1, 3, d + 1).as_ref()).is_err());
+    }
+}
+
+/// `sample_maxima` (vectorised evaluator, one stream per sample, rayon) gives the maxima of
+/// the old sequential path — the same per-sample streams through gp-core's evaluator — up to
+/// round-off, and bit-identical results on 1 and 3 threads.
+#[test]
+fn sample_maxima_match_the_sequential_reference_on_any_thread_count() {
+    use rand::RngCore;
+    let gp = random_gp(41, 15, 3, 0.0625, 1e-4);
+    let x_obs = gp.x().to_owned();
+    let bounds = vec![(0.0, 1.0); 3];
+    let empty = Mat::<f64>::zeros(0, 3);
+    let ctx = SampleContext {
+        candidates: empty.as_ref(),
+        y_max: 0.0,
+        x_obs: x_obs.as_ref(),
+        bounds: &bounds,
+        mode: gp_core::VarianceMode::Noisy,
+    };
+    let sampler = RffMaxSampler {
+        n_features: 400,
+        optimizer: AcqOptimizerConfig {
+            n_random: 300,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let k = 6;
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut rng = ChaCha8Rng::seed_from_u64(9);
+            sampler.sample_maxima(&gp, &ctx, k, &mut rng).unwrap()
+        })
+    };
+    let (one, three) = (run(1), run(3));
+    assert_eq!(one, three);
+    // The reference: the same streams, sequentially, through gp-core's evaluator.
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let streams: Vec<u64> = (0..k).map(|_| rng.next_u64()).collect();
+    let seeds: Vec<Vec<f64>> = (0..x_obs.nrows())
+        .map(|i| (0..3).map(|j| x_obs[(i, j)]).collect())
+        .collect();
+    for (s, fast) in streams.iter().zip(&one) {
+        let mut r = ChaCha8Rng::seed_from_u64(*s);
+        let f = GpCoreSample(sampler.draw_function(&gp, &mut r).unwrap());
+        let old =
+            crate::optimize::maximize(&f, &bounds, &seeds, &sampler.optimizer, &mut r).unwrap();
+        assert!(
+            (old.value - fast.value).abs() < 1e-9 * old.value.abs().max(1.0),
+            "{old:?} vs {fast:?}"
+        );
+        for (a, b) in old.x.iter().zip(&fast.x) {
+            assert!((a - b).abs() < 1e-5, "{old:?} vs {fast:?}");
+        }
+    }
+    // And `sample` is these maxima floored at y_max + ε.
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let ys = sampler.sample(&gp, &ctx, k, &mut rng).unwrap();
+    for (y, m) in ys.iter().zip(&one) {
+        assert_eq!(*y, m.value.max(ctx.y_max + sampler.epsilon));
+    }
+}
