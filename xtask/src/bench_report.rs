@@ -175,6 +175,9 @@ fn render() -> anyhow::Result<String> {
         }
     ));
 
+    render_selection(&mut md);
+    render_ebo(&mut md);
+
     // Sections written by the other areas' bench notes.
     let docs = Path::new("docs");
     if let Ok(entries) = std::fs::read_dir(docs) {
@@ -193,4 +196,67 @@ fn render() -> anyhow::Result<String> {
         }
     }
     Ok(md)
+}
+
+/// One BO selection (benches/benches/acquisition.rs): the issue-3 target (MES-G with K = 100
+/// in ≤ 20 ms) and the Table 6.1 ratios (MES-G(100)/EI ≤ 2.5, MES-G(100)/MES-G(1) ≤ 1.5).
+fn render_selection(md: &mut String) {
+    const GROUP: &str = "bo_selection_6d_n50_m10000";
+    let mes100 = mean_secs(GROUP, "mes_g_k100/50");
+    let mes1 = mean_secs(GROUP, "mes_g_k1/50");
+    let ei = mean_secs(GROUP, "ei/50");
+    let ratio = |a: Option<f64>, b: Option<f64>| match (a, b) {
+        (Some(a), Some(b)) => format!("{:.2}", a / b),
+        _ => "n/a".into(),
+    };
+    let verdict = |ok: Option<bool>| match ok {
+        Some(true) => "PASS",
+        Some(false) => "FAIL",
+        None => "not run",
+    };
+    md.push_str(
+        "\n## One BO selection (6-D, 50 observations, 10 000 candidates; ch. 6 §6.2)\n\n\
+         GP posterior, acquisition preparation (Gumbel fit of the max-value CDF for MES-G) and \
+         the optimisation (best of the candidates, then bounded L-BFGS from the best few).\n\n\
+         | method | ours | BoTorch 0.18.1 (issue) | thesis MATLAB | target | result |\n|---|---|---|---|---|---|\n",
+    );
+    md.push_str(&format!(
+        "| MES-G, K = 100 | {} | 1.25 s (qMES) | 0.12 s | ≤ 20 ms | {} |\n",
+        fmt_time(mes100),
+        verdict(mes100.map(|t| t <= 0.020))
+    ));
+    md.push_str(&format!(
+        "| MES-G, K = 1 | {} | 0.62 s | | | |\n",
+        fmt_time(mes1)
+    ));
+    md.push_str(&format!(
+        "| EI | {} | 0.12 s (LogEI) | | | |\n",
+        fmt_time(ei)
+    ));
+    md.push_str(&format!(
+        "\nRatios (Table 6.1): MES-G(100)/EI = {} (thesis 1.71, target ≤ 2.5: {}); \
+         MES-G(100)/MES-G(1) = {} (thesis 1.33, target ≤ 1.5: {}).\n",
+        ratio(mes100, ei),
+        verdict(mes100.zip(ei).map(|(a, b)| a / b <= 2.5)),
+        ratio(mes100, mes1),
+        verdict(mes100.zip(mes1).map(|(a, b)| a / b <= 1.5)),
+    ));
+}
+
+/// EBO (benches/benches/ebo.rs): one Gibbs sweep of a 14-D leaf and one whole iteration at
+/// the push-14D configuration (partition, leaf Gibbs + acquisition, filter; no evaluation).
+fn render_ebo(md: &mut String) {
+    md.push_str(
+        "\n## EBO (14-D, push configuration of ch. 8 §3.10)\n\n| what | time |\n|---|---|\n",
+    );
+    for n in [100usize, 150] {
+        md.push_str(&format!(
+            "| one Gibbs sweep (z and k) of a leaf with {n} points | {} |\n",
+            fmt_time(mean_secs("ebo_gibbs", &format!("one_sweep_14d/{n}")))
+        ));
+    }
+    md.push_str(&format!(
+        "| one iteration, 3000 observations, B = 100 | {} |\n",
+        fmt_time(mean_secs("ebo_iteration", "push14_cfg_B100/3000"))
+    ));
 }
