@@ -33,6 +33,7 @@
 //! `G_mm = (c/σ²)(B Aᵀ − β (A r)ᵀ − ½ A Aᵀ) − ½ (K⁻¹ − K⁻¹SK⁻¹ − ββᵀ)`;
 //! `∂L/∂ln σ² = c Σ_i [−½ + (r_i² + k_ii − a_iᵀk_i + a_iᵀSa_i)/(2σ²)]`.
 
+use crate::acquisition::{refine_block_by_fd, select_block_rows};
 use crate::config::GroupNorm;
 use crate::ebo::{BatchOptimizer, Failure};
 use crate::error::{check_finite, ensure, EboError, Result};
@@ -43,7 +44,6 @@ use faer::linalg::triangular_solve::{
     solve_lower_triangular_in_place, solve_upper_triangular_in_place,
 };
 use faer::{Mat, Par};
-use gp_core::optim::{minimize_bounded, LbfgsbOptions};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -925,59 +925,12 @@ pub fn svgp_block_batch(
         let best0 = (0..us.len())
             .min_by(|&a, &b| g[a].total_cmp(&g[b]))
             .expect("opt_n ≥ 2");
-        if local_max_evals > 0 {
-            let bounds = vec![(0.0, 1.0); dims.len()];
-            let opts = LbfgsbOptions {
-                max_evals: local_max_evals,
-                ..LbfgsbOptions::default()
-            };
-            let mut f = |u: &[f64], grad: &mut [f64]| -> f64 {
-                let h = 1e-6;
-                let mut pts = vec![embed(u)];
-                for j in 0..u.len() {
-                    let mut a = u.to_vec();
-                    let mut b = u.to_vec();
-                    a[j] = (u[j] + h).min(1.0);
-                    b[j] = (u[j] - h).max(0.0);
-                    pts.push(embed(&a));
-                    pts.push(embed(&b));
-                }
-                let v = gp.eta_many(&pts, f_star);
-                for j in 0..u.len() {
-                    let step = pts[1 + 2 * j][dims[j]] - pts[2 + 2 * j][dims[j]];
-                    grad[j] = if step > 0.0 {
-                        (v[1 + 2 * j] - v[2 + 2 * j]) / step
-                    } else {
-                        0.0
-                    };
-                }
-                v[0]
-            };
-            if let Ok(res) = minimize_bounded(&mut f, &us[best0], &bounds, &opts) {
-                if res.f.is_finite() && res.f <= g[best0] {
-                    us.push(res.x);
-                    g.push(res.f);
-                }
-            }
-        }
-        let mut idx: Vec<usize> = (0..us.len()).collect();
-        idx.sort_by(|&a, &b| g[a].total_cmp(&g[b]).then(a.cmp(&b)));
-        let mut chosen: Vec<usize> = idx[..keep].to_vec();
-        let mut rest = idx[keep..].to_vec();
-        for i in 0..(n - keep).min(rest.len()) {
-            let j = rng.random_range(i..rest.len());
-            rest.swap(i, j);
-        }
-        chosen.extend(rest.into_iter().take(n - keep));
-        for (r, row) in rows.iter_mut().enumerate() {
-            let u = &us[chosen[r % chosen.len()]];
-            for (&j, &v) in dims.iter().zip(u) {
-                row[j] = v;
-            }
-        }
-        for &j in dims {
-            anchor[j] = rows[0][j];
-        }
+        let bounds = vec![(0.0, 1.0); dims.len()];
+        refine_block_by_fd(&mut us, &mut g, best0, &bounds, local_max_evals, |pts| {
+            let full: Vec<Vec<f64>> = pts.iter().map(|u| embed(u)).collect();
+            gp.eta_many(&full, f_star)
+        });
+        select_block_rows(&us, &g, dims, keep, &mut rows, &mut anchor, rng);
     }
     rows
 }
