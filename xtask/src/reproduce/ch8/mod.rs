@@ -3,7 +3,9 @@
 //! tables where there are some), figures and `report.md` (every §6 target as PASS/FAIL).
 //!
 //! * `e1`: Tables 8.1–8.3, decomposition recovery by the SKL Gibbs sampler;
-//! * `e2`, `e3`, `e8`: Add-GP-UCB / BlockOpt figure studies, reported as not run;
+//! * `e2`: Figs 8-8/8-10, Add-GP-UCB with Known/NP/FP/Gibbs/PL-1/PL-2 structures;
+//! * `e3`: Fig. 8-11, the same arms (no Known) on push 14-D with ML-II;
+//! * `e8`: Fig. 8-17, BlockOpt vs Add-GP-UCB, Add-MES-R, Add-MES-G;
 //! * `e4`: Fig. 8-12, SKL vs EBO structure-inference time, real and simulated speed-up;
 //! * `e5`: Fig. 8-13, 50-D synthetic (EBO, PBO; BO-SVI/BO-Add-SVI);
 //! * `e6`: Fig. 8-14, push 14-D (EBO, CEM, SVI arms, TuRBO-1);
@@ -17,12 +19,14 @@
 
 mod bo;
 mod e1;
+mod e2e3;
 mod e4;
 mod e5e6e7;
+mod e8;
 mod e9e10;
 mod util;
 
-use super::{experiment_dir, write_report, Claim, Outcome, Profile, ReproduceArgs};
+use super::{Outcome, Profile, ReproduceArgs};
 
 /// The experiments, in order, with a one-line description.
 pub const EXPERIMENTS: &[(&str, &str)] = &[
@@ -30,11 +34,8 @@ pub const EXPERIMENTS: &[(&str, &str)] = &[
         "e1",
         "Tables 8.1-8.3: decomposition recovery by Gibbs sampling",
     ),
-    (
-        "e2",
-        "Figs 8-8/8-10: Add-GP-UCB with learned structure (not run)",
-    ),
-    ("e3", "Fig. 8-11: Add-GP-UCB on robot pushing (not run)"),
+    ("e2", "Figs 8-8/8-10: Add-GP-UCB with learned structure"),
+    ("e3", "Fig. 8-11: Add-GP-UCB on robot pushing"),
     (
         "e4",
         "Fig. 8-12: SKL vs EBO structure-inference time, speed-up",
@@ -42,10 +43,7 @@ pub const EXPERIMENTS: &[(&str, &str)] = &[
     ("e5", "Fig. 8-13: EBO on 50-D synthetic functions"),
     ("e6", "Fig. 8-14: robot pushing 14-D"),
     ("e7", "Fig. 8-16: rover 60-D"),
-    (
-        "e8",
-        "Fig. 8-17: BlockOpt vs per-component acquisitions (not run)",
-    ),
+    ("e8", "Fig. 8-17: BlockOpt vs per-component acquisitions"),
     ("e9", "Fig. 8-5: 2-D illustration with partitions"),
     ("e10", "§4: crossover connection"),
 ];
@@ -123,6 +121,32 @@ pub(crate) struct Prof {
     pub e1_repeats: usize,
     pub e1_sweeps: usize,
     pub e1_burn_in: usize,
+    /// E2 dimensions, repeats (functions) per D, queries T, re-learning period (also E3).
+    pub e2_dims: Vec<usize>,
+    pub e2_repeats: usize,
+    pub e2_iterations: usize,
+    pub e2_relearn: usize,
+    /// Gibbs sweeps per re-learning (burn-in = half); PL-1 draws `sweeps · D` structures.
+    pub e2_sweeps: usize,
+    /// Random candidates per group of the Add-GP-UCB optimiser (E2, E3).
+    pub e2_acq_random: usize,
+    /// Support points and max-search grid of the §5.1 functions (E2, E8).
+    pub e2_support: usize,
+    pub e2_grid: [usize; 4],
+    pub e3_repeats: usize,
+    pub e3_iterations: usize,
+    pub e3_sweeps: usize,
+    /// Random points of the per-group ML-II at each re-learning (E3).
+    pub e3_ml2_random: usize,
+    pub e8_dims: Vec<usize>,
+    pub e8_functions: usize,
+    pub e8_iterations: usize,
+    /// Random candidates per block/group and L-BFGS evaluations of every E8 arm.
+    pub e8_opt_n: usize,
+    pub e8_local_evals: usize,
+    /// Candidates of Add-MES-G's mean-field CDF; random features of Add-MES-R.
+    pub e8_candidates: usize,
+    pub e8_rff_features: usize,
     pub e4_ns: Vec<usize>,
     pub e4_support: usize,
     pub e4_skl_max_n: usize,
@@ -166,6 +190,25 @@ impl Prof {
                 e1_repeats: 3,
                 e1_sweeps: 20,
                 e1_burn_in: 10,
+                e2_dims: vec![5],
+                e2_repeats: 1,
+                e2_iterations: 12,
+                e2_relearn: 5,
+                e2_sweeps: 4,
+                e2_acq_random: 100,
+                e2_support: 100,
+                e2_grid: [51, 11, 5, 3],
+                e3_repeats: 1,
+                e3_iterations: 4,
+                e3_sweeps: 2,
+                e3_ml2_random: 10,
+                e8_dims: vec![5],
+                e8_functions: 1,
+                e8_iterations: 8,
+                e8_opt_n: 100,
+                e8_local_evals: 10,
+                e8_candidates: 200,
+                e8_rff_features: 300,
                 e4_ns: vec![100, 500, 1500, 3000],
                 e4_support: 200,
                 e4_skl_max_n: 500,
@@ -200,6 +243,25 @@ impl Prof {
                 e1_repeats: 5,
                 e1_sweeps: 40,
                 e1_burn_in: 20,
+                e2_dims: vec![5, 10, 20],
+                e2_repeats: 5,
+                e2_iterations: 100,
+                e2_relearn: 50,
+                e2_sweeps: 100,
+                e2_acq_random: 1000,
+                e2_support: 1000,
+                e2_grid: [2001, 101, 31, 13],
+                e3_repeats: 5,
+                e3_iterations: 200,
+                e3_sweeps: 50,
+                e3_ml2_random: 500,
+                e8_dims: vec![10, 20],
+                e8_functions: 5,
+                e8_iterations: 100,
+                e8_opt_n: 1000,
+                e8_local_evals: 60,
+                e8_candidates: 1000,
+                e8_rff_features: 2000,
                 e4_ns: vec![100, 500, 1500, 5000, 10000, 30000],
                 e4_support: 500,
                 e4_skl_max_n: 1500,
@@ -234,6 +296,25 @@ impl Prof {
                 e1_repeats: 10,
                 e1_sweeps: 100,
                 e1_burn_in: 50,
+                e2_dims: vec![2, 5, 10, 20, 30, 50],
+                e2_repeats: 50,
+                e2_iterations: 500,
+                e2_relearn: 50,
+                e2_sweeps: 100,
+                e2_acq_random: 1000,
+                e2_support: 1000,
+                e2_grid: [2001, 101, 31, 13],
+                e3_repeats: 10,
+                e3_iterations: 500,
+                e3_sweeps: 100,
+                e3_ml2_random: 1000,
+                e8_dims: vec![10, 20, 30, 50, 100],
+                e8_functions: 20,
+                e8_iterations: 200,
+                e8_opt_n: 1000,
+                e8_local_evals: 100,
+                e8_candidates: 10_000,
+                e8_rff_features: 10_000,
                 e4_ns: vec![100, 500, 1500, 5000, 10000, 30000, 50000],
                 e4_support: 1000,
                 e4_skl_max_n: 1500,
@@ -291,6 +372,7 @@ pub(crate) fn svi_methods(
             c.inner_iterations = c.inner_iterations.min(prof.svi_max_iterations);
             c.n_inducing = prof.svi_inducing;
             c.opt_n = prof.bo_opt_n;
+            c.local_max_evals = prof.bo_local_evals;
             c.seed = seed;
             Ok(Box::new(ebo_ensemble::SviOptimizer::new(b, c)?)
                 as Box<dyn ebo_ensemble::BatchOptimizer>)
@@ -331,56 +413,21 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Outcome> {
     for exp in &wanted {
         let claims = match exp.as_str() {
             "e1" => e1::run(args, &prof)?,
+            "e2" => e2e3::e2(args, &prof)?,
+            "e3" => e2e3::e3(args, &prof)?,
             "e4" => e4::run(args, &prof)?,
             "e5" => e5e6e7::e5(args, &prof)?,
             "e6" => e5e6e7::e6e7(args, &prof, false)?,
             "e7" => e5e6e7::e6e7(args, &prof, true)?,
+            "e8" => e8::run(args, &prof)?,
             "e9" => e9e10::e9(args, &prof)?,
             "e10" => e9e10::e10(args)?,
-            other => not_run(args, other)?,
+            other => anyhow::bail!("ch8 experiment {other:?} has no runner"),
         };
         super::print_claims(&args.out.join("ch8").join(exp), &claims);
         outcome.claims.extend(claims);
     }
     Ok(outcome)
-}
-
-/// E2, E3, E8: a report that says why nothing ran, with the expected ordering as a FAIL claim
-/// (not checked is not passed).
-fn not_run(args: &ReproduceArgs, exp: &str) -> anyhow::Result<Vec<Claim>> {
-    let dir = experiment_dir(args, "ch8", exp)?;
-    let (what, why) = match exp {
-        "e2" => (
-            "E2: Gibbs ≈ Known < PL-1 < PL-2, Gibbs < NP (Add-GP-UCB, learned structure)",
-            "the Known/NP/FP/PL-1/PL-2 arms around ebo_ensemble::SklOptimizer are not wired \
-             into this reproduction yet (50 repeats × T = 500 per D)",
-        ),
-        "e3" => (
-            "E3: Gibbs lowest regret on robot pushing (Add-GP-UCB)",
-            "needs E2's arms plus ML-II re-fitting at each re-learning on push 14-D",
-        ),
-        _ => (
-            "E8: BlockOpt regret ≤ Add-GP-UCB, Add-MES-R, Add-MES-G",
-            "the per-component Add-MES arms are ch. 6 code (bo-acquisition) not yet wired \
-             against EBO's block-coordinate η here",
-        ),
-    };
-    let claims = vec![Claim {
-        claim: what.into(),
-        reference: "figure-only ordering".into(),
-        ours: "not run".into(),
-        rule: "ordering holds".into(),
-        pass: false,
-    }];
-    write_report(
-        &dir,
-        &format!("Chapter 8 — {} (not run)", exp.to_uppercase()),
-        args,
-        &format!("**Not run.** Why: {why}. The claim is listed as FAIL (not checked)."),
-        &claims,
-        0.0,
-    )?;
-    Ok(claims)
 }
 
 #[cfg(test)]
@@ -398,12 +445,40 @@ mod tests {
         }
     }
 
-    /// The cheap experiments (E9, E10, a not-run one, and E5's batch-BO suite with EBO, PBO,
-    /// BO-SVI and BO-Add-SVI) run end to end in the dev profile and write their artefacts.
+    /// The cheap experiments (E9, E10, the Add-GP studies E2/E3/E8, and E5's batch-BO suite
+    /// with EBO, PBO, BO-SVI and BO-Add-SVI) run end to end in the dev profile and write their
+    /// artefacts.
     #[test]
     fn smoke_e5_e9_e10_write_reports_and_figures() {
         let out = std::env::temp_dir().join(format!("sp-ch8-test-{}", std::process::id()));
-        let outcome = run(&args("e9,e10,e2,e5", &out)).expect("ch8 run");
+        let outcome = run(&args("e9,e10,e2,e3,e8,e5", &out)).expect("ch8 run");
+        for (f, arms) in [
+            (
+                "e2/summary.csv",
+                &["Known", "NP", "FP", "Gibbs", "PL-1", "PL-2"][..],
+            ),
+            ("e3/summary.csv", &["NP", "FP", "Gibbs", "PL-1", "PL-2"][..]),
+            (
+                "e8/summary.csv",
+                &["BlockOpt", "Add-GP-UCB", "Add-MES-R", "Add-MES-G"][..],
+            ),
+        ] {
+            let summary = std::fs::read_to_string(out.join("ch8").join(f)).unwrap();
+            for arm in arms {
+                assert!(summary.contains(arm), "{arm} missing from {f}");
+            }
+        }
+        for f in ["e2/fig8-8.png", "e3/fig8-11.png", "e8/fig8-17.png"] {
+            assert!(
+                std::fs::metadata(out.join("ch8").join(f)).unwrap().len() > 5_000,
+                "{f}"
+            );
+        }
+        // One JSON line per run: 6 arms × 1 function (E2), 5 arms (E3), 4 arms (E8).
+        for (f, n) in [("e2", 6), ("e3", 5), ("e8", 4)] {
+            let log = std::fs::read_to_string(out.join("ch8").join(f).join("runs.jsonl")).unwrap();
+            assert_eq!(log.lines().count(), n, "{f}");
+        }
         assert!(outcome.claims.len() >= 8);
         let e5 = out.join("ch8/e5");
         assert!(std::fs::metadata(e5.join("fig8-13.png")).unwrap().len() > 5_000);
@@ -416,7 +491,7 @@ mod tests {
         assert_eq!(log.lines().count(), 12);
         let png = std::fs::metadata(out.join("ch8/e9/fig8-5-partitions.png")).unwrap();
         assert!(png.len() > 5_000);
-        for e in ["e9", "e10", "e2", "e5"] {
+        for e in ["e9", "e10", "e2", "e3", "e8", "e5"] {
             let r = std::fs::read_to_string(out.join("ch8").join(e).join("report.md")).unwrap();
             assert!(
                 r.contains("| PASS |") || r.contains("| FAIL |"),
@@ -447,10 +522,13 @@ mod tests {
             "e1/table8_2.csv",
             "e1/table8_3.csv",
             "e4/speedup.csv",
+            "e2/fig8-8.png",
+            "e3/fig8-11.png",
             "e4/fig8-12.png",
             "e5/fig8-13.png",
             "e6/fig8-14.png",
             "e7/fig8-16.png",
+            "e8/fig8-17.png",
         ] {
             assert!(out.join("ch8").join(f).exists(), "{f}");
         }

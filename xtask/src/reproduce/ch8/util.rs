@@ -204,27 +204,7 @@ pub fn plot_lines(path: &Path, panels: &[Panel], cols: usize) -> anyhow::Result<
             .flat_map(|c| c.1.iter().map(|&(x, y)| (tf(x), tf(y))))
             .filter(|(x, y)| x.is_finite() && y.is_finite())
             .collect();
-        let (mut x0, mut x1, mut y0, mut y1) = (
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-        );
-        for &(x, y) in &pts {
-            x0 = x0.min(x);
-            x1 = x1.max(x);
-            y0 = y0.min(y);
-            y1 = y1.max(y);
-        }
-        if !x0.is_finite() {
-            (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
-        }
-        if x1 - x0 < 1e-12 {
-            x1 = x0 + 1.0;
-        }
-        if y1 - y0 < 1e-12 {
-            y1 = y0 + 1.0;
-        }
+        let (x0, x1, y0, y1) = plot_range(pts.iter().map(|&(x, y)| (x, y, y)));
         let pad = 0.05 * (y1 - y0);
         let suffix = if p.loglog { " (log10)" } else { "" };
         let mut chart = ChartBuilder::on(area)
@@ -261,4 +241,128 @@ pub fn plot_lines(path: &Path, panels: &[Panel], cols: usize) -> anyhow::Result<
     }
     root.present()?;
     Ok(())
+}
+
+/// A curve of a band figure: `(label, [(x, mean, sd)])`.
+pub type BandCurve = (String, Vec<(f64, f64, f64)>);
+
+/// One panel of a band figure: curves drawn as a line with a shaded `mean ± sd` band (E2, E3,
+/// E8).
+pub struct BandPanel {
+    pub title: String,
+    pub xlabel: String,
+    pub ylabel: String,
+    pub curves: Vec<BandCurve>,
+}
+
+/// A PNG with the band panels on a grid of `cols` columns (colours from [`PALETTE`]).
+pub fn plot_bands(path: &Path, panels: &[BandPanel], cols: usize) -> anyhow::Result<()> {
+    let cols = cols.max(1);
+    let rows = panels.len().div_ceil(cols).max(1);
+    let root = BitMapBackend::new(path, (560 * cols as u32, 420 * rows as u32)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let areas = root.split_evenly((rows, cols));
+    for (area, p) in areas.iter().zip(panels) {
+        let finite = |v: &&(f64, f64, f64)| v.0.is_finite() && v.1.is_finite() && v.2.is_finite();
+        let (x0, x1, y0, y1) = plot_range(
+            p.curves
+                .iter()
+                .flat_map(|c| c.1.iter().filter(finite))
+                .map(|&(x, m, s)| (x, m - s, m + s)),
+        );
+        let pad = 0.05 * (y1 - y0);
+        let mut chart = ChartBuilder::on(area)
+            .caption(&p.title, ("sans-serif", 18))
+            .margin(10)
+            .x_label_area_size(32)
+            .y_label_area_size(56)
+            .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))?;
+        chart
+            .configure_mesh()
+            .x_desc(p.xlabel.as_str())
+            .y_desc(p.ylabel.as_str())
+            .draw()?;
+        for (i, (label, c)) in p.curves.iter().enumerate() {
+            let color = PALETTE[i % PALETTE.len()];
+            let pts: Vec<(f64, f64, f64)> = c.iter().filter(finite).copied().collect();
+            let mut band: Vec<(f64, f64)> = pts.iter().map(|&(x, m, s)| (x, m + s)).collect();
+            band.extend(pts.iter().rev().map(|&(x, m, s)| (x, m - s)));
+            chart.draw_series(std::iter::once(Polygon::new(
+                band,
+                color.mix(0.15).filled(),
+            )))?;
+            chart
+                .draw_series(LineSeries::new(
+                    pts.iter().map(|&(x, m, _)| (x, m)),
+                    color.stroke_width(2),
+                ))?
+                .label(label.as_str())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 16, y)], color.stroke_width(2))
+                });
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()?;
+    }
+    root.present()?;
+    Ok(())
+}
+
+/// Simple regret `r_t = f* − max_{τ≤t} f(x_τ)` and averaged cumulative regret
+/// `R_t = (1/t) Σ_{τ≤t} (f* − f(x_τ))` (spec ch. 8 §6 "Metrics") of a sequence of noise-free
+/// values `f(x_1), f(x_2), …`.
+pub fn regrets(f_star: f64, values: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let mut best = f64::NEG_INFINITY;
+    let mut cum = 0.0;
+    let mut r = Vec::with_capacity(values.len());
+    let mut big_r = Vec::with_capacity(values.len());
+    for (t, &v) in values.iter().enumerate() {
+        best = best.max(v);
+        cum += f_star - v;
+        r.push(f_star - best);
+        big_r.push(cum / (t + 1) as f64);
+    }
+    (r, big_r)
+}
+
+/// Per-iteration `(t, mean, sd)` over runs of equal length (t from 1).
+pub fn band_of(runs: &[Vec<f64>]) -> Vec<(f64, f64, f64)> {
+    let len = runs.iter().map(|r| r.len()).min().unwrap_or(0);
+    (0..len)
+        .map(|t| {
+            let v: Vec<f64> = runs.iter().map(|r| r[t]).collect();
+            let (m, s) = mean_sd(&v);
+            ((t + 1) as f64, m, s)
+        })
+        .collect()
+}
+
+/// `(x0, x1, y0, y1)` covering points given as `(x, y_low, y_high)`: the unit square when there
+/// are none, and at least unit width on an axis where all values coincide.
+fn plot_range(points: impl Iterator<Item = (f64, f64, f64)>) -> (f64, f64, f64, f64) {
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for (x, lo, hi) in points {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y0 = y0.min(lo);
+        y1 = y1.max(hi);
+    }
+    if !x0.is_finite() {
+        (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
+    }
+    if x1 - x0 < 1e-12 {
+        x1 = x0 + 1.0;
+    }
+    if y1 - y0 < 1e-12 {
+        y1 = y0 + 1.0;
+    }
+    (x0, x1, y0, y1)
 }
