@@ -1,24 +1,35 @@
 //! Seconds of one leaf's Gibbs sampler (ch. 8 §3.4, E6 settings: 14-D, 10 sweeps, W = 5) as a
 //! function of the leaf size `n`, to calibrate the `c · n³` cost model:
-//! `cargo run --release --example gibbs_cost -p ebo-ensemble -- [d n1 n2 ...]`.
+//! `cargo run --release --example gibbs_cost -p ebo-ensemble -- [laplace|tile|mondrian] [d n1
+//! n2 ...]` (the word picks the leaf kernel back-end, default `laplace`; tile back-ends use
+//! `L = 100` layers).
 
 use ebo_ensemble::gibbs::{leaf_gibbs, prior_draw};
-use ebo_ensemble::EboConfig;
+use ebo_ensemble::{EboConfig, LeafKernel};
 use rand::{Rng, SeedableRng};
 use std::time::Instant;
 
 fn main() {
-    let a: Vec<usize> = std::env::args()
-        .skip(1)
-        .filter_map(|s| s.parse().ok())
-        .collect();
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let leaf_kernel = if args.iter().any(|s| s == "tile") {
+        LeafKernel::TileCoding
+    } else if args.iter().any(|s| s == "mondrian") {
+        LeafKernel::MondrianGrid
+    } else {
+        LeafKernel::ExactLaplace
+    };
+    let a: Vec<usize> = args.iter().filter_map(|s| s.parse().ok()).collect();
     let d = a.first().copied().unwrap_or(14);
     let ns = if a.len() > 1 {
         a[1..].to_vec()
     } else {
         vec![75, 150, 300]
     };
-    let cfg = EboConfig::push14();
+    let cfg = EboConfig {
+        leaf_kernel,
+        ..EboConfig::push14()
+    };
+    println!("{leaf_kernel:?}, L = {}", cfg.n_layers);
     for n in ns {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(n as u64);
         let x: Vec<f64> = (0..n * d).map(|_| rng.random()).collect();

@@ -1,8 +1,10 @@
 //! Time one EBO iteration (evaluations excluded) on `n` uniform points in `d` dims:
-//! `cargo run --example iteration_time -p ebo-ensemble -- [n d max_leaves S eps batch threads]`.
+//! `cargo run --release --example iteration_time -p ebo-ensemble -- [n d max_leaves S eps batch
+//! threads kernel layers]` with `kernel` one of `laplace` (default), `tile` (TileCoding) or
+//! `mondrian` (MondrianGrid) and `layers` = `L` of the tile back-ends (default 100).
 //! Prints where the time goes (partition, leaves: Gibbs + acquisition, filter).
 
-use ebo_ensemble::{BatchOptimizer, EboConfig, EboOptimizer, Local};
+use ebo_ensemble::{BatchOptimizer, EboConfig, EboOptimizer, LeafKernel, Local};
 use rand::{Rng, SeedableRng};
 use std::time::Instant;
 
@@ -10,7 +12,15 @@ fn main() {
     let a: Vec<String> = std::env::args().skip(1).collect();
     let get = |i: usize, def: f64| a.get(i).and_then(|s| s.parse().ok()).unwrap_or(def);
     let (n, d) = (get(0, 30000.0) as usize, get(1, 14.0) as usize);
+    let leaf_kernel = match a.get(7).map(String::as_str) {
+        None | Some("laplace") => LeafKernel::ExactLaplace,
+        Some("tile") => LeafKernel::TileCoding,
+        Some("mondrian") => LeafKernel::MondrianGrid,
+        Some(other) => panic!("kernel {other:?}: expected laplace, tile or mondrian"),
+    };
     let cfg = EboConfig {
+        leaf_kernel,
+        n_layers: get(8, 100.0) as usize,
         max_leaves: get(2, 200.0) as usize,
         split_threshold: get(3, 150.0) as usize,
         leaf_overlap: get(4, 0.05),
@@ -43,8 +53,8 @@ fn main() {
         sizes.iter().sum::<usize>()
     );
     println!(
-        "n={n} d={d} N_p={} S={} eps={} B={} threads={threads}: {} leaves, batch {} | wall {wall:.2}s = partition {:.2}s + leaves {:.2}s (Gibbs cpu {:.2}s, acq cpu {:.2}s, max leaf {:.3}s) + sync/filter {:.2}s",
-        cfg.max_leaves, cfg.split_threshold, cfg.leaf_overlap, cfg.batch_size,
+        "{leaf_kernel:?} (L={}) n={n} d={d} N_p={} S={} eps={} B={} threads={threads}: {} leaves, batch {} | wall {wall:.2}s = partition {:.2}s + leaves {:.2}s (Gibbs cpu {:.2}s, acq cpu {:.2}s, max leaf {:.3}s) + sync/filter {:.2}s",
+        cfg.n_layers, cfg.max_leaves, cfg.split_threshold, cfg.leaf_overlap, cfg.batch_size,
         t.n_leaves, batch.len(), t.partition_s, t.leaves_wall_s, t.gibbs_cpu_s, t.acq_cpu_s,
         t.leaf_task_s.iter().copied().fold(0.0, f64::max), t.filter_s
     );

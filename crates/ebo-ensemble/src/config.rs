@@ -14,6 +14,21 @@ pub enum GroupNorm {
     L2,
 }
 
+/// The per-leaf kernel back-end (ch. 8 §3.3, trait `LeafKernel` of §8).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum LeafKernel {
+    /// `κ = (1/K_g) Σ_m exp(−Σ_{d∈A_m} k_d |Δ_d|)` (or the L2 form of [`GroupNorm`]): the
+    /// `L → ∞` limit of the Mondrian-grid TileGP (§4) and the [C] default; `n_layers` unused.
+    #[default]
+    ExactLaplace,
+    /// TileGP with `n_layers` layers of uniform grids of `k_d` cells per unit length with a
+    /// random offset ([`crate::tile`]); fixed-`k` kernel: the hat `max(0, 1 − k|Δ|)`.
+    TileCoding,
+    /// TileGP with `n_layers` layers of `k_d` iid uniform cuts per dimension
+    /// ([`crate::tile`]); fixed-`k` kernel `(1 − |Δ|)^k ≈ exp(−k|Δ|)`.
+    MondrianGrid,
+}
+
 /// The prior weight of the "new group" candidate in the leaf Gibbs step (§9 item 8).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub enum NewGroupPrior {
@@ -80,9 +95,11 @@ pub struct EboConfig {
     pub noise_sd: f64,
     /// The target value of the acquisition.
     pub f_star: FStar,
-    /// `L`: tiling layers. Kept for the tile back-ends; the exact Laplace back-end (the `L → ∞`
+    /// `L`: tiling layers of the tile back-ends; the exact Laplace back-end (the `L → ∞`
     /// limit, §4) does not use it.
     pub n_layers: usize,
+    /// The per-leaf kernel back-end (default: exact Laplace).
+    pub leaf_kernel: LeafKernel,
     /// Norm inside a group of the Laplace kernel.
     pub group_norm: GroupNorm,
     /// `n_bo`: minimum number of candidates per leaf (§3.6).
@@ -148,6 +165,7 @@ impl EboConfig {
             noise_sd: 0.1,
             f_star: FStar::Known(11.073),
             n_layers: 100,
+            leaf_kernel: LeafKernel::ExactLaplace,
             group_norm: GroupNorm::L1,
             min_candidates_per_leaf: 10,
             top_frac: 0.5,
@@ -313,6 +331,11 @@ impl EboConfig {
             "EboConfig::local_max_evals",
             || "0".into(),
         )?;
+        if self.leaf_kernel != LeafKernel::ExactLaplace {
+            ensure(self.n_layers >= 1, "EboConfig::n_layers", || {
+                "0: a tile back-end needs at least one layer".into()
+            })?;
+        }
         ensure(self.dim_limit >= 1, "EboConfig::dim_limit", || "0".into())?;
         let m = self.labels(d);
         ensure(m >= 1, "EboConfig::n_labels", || "0".into())?;

@@ -5,9 +5,14 @@
 //! `κ(x, x') = (1/K_g) Σ_m exp(−Σ_{d∈A_m} k_d |x_d − x'_d|)` (L1 form) or
 //! `(1/K_g) Σ_m exp(−‖(k ⊙ Δ)_{A_m}‖₂)` (L2, [C]), unit prior variance, observation noise
 //! `σ²` on the diagonal. `y` has zero prior mean (no standardisation unless asked, §9 item 15).
+//!
+//! The same [`LeafGp`] also carries the sparse tile back-ends (§3.3 back-end 2,
+//! [`crate::tile`]): then its cross-covariances come from the leaf's [`TileKernel`] and its
+//! [`LeafGp::kernel`] only names the grouping and the cut counts.
 
 use crate::config::GroupNorm;
 use crate::error::{EboError, Result};
+use crate::tile::{TileGrids, TileKernel};
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::{cholesky_in_place, cholesky_in_place_scratch};
 use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
@@ -185,10 +190,13 @@ pub(crate) fn loglik_from_chol(chol: &Mat<f64>, y: &[f64], rhs: &mut Mat<f64>) -
     -0.5 * quad - half_logdet - 0.5 * n as f64 * LN_2PI
 }
 
-/// The exact GP of one leaf with the additive Laplace kernel (ch. 8 §3.3–3.5).
+/// The exact GP of one leaf (ch. 8 §3.3–3.5, dual form §1.1) with the additive Laplace kernel
+/// or, when fitted by [`LeafGp::fit_tile`] / the tile Gibbs sampler, the TileGP kernel.
 #[derive(Debug, Clone)]
 pub struct LeafGp {
     kernel: AdditiveLaplace,
+    /// The tile kernel (`None`: exact Laplace back-end).
+    tile: Option<Box<TileKernel>>,
     /// Inputs, row-major `n × d`.
     x: Vec<f64>,
     d: usize,
@@ -262,6 +270,7 @@ impl LeafGp {
         let alpha = rhs.col_as_slice(0).to_vec();
         Ok(Self {
             kernel,
+            tile: None,
             x,
             d,
             noise_var: model_noise_var,
@@ -273,12 +282,77 @@ impl LeafGp {
         })
     }
 
+    /// Fits the TileGP of a leaf (ch. 8 §3.3 back-end 2): grouping `z`, cut counts `k` and the
+    /// leaf's `grids`, in dual form with the Gram `ΦΦᵀ` accumulated from cell-id buckets.
+    /// `standardize` as in [`LeafGp::fit`].
+    #[allow(clippy::too_many_arguments)]
+    pub fn fit_tile(
+        x: Vec<f64>,
+        d: usize,
+        y: &[f64],
+        z: &[usize],
+        k: &[u32],
+        grids: TileGrids,
+        noise_var: f64,
+        standardize: bool,
+    ) -> Result<Self> {
+        let n = y.len();
+        if x.len() != n * d || grids.dim() != d || z.len() != d {
+            return Err(EboError::DimensionMismatch {
+                what: "tile leaf inputs (n × d), grids and z (d)",
+                expected: n * d,
+                got: x.len(),
+            });
+        }
+        let tk = TileKernel::new(grids, groups_of(z), k, &x)?;
+        let (y_shift, y_scale) = scaling(y, standardize);
+        let ys: Vec<f64> = y.iter().map(|v| (v - y_shift) / y_scale).collect();
+        let nv = noise_var / (y_scale * y_scale);
+        let mut chol = tk.train_gram(n);
+        for c in 0..n {
+            chol[(c, c)] += nv;
+        }
+        cholesky_lower(&mut chol).ok_or_else(|| EboError::Numerical {
+            what: "tile leaf GP",
+            reason: format!(
+                "Gram of {n} points with noise variance {noise_var} is not positive definite"
+            ),
+        })?;
+        Self::from_chol_tile(x, d, &ys, z, k, tk, nv, chol, y_shift, y_scale)
+    }
+
+    /// Builds a TileGP leaf from an already factored `ΦΦᵀ + σ²I` (model units).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn from_chol_tile(
+        x: Vec<f64>,
+        d: usize,
+        ys: &[f64],
+        z: &[usize],
+        k: &[u32],
+        tile: TileKernel,
+        model_noise_var: f64,
+        chol: Mat<f64>,
+        y_shift: f64,
+        y_scale: f64,
+    ) -> Result<Self> {
+        let structure = AdditiveLaplace::new(z, k, GroupNorm::L1);
+        let mut gp = Self::from_chol(x, d, ys, structure, model_noise_var, chol, y_shift, y_scale)?;
+        gp.tile = Some(Box::new(tile));
+        Ok(gp)
+    }
+
+    /// The tile kernel, if this leaf uses a tile back-end.
+    pub fn tile_kernel(&self) -> Option<&TileKernel> {
+        self.tile.as_deref()
+    }
+
     /// Number of observations.
     pub fn n(&self) -> usize {
         self.alpha.len()
     }
 
-    /// The kernel.
+    /// The kernel (for a tile leaf: the grouping and cut counts only; its covariances are
+    /// those of [`LeafGp::tile_kernel`]).
     pub fn kernel(&self) -> &AdditiveLaplace {
         &self.kernel
     }
@@ -291,11 +365,21 @@ impl LeafGp {
     /// Posterior mean and predictive standard deviation of `y` (latent variance plus the
     /// observation noise, §9 item 14) at `x`.
     pub fn predict(&self, x: &[f64]) -> (f64, f64) {
-        let (mu, var) = self.predict_from_k(
-            (0..self.n())
+        let k = match &self.tile {
+            None => (0..self.n())
                 .map(|i| self.kernel.eval(x, &self.x[i * self.d..(i + 1) * self.d]))
                 .collect(),
-        );
+            Some(t) => {
+                let mut k = vec![0.0; self.n()];
+                for m in 0..t.groups().len() {
+                    t.add_component_row(m, x, &mut k);
+                }
+                let inv = 1.0 / t.groups().len() as f64;
+                k.iter_mut().for_each(|v| *v *= inv);
+                k
+            }
+        };
+        let (mu, var) = self.predict_from_k(k);
         (mu, var.sqrt())
     }
 
@@ -321,6 +405,13 @@ impl LeafGp {
     /// The other groups' kernel terms `Σ_{g≠m} exp(−dist_g(anchor, x_i))` for every
     /// observation `i` (shared by all points that only change group `m`'s coordinates).
     pub fn block_rest(&self, anchor: &[f64], m: usize) -> Vec<f64> {
+        if let Some(t) = &self.tile {
+            let mut out = vec![0.0; self.n()];
+            for g in (0..t.groups().len()).filter(|&g| g != m) {
+                t.add_component_row(g, anchor, &mut out);
+            }
+            return out;
+        }
         (0..self.n())
             .map(|i| {
                 let xi = &self.x[i * self.d..(i + 1) * self.d];
@@ -349,13 +440,25 @@ impl LeafGp {
         let dims = &self.kernel.groups[m];
         let mut pt = anchor.to_vec();
         let mut kmat = Mat::<f64>::zeros(n, p);
+        let mut row = vec![0.0; n];
         for (c, u) in us.iter().enumerate() {
             for (j, &dd) in dims.iter().enumerate() {
                 pt[dd] = u[j];
             }
-            for i in 0..n {
-                let xi = &self.x[i * self.d..(i + 1) * self.d];
-                kmat[(i, c)] = (rest[i] + self.kernel.component(m, &pt, xi)) / kg;
+            match &self.tile {
+                None => {
+                    for i in 0..n {
+                        let xi = &self.x[i * self.d..(i + 1) * self.d];
+                        kmat[(i, c)] = (rest[i] + self.kernel.component(m, &pt, xi)) / kg;
+                    }
+                }
+                Some(t) => {
+                    row.copy_from_slice(rest);
+                    t.add_component_row(m, &pt, &mut row);
+                    for i in 0..n {
+                        kmat[(i, c)] = row[i] / kg;
+                    }
+                }
             }
         }
         let means: Vec<f64> = (0..p)

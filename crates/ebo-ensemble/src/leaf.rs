@@ -1,5 +1,6 @@
 //! The leaf worker (ch. 8 §3.1 `leaf_worker`) and its serialisable task/result types (§8
-//! "Distributed"): Gibbs over `(z, k)` on the leaf's data (§3.4), then the block-coordinate
+//! "Distributed"): Gibbs over `(z, k)` on the leaf's data (§3.4) under the configured leaf
+//! kernel (exact Laplace or a tile back-end, §3.3), then the block-coordinate
 //! batch of `quota` candidates (§3.5) with their `η`. An empty leaf returns uniform points of
 //! its box with `η = f*` (§9 item 23).
 
@@ -7,8 +8,8 @@ use crate::acquisition::block_coordinate_batch;
 use crate::config::EboConfig;
 use crate::error::Result;
 use crate::gibbs::{leaf_gibbs, prior_draw};
-use crate::laplace::{AdditiveLaplace, LeafGp};
 use crate::rng::{stream, Purpose};
+use crate::tile::fit_leaf_fixed;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -90,15 +91,7 @@ pub fn leaf_worker(task: &LeafTask, cfg: &EboConfig, d: usize) -> Result<LeafRes
         let fit = leaf_gibbs(&task.x, d, &task.y, &z0, &k0, cfg, &mut rng)?;
         (fit.gp, fit.z, fit.k)
     } else {
-        let kernel = AdditiveLaplace::new(&task.z0, &task.k0, cfg.group_norm);
-        let gp = LeafGp::fit(
-            task.x.clone(),
-            d,
-            &task.y,
-            kernel,
-            cfg.noise_sd * cfg.noise_sd,
-            cfg.standardize_y,
-        )?;
+        let gp = fit_leaf_fixed(&task.x, d, &task.y, &task.z0, &task.k0, cfg, &mut rng)?;
         (gp, task.z0.clone(), task.k0.clone())
     };
     let gibbs_secs = t0.elapsed().as_secs_f64();

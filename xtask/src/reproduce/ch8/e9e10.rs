@@ -1,20 +1,25 @@
-//! E9 (2-D illustration: a new Mondrian partition every iteration, Fig. 8-5) and E10 (the
-//! crossover connection of §4; the variance-starvation figure of §1.5 is not run) — spec
-//! ch. 8 §6 E9/E10.
+//! E9 (2-D illustration: a new Mondrian partition every iteration, Fig. 8-5, with the
+//! TileCoding TileGP back-end, L = 100) and E10 (the variance-starvation figure of §1.5,
+//! Fig. 8-1, and the crossover connection of §4) — spec ch. 8 §6 E9/E10.
 
 use super::util::{JsonlSink, PALETTE};
 use super::Prof;
-use crate::reproduce::{experiment_dir, sub_seed, write_report, Claim, ReproduceArgs};
+use crate::reproduce::{experiment_dir, sub_seed, write_report, Claim, Profile, ReproduceArgs};
 use bo_acquisition::Objective;
 use bo_benchmarks::synthetic::{AdditiveDrawConfig, AdditiveGpDraw, GroupRule};
 use ebo_ensemble::mondrian::{mondrian_partition, Leaf};
 use ebo_ensemble::rng::{stream, Purpose};
-use ebo_ensemble::{BatchOptimizer, EboConfig, EboOptimizer};
+use ebo_ensemble::{BatchOptimizer, EboConfig, EboOptimizer, LeafKernel};
+use gp_core::{
+    ExactGp, FeatureGp, FeatureMap, FitOptions, RandomFourierFeatures, SeArd, Surrogate,
+};
 use plotters::prelude::*;
+use rand::{Rng, SeedableRng};
+use rand_distr::{Distribution, StandardNormal};
 use std::time::Instant;
 
 /// E9: 10 iterations of 20 queries with S = 20, N_p = 50 on a 2-D draw with z = [0, 1],
-/// k = [10, 10], σ = 0.01; the partitions of every iteration are recomputed from the
+/// k = [10, 10], σ = 0.01, every leaf a TileCoding TileGP with L = 100 layers; the partitions of every iteration are recomputed from the
 /// recorded observations and the per-iteration partition stream.
 pub fn e9(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
     let t0 = Instant::now();
@@ -28,6 +33,8 @@ pub fn e9(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
         seed: sub_seed(args.seed, "e9-ebo", 0),
         opt_n: prof.bo_opt_n,
         local_max_evals: prof.bo_local_evals,
+        leaf_kernel: LeafKernel::TileCoding,
+        n_layers: 100,
         ..EboConfig::illustration2d()
     };
     let mut opt = EboOptimizer::new(f.bounds(), cfg.clone())?;
@@ -167,7 +174,8 @@ pub fn e9(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
     let body = format!(
         "2-D draw (§5.2: z = [0, 1], k = [10, 10], σ = 0.01, 100 support points), f* = {:.4} at \
          ({:.3}, {:.3}); EBO illustration row of §3.10 (S = 20, N_p = 50, ε = 0, B = 20), {iters} \
-         iterations. Best observation {best:.4}. Figure: `fig8-5-partitions.png` (leaf boxes, \
+         iterations; every leaf model is a TileCoding TileGP with L = 100 layers (§3.3). Best \
+         observation {best:.4}. Figure: `fig8-5-partitions.png` (leaf boxes, \
          previous observations grey, the iteration's batch red, x* green).\n",
         f.optimum().unwrap_or(f64::NAN),
         x_star[0],
@@ -219,9 +227,258 @@ fn is_local_max(g: &dyn Fn([f64; 2]) -> f64, x: [f64; 2], h: f64) -> bool {
     })
 }
 
+/// Observation range of the §1.5 figure (thesis: f on [−10, 0.5]).
+const VS_DATA: (f64, f64) = (-10.0, 0.5);
+/// Plotted range: the data range plus an interval without data on the right.
+const VS_PLOT: (f64, f64) = (-10.0, 3.0);
+/// "Away from the data": at least 1 length scale beyond the last observation.
+const VS_AWAY: (f64, f64) = (1.5, 3.0);
+
+/// One posterior of the §1.5 figure on the plotting grid: mean and latent sd.
+struct VsPanel {
+    title: String,
+    obs: Vec<(f64, f64)>,
+    mean: Vec<f64>,
+    sd: Vec<f64>,
+}
+
+/// Fraction of the grid points inside the data range where `f` lies in `μ ± 2 sd`.
+fn band_coverage(grid: &[f64], f: &[f64], mean: &[f64], sd: &[f64]) -> f64 {
+    let inside: Vec<bool> = (0..grid.len())
+        .filter(|&i| grid[i] >= VS_DATA.0 && grid[i] <= VS_DATA.1)
+        .map(|i| (f[i] - mean[i]).abs() <= 2.0 * sd[i])
+        .collect();
+    inside.iter().filter(|&&b| b).count() as f64 / inside.len().max(1) as f64
+}
+
+/// Mean latent sd over the grid points inside `VS_AWAY`.
+fn away_sd(grid: &[f64], sd: &[f64]) -> f64 {
+    let v: Vec<f64> = grid
+        .iter()
+        .zip(sd)
+        .filter(|(x, _)| (VS_AWAY.0..=VS_AWAY.1).contains(*x))
+        .map(|(_, s)| *s)
+        .collect();
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+/// §1.5 (Fig. 8-1): BLR on 1000 random Fourier features of a 1-D SE kernel (ℓ = 0.3, unit
+/// variance) at n = 100, 1000, 5000 (smoke: 3000) noisy samples of one GP draw on [−10, 0.5],
+/// and the exact GP at the largest n. The draw `f` is itself an RFF sample with 20 000 features (independent
+/// stream), a close stand-in for an exact GP draw.
+fn variance_starvation(
+    args: &ReproduceArgs,
+    dir: &std::path::Path,
+) -> anyhow::Result<(Vec<Claim>, String)> {
+    let (ell, noise_sd, n_feat) = (0.3, 0.1, 1000);
+    // The thesis' largest n is 5000; the smoke profile (CI) stops at 3000, still 3× the
+    // number of features.
+    let n_max = if args.profile == Profile::Smoke {
+        3000
+    } else {
+        5000
+    };
+    let sizes = [100usize, 1000, n_max];
+    let mut frng = rand_chacha::ChaCha8Rng::seed_from_u64(sub_seed(args.seed, "e10-vs-f", 0));
+    let truth = RandomFourierFeatures::se_ard(1.0, &[ell], 20_000, &mut frng)?;
+    let w: Vec<f64> = (0..truth.n_features())
+        .map(|_| StandardNormal.sample(&mut frng))
+        .collect();
+    let mut phi = vec![0.0; truth.n_features()];
+    let mut f = |x: f64| {
+        truth.features(&[x], &mut phi);
+        phi.iter().zip(&w).map(|(a, b)| a * b).sum::<f64>()
+    };
+    let grid: Vec<f64> = (0..=600)
+        .map(|i| VS_PLOT.0 + (VS_PLOT.1 - VS_PLOT.0) * i as f64 / 600.0)
+        .collect();
+    let f_grid: Vec<f64> = grid.iter().map(|&x| f(x)).collect();
+    let gmat = faer::Mat::from_fn(grid.len(), 1, |i, _| grid[i]);
+    let mut orng = rand_chacha::ChaCha8Rng::seed_from_u64(sub_seed(args.seed, "e10-vs-obs", 0));
+    let all: Vec<(f64, f64)> = (0..n_max)
+        .map(|_| {
+            let x = VS_DATA.0 + (VS_DATA.1 - VS_DATA.0) * orng.random::<f64>();
+            let e: f64 = StandardNormal.sample(&mut orng);
+            (x, f(x) + noise_sd * e)
+        })
+        .collect();
+    let mut frng2 = rand_chacha::ChaCha8Rng::seed_from_u64(sub_seed(args.seed, "e10-vs-rff", 0));
+    let rff = RandomFourierFeatures::se_ard(1.0, &[ell], n_feat, &mut frng2)?;
+    let mut panels = Vec::new();
+    for n in sizes {
+        let obs = &all[..n];
+        let x = faer::Mat::from_fn(n, 1, |i, _| obs[i].0);
+        let y: Vec<f64> = obs.iter().map(|o| o.1).collect();
+        let gp = FeatureGp::fit(&rff, x.as_ref(), &y, noise_sd * noise_sd)?;
+        let (m, v) = gp.predict_many(gmat.as_ref())?;
+        panels.push(VsPanel {
+            title: format!("{n_feat} RFF, n = {n}"),
+            obs: obs.to_vec(),
+            mean: m,
+            sd: v.iter().map(|v| v.max(0.0).sqrt()).collect(),
+        });
+    }
+    {
+        let n = n_max;
+        let x = faer::Mat::from_fn(n, 1, |i, _| all[i].0);
+        let y: Vec<f64> = all.iter().map(|o| o.1).collect();
+        let gp = ExactGp::fit(
+            SeArd::new(1.0, vec![ell])?,
+            x.as_ref(),
+            &y,
+            noise_sd * noise_sd,
+            FitOptions::default(),
+        )?;
+        let (m, v) = gp.predict_many(gmat.as_ref())?;
+        panels.push(VsPanel {
+            title: format!("exact GP, n = {n}"),
+            obs: all.clone(),
+            mean: m,
+            sd: v.iter().map(|v| v.max(0.0).sqrt()).collect(),
+        });
+    }
+    let path = dir.join("fig8-1-variance-starvation.png");
+    {
+        let root = BitMapBackend::new(&path, (1200, 800)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let areas = root.split_evenly((2, 2));
+        let (lo, hi) = f_grid
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |a, &v| {
+                (a.0.min(v), a.1.max(v))
+            });
+        let (ylo, yhi) = (lo - 2.5, hi + 2.5);
+        for (p, area) in panels.iter().zip(&areas) {
+            let mut chart = ChartBuilder::on(area)
+                .caption(&p.title, ("sans-serif", 18))
+                .margin(8)
+                .x_label_area_size(28)
+                .y_label_area_size(36)
+                .build_cartesian_2d(VS_PLOT.0..VS_PLOT.1, ylo..yhi)?;
+            chart.configure_mesh().disable_mesh().draw()?;
+            let band: Vec<(f64, f64)> = grid
+                .iter()
+                .zip(p.mean.iter().zip(&p.sd))
+                .map(|(&x, (&m, &s))| (x, (m + 2.0 * s).min(yhi)))
+                .chain(
+                    grid.iter()
+                        .zip(p.mean.iter().zip(&p.sd))
+                        .rev()
+                        .map(|(&x, (&m, &s))| (x, (m - 2.0 * s).max(ylo))),
+                )
+                .collect();
+            chart.draw_series(std::iter::once(Polygon::new(
+                band,
+                PALETTE[0].mix(0.25).filled(),
+            )))?;
+            let stride = (p.obs.len() / 400).max(1);
+            chart.draw_series(
+                p.obs
+                    .iter()
+                    .step_by(stride)
+                    .map(|&(x, y)| Circle::new((x, y), 2, PALETTE[3].mix(0.6).filled())),
+            )?;
+            chart.draw_series(LineSeries::new(
+                grid.iter().copied().zip(f_grid.iter().copied()),
+                PALETTE[3].stroke_width(2),
+            ))?;
+            chart.draw_series(LineSeries::new(
+                grid.iter().copied().zip(p.mean.iter().copied()),
+                PALETTE[0].stroke_width(2),
+            ))?;
+        }
+        root.present()?;
+    }
+    let aways: Vec<f64> = panels.iter().map(|p| away_sd(&grid, &p.sd)).collect();
+    let (r100, r1000, r5000, exact) = (aways[0], aways[1], aways[2], aways[3]);
+    let nm = n_max;
+    let covs: Vec<f64> = panels
+        .iter()
+        .map(|p| band_coverage(&grid, &f_grid, &p.mean, &p.sd))
+        .collect();
+    let (c100, c1000, c5000, cex) = (covs[0], covs[1], covs[2], covs[3]);
+    let claims = vec![
+        Claim {
+            claim: format!(
+                "E10 §1.5: with {nm} observations and 1000 RFF the bands are far too narrow \
+                 for the error of the mean (variance starved); the exact GP's are not"
+            ),
+            reference: "Fig. 8-1 (c) vs (d), qualitative".into(),
+            ours: format!(
+                "fraction of x ∈ [{}, {}] with f inside μ ± 2σ: RFF {c5000:.3}, exact {cex:.3}",
+                VS_DATA.0, VS_DATA.1
+            ),
+            rule: "RFF < 0.6 and exact ≥ 0.85".into(),
+            pass: c5000 < 0.6 && cex >= 0.85,
+        },
+        Claim {
+            claim: format!("E10 §1.5: RFF bands reasonable at n = 100, degrading at 1000 and {nm}"),
+            reference: "Fig. 8-1 (a)–(c), qualitative".into(),
+            ours: format!(
+                "coverage of f by μ ± 2σ on the data range: n = 100: {c100:.3}, 1000: \
+                 {c1000:.3}, {nm}: {c5000:.3}"
+            ),
+            rule: "n = 100 ≥ 0.85, then decreasing in n".into(),
+            pass: c100 >= 0.85 && c100 > c1000 && c1000 > c5000,
+        },
+        Claim {
+            claim: format!(
+                "E10 §1.5: with {nm} observations and 1000 RFF the BLR bands are almost \
+                 zero-width also away from the data, while the exact GP keeps proper bands"
+            ),
+            reference: "spec §1.5 reading of Fig. 8-1".into(),
+            ours: format!(
+                "mean latent sd on x ∈ [{}, {}] (no data): RFF {r5000:.4}, exact {exact:.4} \
+                 (ratio {:.3})",
+                VS_AWAY.0,
+                VS_AWAY.1,
+                r5000 / exact
+            ),
+            rule: "RFF sd < 0.2 × exact sd".into(),
+            pass: r5000 < 0.2 * exact,
+        },
+        Claim {
+            claim: "E10 §1.5: RFF bands away from the data shrink as n grows past the number \
+                    of features"
+                .into(),
+            reference: "spec §1.5 reading of Fig. 8-1".into(),
+            ours: format!(
+                "mean latent sd on x ∈ [{}, {}]: n = 100: {r100:.4}, 1000: {r1000:.4}, {nm}: \
+                 {r5000:.4}",
+                VS_AWAY.0, VS_AWAY.1
+            ),
+            rule: "strictly decreasing in n".into(),
+            pass: r100 > r1000 && r1000 > r5000,
+        },
+    ];
+    let body =
+        format!(
+        "### Variance starvation (§1.5, Fig. 8-1)\n\nf: one draw of a 1-D SE GP (ℓ = 0.3, unit \
+         variance; [I], the thesis states neither) represented by 20 000 random Fourier \
+         features; n uniform samples on [{}, {}] with noise sd {noise_sd}; BLR (gp-core \
+         `FeatureGp`) on {n_feat} independent RFF of the same kernel at n = 100 / 1000 / {nm} \
+         (the thesis: 5000; smoke stops at 3000), and the exact GP (gp-core `ExactGp`) at n = \
+         {nm}. Plotted on [{}, {}]: the right end \
+         has no data. Figure: `fig8-1-variance-starvation.png` (f red, mean blue, ±2 latent sd \
+         band, every k-th observation as dots).\n\n| model | coverage of f by μ ± 2σ on [{}, {}] \
+         | mean latent sd on [{}, {}] (no data) |\n|---|---|---|\n| RFF, n = 100 | {c100:.3} | \
+         {r100:.4} |\n| RFF, n = 1000 | {c1000:.3} | {r1000:.4} |\n| RFF, n = {nm} | \
+         {c5000:.3} | {r5000:.4} |\n| exact GP, n = {nm} | {cex:.3} | {exact:.4} |\n\nIn 1-D \
+         the starvation shows as bands far narrower than the error of the mean inside the data \
+         range (the exact GP's are calibrated). Away from the data the RFF bands stay wide: \
+         1000 features on {:.0} length scales of data are not all pinned down by it, so the \
+         spec's \"almost zero-width also away from data\" is not reproduced here.\n\n",
+        VS_DATA.0, VS_DATA.1, VS_PLOT.0, VS_PLOT.1, VS_DATA.0, VS_DATA.1, VS_AWAY.0, VS_AWAY.1,
+        (VS_DATA.1 - VS_DATA.0) / ell
+    );
+    Ok((claims, body))
+}
+
+/// E10: the variance-starvation figure of §1.5 and the crossover connection of §4.
 pub fn e10(args: &ReproduceArgs) -> anyhow::Result<Vec<Claim>> {
     let t0 = Instant::now();
     let dir = experiment_dir(args, "ch8", "e10")?;
+    let (vs_claims, vs_body) = variance_starvation(args, &dir)?;
     let obs = [[-1.0, 0.0], [2.0, 2.0]];
     let swapped = [[-1.0, 2.0], [2.0, 0.0]];
     let mu = |x: [f64; 2]| crossover_gp(x).0;
@@ -251,7 +508,8 @@ pub fn e10(args: &ReproduceArgs) -> anyhow::Result<Vec<Claim>> {
             v.sqrt()
         ));
     }
-    let claims = vec![
+    let mut claims = vs_claims;
+    claims.extend([
         Claim {
             claim: "E10: swapped points get the observed points' posterior mean (crossover, §4)"
                 .into(),
@@ -267,16 +525,15 @@ pub fn e10(args: &ReproduceArgs) -> anyhow::Result<Vec<Claim>> {
             rule: "all four checks true (ring of radius 0.05, 16 directions)".into(),
             pass: all_max,
         },
-    ];
+    ]);
     let body = format!(
-        "Additive kernel exp(−2(x₁−x₁')²) + exp(−2(x₂−x₂')²), observations (−1, 0) and (2, 2) \
-         with value 1, noise variance 1e-6.\n\n{rows}\n**Not run:** the variance-starvation \
-         figure of §1.5 (RFF BLR vs exact GP at n = 100/1000/5000) is not produced by this \
-         reproduction yet.\n"
+        "{vs_body}### Crossover connection (§4)\n\nAdditive kernel exp(−2(x₁−x₁')²) + \
+         exp(−2(x₂−x₂')²), observations (−1, 0) and (2, 2) with value 1, noise variance \
+         1e-6.\n\n{rows}\n"
     );
     write_report(
         &dir,
-        "Chapter 8 — E10: crossover connection (§4)",
+        "Chapter 8 — E10: variance starvation (§1.5) and crossover connection (§4)",
         args,
         &body,
         &claims,

@@ -11,7 +11,7 @@
 //! * `e6`: Fig. 8-14, push 14-D (EBO, CEM, SVI arms, TuRBO-1);
 //! * `e7`: Fig. 8-16, rover 60-D (same arms);
 //! * `e9`: Fig. 8-5, the 2-D illustration with its partitions;
-//! * `e10`: the crossover connection of §4.
+//! * `e10`: variance starvation of random features (§1.5) and the crossover connection of §4.
 //!
 //! Profiles: `smoke` (CI: small sizes, a few iterations), `quick` (reduced but
 //! meaningful), `full` (the thesis' budgets; E6/E7 take hours). Every reduction is printed
@@ -45,7 +45,10 @@ pub const EXPERIMENTS: &[(&str, &str)] = &[
     ("e7", "Fig. 8-16: rover 60-D"),
     ("e8", "Fig. 8-17: BlockOpt vs per-component acquisitions"),
     ("e9", "Fig. 8-5: 2-D illustration with partitions"),
-    ("e10", "§4: crossover connection"),
+    (
+        "e10",
+        "§1.5 variance starvation and §4 crossover connection",
+    ),
 ];
 
 /// The thesis' Table 8.1 (D → mean±sd at N = 50, 150, 250, 450).
