@@ -622,6 +622,13 @@ pub fn leaf_gibbs(
     cfg: &EboConfig,
     rng: &mut impl Rng,
 ) -> Result<LeafFit> {
+    if x.len() != y.len() * d {
+        return Err(EboError::DimensionMismatch {
+            what: "leaf inputs (n × d)",
+            expected: y.len() * d,
+            got: x.len(),
+        });
+    }
     match cfg.leaf_kernel {
         LeafKernel::ExactLaplace => leaf_gibbs_laplace(x, d, y, z0, k0, cfg, rng),
         LeafKernel::TileCoding | LeafKernel::MondrianGrid => {

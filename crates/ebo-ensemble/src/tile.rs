@@ -492,8 +492,9 @@ impl TileKernel {
 
 /// The leaf Gibbs sampler and fit under a tile back-end (ch. 8 §3.3–3.4): draws the leaf's
 /// grids from `rng` (`cfg.n_layers` layers), runs [`crate::gibbs::leaf_gibbs_with`] on the
-/// tile Grams, and returns the final `(z, k)` with the TileGP of the leaf.
-pub fn tile_leaf_gibbs(
+/// tile Grams, and returns the final `(z, k)` with the TileGP of the leaf. Called through
+/// [`crate::gibbs::leaf_gibbs`], which checks the leaf data's shape for both back-ends.
+pub(crate) fn tile_leaf_gibbs(
     x: &[f64],
     d: usize,
     y: &[f64],
@@ -503,13 +504,6 @@ pub fn tile_leaf_gibbs(
     rng: &mut impl Rng,
 ) -> Result<LeafFit> {
     let n = y.len();
-    if x.len() != n * d {
-        return Err(EboError::DimensionMismatch {
-            what: "leaf inputs (n × d)",
-            expected: n * d,
-            got: x.len(),
-        });
-    }
     let grids = TileGrids::draw(scheme_of(cfg)?, d, cfg.n_layers, rng)?;
     let (y_shift, y_scale) = scaling(y, cfg.standardize_y);
     let ys: Vec<f64> = y.iter().map(|v| (v - y_shift) / y_scale).collect();

@@ -449,3 +449,38 @@ fn leaf_kernel_config_defaults_to_exact_laplace_and_validates_layers() {
     )
     .is_err());
 }
+
+/// Leaf data whose length is not `n × d` is an error naming the shape, under every back-end
+/// (the check sits in `leaf_gibbs`, in front of both samplers).
+#[test]
+fn leaf_gibbs_rejects_misshapen_leaf_data_for_every_back_end() {
+    let (d, n) = (2, 5);
+    let x = points(n, d, 3);
+    let y = vec![0.5; n + 1];
+    for kernel in [
+        LeafKernel::ExactLaplace,
+        LeafKernel::TileCoding,
+        LeafKernel::MondrianGrid,
+    ] {
+        let cfg = EboConfig {
+            leaf_kernel: kernel,
+            n_layers: 4,
+            ..EboConfig::default()
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let err = leaf_gibbs(&x, d, &y, &[0, 1], &[5, 5], &cfg, &mut rng)
+            .err()
+            .unwrap_or_else(|| {
+                panic!(
+                    "{kernel:?}: accepted {} inputs for {} outputs",
+                    x.len(),
+                    y.len()
+                )
+            });
+        let msg = err.to_string();
+        assert!(
+            msg.contains("12") && msg.contains("10"),
+            "{kernel:?}: {msg}"
+        );
+    }
+}
