@@ -22,7 +22,8 @@
 use crate::config::{EboConfig, GroupNorm, LeafKernel, NewGroupPrior};
 use crate::error::{EboError, Result};
 use crate::laplace::{
-    cholesky_lower_with, cholesky_scratch, loglik_from_chol, scaling, AdditiveLaplace, LeafGp,
+    cholesky_lower_with, cholesky_scratch, loglik_from_chol, model_units, AdditiveLaplace, LeafGp,
+    ModelUnits,
 };
 use faer::Mat;
 use rand::Rng;
@@ -649,9 +650,12 @@ fn leaf_gibbs_laplace(
 ) -> Result<LeafFit> {
     let n = y.len();
     let m_labels = cfg.labels(d);
-    let (y_shift, y_scale) = scaling(y, cfg.standardize_y);
-    let ys: Vec<f64> = y.iter().map(|v| (v - y_shift) / y_scale).collect();
-    let noise = cfg.noise_sd * cfg.noise_sd / (y_scale * y_scale);
+    let ModelUnits {
+        ys,
+        noise_var: noise,
+        shift: y_shift,
+        scale: y_scale,
+    } = model_units(y, cfg.standardize_y, cfg.noise_sd * cfg.noise_sd);
     let mut st = State {
         x,
         n,

@@ -227,9 +227,12 @@ impl LeafGp {
                 got: x.len(),
             });
         }
-        let (y_shift, y_scale) = scaling(y, standardize);
-        let ys: Vec<f64> = y.iter().map(|v| (v - y_shift) / y_scale).collect();
-        let nv = noise_var / (y_scale * y_scale);
+        let ModelUnits {
+            ys,
+            noise_var: nv,
+            shift: y_shift,
+            scale: y_scale,
+        } = model_units(y, standardize, noise_var);
         let mut chol = Mat::<f64>::zeros(n, n);
         for c in 0..n {
             for r in c..n {
@@ -305,9 +308,12 @@ impl LeafGp {
             });
         }
         let tk = TileKernel::new(grids, groups_of(z), k, &x)?;
-        let (y_shift, y_scale) = scaling(y, standardize);
-        let ys: Vec<f64> = y.iter().map(|v| (v - y_shift) / y_scale).collect();
-        let nv = noise_var / (y_scale * y_scale);
+        let ModelUnits {
+            ys,
+            noise_var: nv,
+            shift: y_shift,
+            scale: y_scale,
+        } = model_units(y, standardize, noise_var);
         let mut chol = tk.train_gram(n);
         for c in 0..n {
             chol[(c, c)] += nv;
@@ -475,6 +481,26 @@ impl LeafGp {
                 (f_star - mu) / var.sqrt()
             })
             .collect()
+    }
+}
+
+/// A leaf's observations in model units: `ys = (y − shift)/scale` and the noise variance
+/// divided by `scale²`.
+pub(crate) struct ModelUnits {
+    pub ys: Vec<f64>,
+    pub noise_var: f64,
+    pub shift: f64,
+    pub scale: f64,
+}
+
+/// [`ModelUnits`] of `y` and `noise_var` (identity unless `standardize`, see [`scaling`]).
+pub(crate) fn model_units(y: &[f64], standardize: bool, noise_var: f64) -> ModelUnits {
+    let (shift, scale) = scaling(y, standardize);
+    ModelUnits {
+        ys: y.iter().map(|v| (v - shift) / scale).collect(),
+        noise_var: noise_var / (scale * scale),
+        shift,
+        scale,
     }
 }
 

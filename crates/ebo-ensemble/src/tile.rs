@@ -30,7 +30,7 @@
 use crate::config::{EboConfig, LeafKernel};
 use crate::error::{EboError, Result};
 use crate::gibbs::{leaf_gibbs_with, LeafFit};
-use crate::laplace::{groups_of, scaling, AdditiveLaplace, LeafGp};
+use crate::laplace::{groups_of, model_units, AdditiveLaplace, LeafGp, ModelUnits};
 use faer::Mat;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -505,9 +505,12 @@ pub(crate) fn tile_leaf_gibbs(
 ) -> Result<LeafFit> {
     let n = y.len();
     let grids = TileGrids::draw(scheme_of(cfg)?, d, cfg.n_layers, rng)?;
-    let (y_shift, y_scale) = scaling(y, cfg.standardize_y);
-    let ys: Vec<f64> = y.iter().map(|v| (v - y_shift) / y_scale).collect();
-    let noise = cfg.noise_sd * cfg.noise_sd / (y_scale * y_scale);
+    let ModelUnits {
+        ys,
+        noise_var: noise,
+        shift: y_shift,
+        scale: y_scale,
+    } = model_units(y, cfg.standardize_y, cfg.noise_sd * cfg.noise_sd);
     let fit = {
         let mut src = TileGramSource::new(x, n, &grids, k0);
         leaf_gibbs_with(&mut src, n, d, &ys, noise, z0, k0, cfg, rng)?
