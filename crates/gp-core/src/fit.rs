@@ -22,7 +22,8 @@ use crate::slice::slice_sample;
 use faer::{MatRef, Par};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use rayon::prelude::*;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::OnceLock;
 
 /// Settings of [`fit_ml2`].
 #[derive(Debug, Clone, PartialEq)]
@@ -187,37 +188,35 @@ pub fn fit_ml2<K: Kernel + Clone>(
     // The starts are independent, so they run in parallel, each with its own n×n buffers and
     // sequential faer kernels inside (the starts already keep the cores busy); `best_of` picks
     // the winner in start order, so the result does not depend on the number of threads.
-    let runs: Vec<(Result<OptResult>, Option<GpError>)> = starts
-        .par_iter()
-        .map(|x0| {
-            let mut full = template.clone();
-            let mut ws = LmlWorkspace::new(x.nrows(), Par::Seq);
-            // The last evaluation error, reported if every start fails.
-            let mut last_error = None;
-            let mut objective = |theta: &[f64], grad: &mut [f64]| -> f64 {
-                full[..theta.len()].copy_from_slice(theta);
-                let eval = split_log_params(&kernel, &full).and_then(|(k, noise_var)| {
-                    lml_and_grad_in(&k, noise_var, x, &ys, &fit_opts.jitter, &mut ws)
-                });
-                match eval {
-                    Ok((lml, g)) if lml.is_finite() => {
-                        for (gi, &v) in grad.iter_mut().zip(&g) {
-                            *gi = -v;
-                        }
-                        -lml
+    let runs: Vec<(Result<OptResult>, Option<GpError>)> = run_in_start_order(starts.len(), |i| {
+        let x0 = &starts[i];
+        let mut full = template.clone();
+        let mut ws = LmlWorkspace::new(x.nrows(), Par::Seq);
+        // The last evaluation error, reported if every start fails.
+        let mut last_error = None;
+        let mut objective = |theta: &[f64], grad: &mut [f64]| -> f64 {
+            full[..theta.len()].copy_from_slice(theta);
+            let eval = split_log_params(&kernel, &full).and_then(|(k, noise_var)| {
+                lml_and_grad_in(&k, noise_var, x, &ys, &fit_opts.jitter, &mut ws)
+            });
+            match eval {
+                Ok((lml, g)) if lml.is_finite() => {
+                    for (gi, &v) in grad.iter_mut().zip(&g) {
+                        *gi = -v;
                     }
-                    Ok(_) => f64::INFINITY,
-                    Err(e) => {
-                        tracing::trace!(error = %e, "fit_ml2: trial hyperparameters rejected");
-                        last_error = Some(e);
-                        f64::INFINITY
-                    }
+                    -lml
                 }
-            };
-            let run = minimize_bounded(&mut objective, x0, &bounds, &lbfgs);
-            (run, last_error)
-        })
-        .collect();
+                Ok(_) => f64::INFINITY,
+                Err(e) => {
+                    tracing::trace!(error = %e, "fit_ml2: trial hyperparameters rejected");
+                    last_error = Some(e);
+                    f64::INFINITY
+                }
+            }
+        };
+        let run = minimize_bounded(&mut objective, x0, &bounds, &lbfgs);
+        (run, last_error)
+    });
     let last_eval_error = runs.iter().rev().find_map(|(_, e)| e.clone());
     let best =
         best_of(runs.into_iter().map(|(r, _)| r)).map_err(|e| match (&e, last_eval_error) {
@@ -232,6 +231,34 @@ pub fn fit_ml2<K: Kernel + Clone>(
         None => best.x[np].exp(),
     };
     ExactGp::fit(k, x, y, noise, fit_opts)
+}
+
+/// `job(0), …, job(n − 1)` on the rayon pool, returned in index order. Each worker takes the
+/// next index from a shared counter (list scheduling in start order), so a long start is
+/// paired with whatever remains rather than with a fixed half of the list as a recursive
+/// `par_iter` split may do: 6 ML-II starts of 19/73/86/72/48/9 evaluations (n = 500, d = 6)
+/// finish on 2 threads after 154 evaluations this way, the best any assignment can do. Which
+/// thread runs a job never changes its result.
+fn run_in_start_order<T: Send + Sync>(n: usize, job: impl Fn(usize) -> T + Sync) -> Vec<T> {
+    let next = AtomicUsize::new(0);
+    let slots: Vec<OnceLock<T>> = (0..n).map(|_| OnceLock::new()).collect();
+    let workers = rayon::current_num_threads().clamp(1, n.max(1));
+    rayon::scope(|s| {
+        for _ in 0..workers {
+            s.spawn(|_| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                if i >= n {
+                    break;
+                }
+                // Each index is taken exactly once, so the slot is still empty.
+                let _ = slots[i].set(job(i));
+            });
+        }
+    });
+    slots
+        .into_iter()
+        .map(|slot| slot.into_inner().expect("every index below n is run once"))
+        .collect()
 }
 
 /// H-slice burn-in: the first 150 states are dropped (ch. 6 §1.4).

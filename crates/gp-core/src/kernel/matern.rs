@@ -11,7 +11,8 @@
 //! differentiable in `x` at coincident points, with zero gradient).
 
 use super::radial::{
-    matern32_profile, matern52_profile, radial_cross, radial_grad_contract, scaled_sqdist, ArdSpec,
+    radial_cross, radial_grad_contract, scaled_sqdist, ArdSpec, Matern32Profile, Matern52Profile,
+    Profile,
 };
 use super::se_ard::{check_bounds, check_log_params, check_positive, check_positive_indexed};
 use super::Kernel;
@@ -88,7 +89,7 @@ macro_rules! matern_ard {
 
             #[inline]
             fn profile_at(&self, a: &[f64], b: &[f64]) -> (f64, f64) {
-                $profile(scaled_sqdist(a, b, &self.lengthscales))
+                $profile.eval(scaled_sqdist(a, b, &self.lengthscales))
             }
         }
 
@@ -184,14 +185,14 @@ macro_rules! matern_ard {
 
 matern_ard!(
     Matern32Ard,
-    matern32_profile,
+    Matern32Profile,
     "Matern32Ard",
     "Matérn ν = 3/2 ARD: `k(x, x') = s² (1 + √3 r) exp(−√3 r)`, `r² = Σ_j (x_j − x'_j)²/ℓ_j²`."
 );
 
 matern_ard!(
     Matern52Ard,
-    matern52_profile,
+    Matern52Profile,
     "Matern52Ard",
     "Matérn ν = 5/2 ARD: `k(x, x') = s² (1 + √5 r + 5r²/3) exp(−√5 r)`, \
      `r² = Σ_j (x_j − x'_j)²/ℓ_j²` (thesis ch. 3 §3.1)."

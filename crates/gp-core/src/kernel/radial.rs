@@ -8,6 +8,7 @@
 //! them (the ML-II hot path, thesis ch. 6 §1.3). The fused pairwise contraction also serves
 //! the product Laplace kernel, whose exponent is the L1 analogue `Σ_j λ_j |a_j − b_j|`.
 
+use crate::vexp::exp_in_place;
 use faer::linalg::matmul::matmul;
 use faer::prelude::ReborrowMut;
 use faer::{Accum, Mat, MatMut, MatRef, Par};
@@ -24,32 +25,84 @@ pub(crate) struct ArdSpec {
     pub bounds: Option<Vec<(f64, f64)>>,
 }
 
-/// A unit radial profile: given `r²`, returns `(f(r), g(r))` with `g = −f'(r)/r`. The profile
-/// functions below are passed as (zero-sized) fn items so that the hot loops inline them.
-pub(crate) trait Profile: Fn(f64) -> (f64, f64) + Copy {}
-impl<P: Fn(f64) -> (f64, f64) + Copy> Profile for P {}
+/// A unit radial profile `f(r)` with `g(r) = −f'(r)/r`, written as `f = P(r) e^{a(r²)}` so that
+/// the exponentials of a whole column of pairs can be taken at once ([`crate::vexp`]): the hot
+/// loops first write `a(r²)` for a block of pairs, exponentiate the block, then finish each
+/// pair with [`Profile::with_exp`]. The profiles are zero-sized types so that the loops
+/// inline them.
+pub(crate) trait Profile: Copy {
+    /// The exponent `a(r²)` (`≤ 0`).
+    fn exponent(self, r2: f64) -> f64;
+    /// `(f(r), g(r))` from `r²` and `e = exp(a(r²))`.
+    fn with_exp(self, r2: f64, e: f64) -> (f64, f64);
+    /// `(f(r), g(r))` for one pair (the standard library's `exp`).
+    #[inline]
+    fn eval(self, r2: f64) -> (f64, f64) {
+        self.with_exp(r2, self.exponent(r2).exp())
+    }
+}
 
 /// Squared-exponential profile: `f = exp(−r²/2)`, `g = f`.
-#[inline]
-pub(crate) fn se_profile(r2: f64) -> (f64, f64) {
-    let f = (-0.5 * r2).exp();
-    (f, f)
+#[derive(Clone, Copy)]
+pub(crate) struct SeProfile;
+
+impl Profile for SeProfile {
+    #[inline(always)]
+    fn exponent(self, r2: f64) -> f64 {
+        -0.5 * r2
+    }
+    #[inline(always)]
+    fn with_exp(self, _r2: f64, e: f64) -> (f64, f64) {
+        (e, e)
+    }
 }
 
 /// Matérn ν = 3/2 profile: `f = (1 + √3 r) e^{−√3 r}`, `g = 3 e^{−√3 r}`.
-#[inline]
-pub(crate) fn matern32_profile(r2: f64) -> (f64, f64) {
-    let sr = (3.0 * r2).sqrt();
-    let e = (-sr).exp();
-    ((1.0 + sr) * e, 3.0 * e)
+#[derive(Clone, Copy)]
+pub(crate) struct Matern32Profile;
+
+impl Profile for Matern32Profile {
+    #[inline(always)]
+    fn exponent(self, r2: f64) -> f64 {
+        -(3.0 * r2).sqrt()
+    }
+    #[inline(always)]
+    fn with_exp(self, r2: f64, e: f64) -> (f64, f64) {
+        ((1.0 + (3.0 * r2).sqrt()) * e, 3.0 * e)
+    }
 }
 
 /// Matérn ν = 5/2 profile: `f = (1 + √5 r + 5r²/3) e^{−√5 r}`, `g = (5/3)(1 + √5 r) e^{−√5 r}`.
-#[inline]
-pub(crate) fn matern52_profile(r2: f64) -> (f64, f64) {
-    let sr = (5.0 * r2).sqrt();
-    let e = (-sr).exp();
-    ((1.0 + sr + 5.0 * r2 / 3.0) * e, 5.0 / 3.0 * (1.0 + sr) * e)
+#[derive(Clone, Copy)]
+pub(crate) struct Matern52Profile;
+
+impl Profile for Matern52Profile {
+    #[inline(always)]
+    fn exponent(self, r2: f64) -> f64 {
+        -(5.0 * r2).sqrt()
+    }
+    #[inline(always)]
+    fn with_exp(self, r2: f64, e: f64) -> (f64, f64) {
+        let sr = (5.0 * r2).sqrt();
+        ((1.0 + sr + 5.0 * r2 / 3.0) * e, 5.0 / 3.0 * (1.0 + sr) * e)
+    }
+}
+
+/// The product Laplace kernel's profile in the L1 distance `r₁ = Σ_j λ_j |Δ_j|` (the argument
+/// takes the place of `r²`): `f = e^{−r₁}`, and `g = −f` so that the fused contraction's
+/// `s² g(r) δ_j` is `∂k/∂log λ_j = −k λ_j |Δ_j|`.
+#[derive(Clone, Copy)]
+pub(crate) struct L1Profile;
+
+impl Profile for L1Profile {
+    #[inline(always)]
+    fn exponent(self, r1: f64) -> f64 {
+        -r1
+    }
+    #[inline(always)]
+    fn with_exp(self, _r1: f64, e: f64) -> (f64, f64) {
+        (e, -e)
+    }
 }
 
 /// `r² = Σ_j ((a_j − b_j)/ℓ_j)²` for one pair.
@@ -170,10 +223,18 @@ pub(crate) fn radial_cross(
         let mut o = o
             .try_as_col_major_mut()
             .expect("finish is only called on column-major storage");
+        // Per column: r² in place, then the exponent, one vectorised exp, then the profile;
+        // `r2` keeps r² for the profiles that need it after the exp.
+        let mut r2 = vec![0.0; na.len()];
         for (j, &nb_j) in nb.iter().enumerate() {
             let col = o.rb_mut().col_mut(j).as_slice_mut();
-            for (v, &na_i) in col.iter_mut().zip(&na) {
-                *v = signal_var * profile((*v + na_i + nb_j).max(0.0)).0;
+            for ((v, r), &na_i) in col.iter_mut().zip(&mut r2).zip(&na) {
+                *r = (*v + na_i + nb_j).max(0.0);
+                *v = profile.exponent(*r);
+            }
+            exp_in_place(col);
+            for (v, &r) in col.iter_mut().zip(&r2) {
+                *v = signal_var * profile.with_exp(r, *v).0;
             }
         }
     };
@@ -234,11 +295,7 @@ pub(crate) fn l1_grad_contract(
     clear_avx_upper_state();
     let mut w_storage = None;
     let wc = columns(w, &mut w_storage);
-    let profile = |r1: f64| {
-        let f = (-r1).exp();
-        (f, -f)
-    };
-    contract_fused::<true>(x, &wc, rates, signal_var, profile)
+    contract_fused::<true>(x, &wc, rates, signal_var, L1Profile)
 }
 
 /// Width of the chunks the fused loop works in (the scaled points are zero-padded to a
@@ -246,7 +303,7 @@ pub(crate) fn l1_grad_contract(
 const LANES: usize = 4;
 
 /// The direct form on `z_ij = x_ij · scale_j`: per pair `i ≥ k`, per-dimension distances
-/// `δ_j = (z_ij − z_kj)²` (or `|z_ij − z_kj|` when `L1`), `r = Σ_j δ_j`, `(f, g) = profile(r)`,
+/// `δ_j = (z_ij − z_kj)²` (or `|z_ij − z_kj|` when `L1`), `r = Σ_j δ_j`, `(f, g)` from the profile,
 /// then `acc_0 += S_ik s² f` and `acc_j += S_ik s² g δ_j`. O(n d) memory.
 fn contract_fused<const L1: bool>(
     x: MatRef<'_, f64>,
@@ -275,6 +332,7 @@ fn contract_fused<const L1: bool>(
     let mut acc_l = vec![0.0; dp];
     let mut s_col = vec![0.0; n];
     let mut t_col = vec![0.0; n];
+    let (mut r_col, mut e_col) = (vec![0.0; n], vec![0.0; n]);
     for k in 0..n {
         let zk = &z[k * dp..(k + 1) * dp];
         let rows = &z[k * dp..];
@@ -287,15 +345,30 @@ fn contract_fused<const L1: bool>(
         {
             *s = w_ik + col_i[k];
         }
-        // Pass 1: r, the profile, the log s² term, and t_i = S_ik g(r_ik).
-        for ((zi, &s_ik), t) in rows.chunks_exact(dp).zip(&s_col[k..]).zip(&mut t_col[k..]) {
+        // Pass 1: r and the profile's exponent for the whole column, one vectorised exp, then
+        // the log s² term and t_i = S_ik g(r_ik).
+        for ((zi, r), e) in rows
+            .chunks_exact(dp)
+            .zip(&mut r_col[k..])
+            .zip(&mut e_col[k..])
+        {
             let mut q = [0.0; LANES];
             for (a, b) in zi.chunks_exact(LANES).zip(zk.chunks_exact(LANES)) {
                 for l in 0..LANES {
                     q[l] += dist(a[l], b[l]);
                 }
             }
-            let (f, g) = profile((q[0] + q[1]) + (q[2] + q[3]));
+            *r = (q[0] + q[1]) + (q[2] + q[3]);
+            *e = profile.exponent(*r);
+        }
+        exp_in_place(&mut e_col[k..]);
+        for (((&r, &e), &s_ik), t) in r_col[k..]
+            .iter()
+            .zip(&e_col[k..])
+            .zip(&s_col[k..])
+            .zip(&mut t_col[k..])
+        {
+            let (f, g) = profile.with_exp(r, e);
             acc_k += s_ik * f;
             *t = s_ik * g;
         }
@@ -337,16 +410,24 @@ fn contract_gemm(
     // M, column-major with stride n, filled symmetrically from the lower triangle.
     let mut m = vec![0.0; n * n];
     let mut wk_sum = 0.0;
+    let (mut r_col, mut e_col) = (vec![0.0; n], vec![0.0; n]);
     for k in 0..n {
         let (cross_k, w_k) = (cross.col_as_slice(k), wc[k]);
+        r_col[k] = 0.0;
+        for i in k + 1..n {
+            r_col[i] = (cross_k[i] + nz[i] + nz[k]).max(0.0);
+        }
         for i in k..n {
-            let (r2, ws, mult) = if i == k {
-                (0.0, w_k[i], 1.0)
+            e_col[i] = profile.exponent(r_col[i]);
+        }
+        exp_in_place(&mut e_col[k..]);
+        for i in k..n {
+            let (ws, mult) = if i == k {
+                (w_k[i], 1.0)
             } else {
-                let r2 = (cross_k[i] + nz[i] + nz[k]).max(0.0);
-                (r2, 0.5 * (w_k[i] + wc[i][k]), 2.0)
+                (0.5 * (w_k[i] + wc[i][k]), 2.0)
             };
-            let (f, g) = profile(r2);
+            let (f, g) = profile.with_exp(r_col[i], e_col[i]);
             wk_sum += mult * ws * f;
             let v = ws * g;
             m[i + k * n] = v;

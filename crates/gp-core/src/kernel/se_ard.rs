@@ -1,6 +1,6 @@
 //! Squared-exponential kernel with automatic relevance determination (thesis ch. 6 §1.1).
 
-use super::radial::{radial_cross, radial_grad_contract, se_profile, ArdSpec};
+use super::radial::{radial_cross, radial_grad_contract, ArdSpec, SeProfile};
 use super::Kernel;
 use crate::error::{GpError, Result};
 use faer::{MatMut, MatRef};
@@ -208,7 +208,7 @@ impl Kernel for SeArd {
     /// `Σ_ik M_ik (x_ij − x_kj)²/ℓ_j² = (2 Σ_i x_ij² (M1)_i − 2 x_jᵀ M x_j)/ℓ_j²` on centred
     /// inputs, with two GEMMs; below that a fused pairwise loop, which is as fast there.
     fn gram_grad_contract(&self, x: MatRef<'_, f64>, w: MatRef<'_, f64>) -> Vec<f64> {
-        radial_grad_contract(x, w, &self.lengthscales, self.signal_var, se_profile)
+        radial_grad_contract(x, w, &self.lengthscales, self.signal_var, SeProfile)
     }
 
     /// Matrix-multiply form: `‖a/ℓ − b/ℓ‖² = ‖a/ℓ‖² + ‖b/ℓ‖² − 2 (a/ℓ)(b/ℓ)ᵀ`, so the cost is
@@ -216,7 +216,7 @@ impl Kernel for SeArd {
     /// centred on their common mean (differences are unchanged, and the cancellation error of
     /// the expansion shrinks from `ε‖a/ℓ‖²` to `ε‖(a − c)/ℓ‖²`).
     fn cross(&self, a: MatRef<'_, f64>, b: MatRef<'_, f64>, out: MatMut<'_, f64>) {
-        radial_cross(a, b, &self.lengthscales, self.signal_var, se_profile, out);
+        radial_cross(a, b, &self.lengthscales, self.signal_var, SeProfile, out);
     }
 }
 
