@@ -1,15 +1,18 @@
 //! ebo-ensemble benchmarks: one leaf Gibbs sweep (ch. 8 §3.4, the joint (z, k) sampler on one
-//! leaf of S = 150 points in 14-D) and one whole EBO iteration at a medium size (3000
+//! leaf of S = 150 points in 14-D), one whole EBO iteration at a medium size (3000
 //! observations in 14-D, push-14 configuration with N_p = 200, B = 100: partition, leaves,
-//! sync and filter).
+//! sync and filter), and issue #5's large iteration: 30 000 observations in 14-D with
+//! N_p = 1000, S = 150, ε = 0, B = 100 (target: under 30 s on the 2-core machine; 10 flat
+//! samples, so the group takes several minutes).
 
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, SamplingMode};
 use ebo_ensemble::gibbs::{leaf_gibbs, prior_draw};
 use ebo_ensemble::rng::{stream, Purpose};
 use ebo_ensemble::{BatchOptimizer, EboConfig, EboOptimizer, Local};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
+use std::time::Duration;
 
 const D: usize = 14;
 
@@ -66,5 +69,38 @@ fn bench_iteration(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_gibbs_sweep, bench_iteration);
+fn bench_iteration_30k(c: &mut Criterion) {
+    let mut g = c.benchmark_group("ebo_iteration_30k");
+    g.sample_size(10)
+        .sampling_mode(SamplingMode::Flat)
+        .warm_up_time(Duration::from_millis(1))
+        .measurement_time(Duration::from_secs(1));
+    let n = 30_000;
+    let (x, y) = data(n, 2);
+    let cfg = EboConfig {
+        max_leaves: 1000,
+        split_threshold: 150,
+        leaf_overlap: 0.0,
+        ..EboConfig::push14()
+    };
+    let mut base = EboOptimizer::new(vec![(0.0, 1.0); D], cfg).unwrap();
+    for (p, v) in x.iter().zip(&y) {
+        base.tell(p, *v).unwrap();
+    }
+    let local = Local::new();
+    g.bench_with_input(BenchmarkId::new("np1000_s150_eps0_B100", n), &n, |b, _| {
+        b.iter(|| {
+            let mut o = base.clone();
+            black_box(o.ask_with(100, &local).unwrap())
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(
+    benches,
+    bench_gibbs_sweep,
+    bench_iteration,
+    bench_iteration_30k
+);
 criterion_main!(benches);

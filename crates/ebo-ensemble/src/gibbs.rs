@@ -21,10 +21,7 @@
 
 use crate::config::{EboConfig, GroupNorm, LeafKernel, NewGroupPrior};
 use crate::error::{EboError, Result};
-use crate::laplace::{
-    cholesky_lower_with, cholesky_scratch, loglik_from_chol, model_units, AdditiveLaplace, LeafGp,
-    ModelUnits,
-};
+use crate::laplace::{model_units, AdditiveLaplace, LeafGp, ModelUnits, PackedCholesky};
 use faer::Mat;
 use rand::Rng;
 use rand_distr::{Distribution, Gamma, Poisson};
@@ -98,8 +95,7 @@ pub fn prior_draw(d: usize, cfg: &EboConfig, rng: &mut impl Rng) -> (Vec<usize>,
 }
 
 /// The leaf sampler's state and caches.
-struct State<'a> {
-    x: &'a [f64],
+struct State {
     n: usize,
     d: usize,
     ys: Vec<f64>,
@@ -107,38 +103,55 @@ struct State<'a> {
     norm: GroupNorm,
     z: Vec<usize>,
     k: Vec<u32>,
+    /// The inputs by dimension (`xcols[d][i] = x_id`).
+    xcols: Vec<Vec<f64>>,
     /// L1: `E_d = exp(−k_d|Δ_d|)`; L2: `Δ_d²` (lower triangles).
     cache: Vec<Mat<f64>>,
+    /// Spare `n × n` matrices (group Grams that were replaced), reused instead of allocating.
+    pool: Vec<Mat<f64>>,
     /// Group Gram per label (`None` for empty labels).
     grams: Vec<Option<Mat<f64>>>,
-    work: Mat<f64>,
-    rhs: Mat<f64>,
-    scratch: faer::dyn_stack::MemBuffer,
+    /// The candidate covariance and then its factor: packed column-major `n × n`.
+    work: Vec<f64>,
+    rhs: Vec<f64>,
+    chol: PackedCholesky,
     /// Reusable `n × n` buffers of the steps (candidate Gram / walked `E_d`, running winner,
     /// the sum of the other groups, `exp(−|Δ_d|)`).
     buf_a: Mat<f64>,
     buf_b: Mat<f64>,
     buf_base: Mat<f64>,
     buf_step: Mat<f64>,
+    /// The sum of the groups other than `z_dim`'s, formed by the z step of `dim`.
+    buf_others: Mat<f64>,
+    /// What the z step leaves for the k step of the same dimension when `z_dim` stayed.
+    reuse: Option<ZReuse>,
     /// `log p(y)` of the current `(z, k)` once a step has computed it: the candidate equal to
     /// the current state (current label in the z step, `k_d` itself in the k step) reuses it
     /// instead of refactorising an unchanged Gram.
     cur_ll: Option<f64>,
 }
 
-impl<'a> State<'a> {
+impl State {
     /// Writes `E_dim(k) = exp(−k |Δ_dim|)` (L1) or `Δ_dim²` (L2) into the lower triangle of
     /// `out`.
     fn fill_cache(&self, dim: usize, k: u32, out: &mut Mat<f64>) {
-        let (n, d) = (self.n, self.d);
-        for c in 0..n {
-            let xc = self.x[c * d + dim];
-            for r in c..n {
-                let a = (self.x[r * d + dim] - xc).abs();
-                out[(r, c)] = match self.norm {
-                    GroupNorm::L1 => (-f64::from(k) * a).exp(),
-                    GroupNorm::L2 => a * a,
-                };
+        let col = &self.xcols[dim];
+        let nk = -f64::from(k);
+        for (c, &xc) in col.iter().enumerate() {
+            let o = &mut out.col_as_slice_mut(c)[c..];
+            match self.norm {
+                GroupNorm::L1 => {
+                    for (o, &xr) in o.iter_mut().zip(&col[c..]) {
+                        *o = nk * (xr - xc).abs();
+                    }
+                    crate::laplace::exp_in_place(o);
+                }
+                GroupNorm::L2 => {
+                    for (o, &xr) in o.iter_mut().zip(&col[c..]) {
+                        let a = (xr - xc).abs();
+                        *o = a * a;
+                    }
+                }
             }
         }
     }
@@ -149,8 +162,35 @@ impl<'a> State<'a> {
         m
     }
 
+    /// A spare `n × n` matrix (contents unspecified).
+    fn alloc(&mut self) -> Mat<f64> {
+        self.pool
+            .pop()
+            .unwrap_or_else(|| Mat::zeros(self.n, self.n))
+    }
+
+    /// Returns a matrix to the pool.
+    fn free(&mut self, m: Option<Mat<f64>>) {
+        if let Some(m) = m.filter(|m| m.nrows() == self.n && m.ncols() == self.n) {
+            self.pool.push(m);
+        }
+    }
+
     /// Group Gram of `dims`, with `(dim, override)` replacing the cache of one dimension.
     fn group_gram(&self, dims: &[usize], over: Option<(usize, &Mat<f64>, u32)>) -> Mat<f64> {
+        let mut g = Mat::<f64>::zeros(self.n, self.n);
+        self.group_gram_into(dims, over, &mut g);
+        g
+    }
+
+    /// [`State::group_gram`] written into the lower triangle of `g`: in L1 mode
+    /// `1 ⊙ E_{d1} ⊙ E_{d2} ⊙ …` (the leading `1 ⊙` is exact, so the first factor is copied).
+    fn group_gram_into(
+        &self,
+        dims: &[usize],
+        over: Option<(usize, &Mat<f64>, u32)>,
+        g: &mut Mat<f64>,
+    ) {
         let n = self.n;
         let pick = |dd: usize| -> (&Mat<f64>, u32) {
             match over {
@@ -160,39 +200,37 @@ impl<'a> State<'a> {
         };
         match self.norm {
             GroupNorm::L1 => {
-                let mut g = Mat::<f64>::zeros(n, n);
-                for c in 0..n {
-                    for r in c..n {
-                        g[(r, c)] = 1.0;
-                    }
+                match dims.split_first() {
+                    None => (0..n).for_each(|c| g.col_as_slice_mut(c)[c..].fill(1.0)),
+                    Some((&first, _)) => copy_lower(g, pick(first).0),
                 }
-                for &dd in dims {
+                for &dd in dims.iter().skip(1) {
                     let (e, _) = pick(dd);
                     for c in 0..n {
-                        for r in c..n {
-                            g[(r, c)] *= e[(r, c)];
+                        let o = &mut g.col_as_slice_mut(c)[c..];
+                        for (o, &v) in o.iter_mut().zip(&e.col_as_slice(c)[c..]) {
+                            *o *= v;
                         }
                     }
                 }
-                g
             }
             GroupNorm::L2 => {
-                let mut g = Mat::<f64>::zeros(n, n);
+                (0..n).for_each(|c| g.col_as_slice_mut(c)[c..].fill(0.0));
                 for &dd in dims {
                     let (q, kk) = pick(dd);
                     let k2 = f64::from(kk) * f64::from(kk);
                     for c in 0..n {
-                        for r in c..n {
-                            g[(r, c)] += k2 * q[(r, c)];
+                        let o = &mut g.col_as_slice_mut(c)[c..];
+                        for (o, &v) in o.iter_mut().zip(&q.col_as_slice(c)[c..]) {
+                            *o += k2 * v;
                         }
                     }
                 }
                 for c in 0..n {
-                    for r in c..n {
-                        g[(r, c)] = (-g[(r, c)].sqrt()).exp();
-                    }
+                    let o = &mut g.col_as_slice_mut(c)[c..];
+                    o.iter_mut().for_each(|v| *v = -v.sqrt());
+                    crate::laplace::exp_in_place(o);
                 }
-                g
             }
         }
     }
@@ -207,11 +245,13 @@ impl<'a> State<'a> {
     fn loglik(&mut self, sum: &Mat<f64>, kg: usize) -> f64 {
         let n = self.n;
         let inv = 1.0 / kg as f64;
+        let ld = self.chol.ld();
         for c in 0..n {
-            for r in c..n {
-                self.work[(r, c)] = sum[(r, c)] * inv;
+            let w = &mut self.work[c * ld + c..c * ld + n];
+            for (w, &s) in w.iter_mut().zip(&sum.col_as_slice(c)[c..]) {
+                *w = s * inv;
             }
-            self.work[(c, c)] += self.noise;
+            w[0] += self.noise;
         }
         self.loglik_of_work()
     }
@@ -219,10 +259,10 @@ impl<'a> State<'a> {
     /// `log p(y)` of the covariance in `work`'s lower triangle (−∞ when it is not positive
     /// definite).
     fn loglik_of_work(&mut self) -> f64 {
-        if cholesky_lower_with(&mut self.work, &mut self.scratch).is_none() {
+        if !self.chol.factor(&mut self.work) {
             return f64::NEG_INFINITY;
         }
-        loglik_from_chol(&self.work, &self.ys, &mut self.rhs)
+        self.chol.loglik(&self.work, &self.ys, &mut self.rhs)
     }
 
     /// `log p(y)` of `(base − minus + plus)/kg + σ² I` without forming the sum.
@@ -235,9 +275,10 @@ impl<'a> State<'a> {
     ) -> f64 {
         let n = self.n;
         let inv = 1.0 / kg as f64;
+        let ld = self.chol.ld();
         for c in 0..n {
             let (b, p) = (&base.col_as_slice(c)[c..], &plus.col_as_slice(c)[c..]);
-            let w = &mut self.work.col_as_slice_mut(c)[c..];
+            let w = &mut self.work[c * ld + c..c * ld + n];
             match minus {
                 Some(m) => {
                     let m = &m.col_as_slice(c)[c..];
@@ -250,6 +291,29 @@ impl<'a> State<'a> {
                         w[i] = (b[i] + p[i]) * inv;
                     }
                 }
+            }
+            w[0] += self.noise;
+        }
+        self.loglik_of_work()
+    }
+
+    /// `log p(y)` of `(base − g + g ⊙ e)/kg + σ² I` without forming `g ⊙ e`: moving a
+    /// dimension with cache `e` into the group with Gram `g` in L1 mode (the same
+    /// floating-point operations as [`State::times_cache_into`] then
+    /// [`State::loglik_combo`]).
+    fn loglik_moved(&mut self, base: &Mat<f64>, g: &Mat<f64>, e: &Mat<f64>, kg: usize) -> f64 {
+        let n = self.n;
+        let inv = 1.0 / kg as f64;
+        let ld = self.chol.ld();
+        for c in 0..n {
+            let (b, gc, ec) = (
+                &base.col_as_slice(c)[c..],
+                &g.col_as_slice(c)[c..],
+                &e.col_as_slice(c)[c..],
+            );
+            let w = &mut self.work[c * ld + c..c * ld + n];
+            for i in 0..w.len() {
+                w[i] = (b[i] - gc[i] + gc[i] * ec[i]) * inv;
             }
             w[0] += self.noise;
         }
@@ -271,17 +335,23 @@ impl<'a> State<'a> {
     /// Sum of the Grams of every non-empty label except `skip`, written into the lower
     /// triangle of `out`.
     fn sum_except_into(&self, skip: Option<usize>, out: &mut Mat<f64>) {
-        let n = self.n;
-        for c in 0..n {
-            out.col_as_slice_mut(c)[c..].fill(0.0);
-        }
+        let mut first = true;
         for (l, g) in self.grams.iter().enumerate() {
             if Some(l) == skip {
                 continue;
             }
             if let Some(g) = g {
-                add_lower(out, g, 1.0);
+                // `0 + g` is exact: the first Gram is copied.
+                if first {
+                    copy_lower(out, g);
+                    first = false;
+                } else {
+                    add_lower(out, g);
+                }
             }
+        }
+        if first {
+            (0..self.n).for_each(|c| out.col_as_slice_mut(c)[c..].fill(0.0));
         }
     }
 
@@ -304,9 +374,10 @@ impl<'a> State<'a> {
     ) -> f64 {
         let n = self.n;
         let inv = 1.0 / kg as f64;
+        let ld = self.chol.ld();
         for c in 0..n {
             let (b, ec) = (&base.col_as_slice(c)[c..], &e.col_as_slice(c)[c..]);
-            let w = &mut self.work.col_as_slice_mut(c)[c..];
+            let w = &mut self.work[c * ld + c..c * ld + n];
             match rest {
                 Some(r) => {
                     let r = &r.col_as_slice(c)[c..];
@@ -348,14 +419,26 @@ impl<'a> State<'a> {
         let n = self.n;
         let m_labels = self.grams.len();
         let a = self.z[dim];
+        self.reuse = None;
         let rest_a = self.dims_of(a, Some(dim));
-        let gram_a_minus = (!rest_a.is_empty()).then(|| self.group_gram(&rest_a, None));
-        // base = every group with dim removed
+        let gram_a_minus = (!rest_a.is_empty()).then(|| {
+            let mut g = self.alloc();
+            self.group_gram_into(&rest_a, None, &mut g);
+            g
+        });
+        // others = every group but `a` (the k step of `dim` reuses it when `z_dim` stays);
+        // base = every group with `dim` removed = others + (a without dim).
+        let mut others = Self::take_buf(&mut self.buf_others, n);
+        self.sum_except_into(Some(a), &mut others);
         let mut base = Self::take_buf(&mut self.buf_base, n);
-        self.sum_except_into(Some(a), &mut base);
         if let Some(g) = &gram_a_minus {
-            add_lower(&mut base, g, 1.0);
+            sum_lower_into(&mut base, &others, g);
         }
+        let base_ref = if gram_a_minus.is_some() {
+            &base
+        } else {
+            &others
+        };
         let ZCandidates {
             counts,
             kg_minus,
@@ -365,20 +448,29 @@ impl<'a> State<'a> {
         let noise: Vec<f64> = (0..labels.len() + usize::from(empty.is_some()))
             .map(|_| gumbel(rng))
             .collect();
+        // L1: the cache of `dim` is moved out for the step (the likelihoods borrow `self`).
+        let l1 = self.norm == GroupNorm::L1;
+        let e_dim = if l1 {
+            std::mem::replace(&mut self.cache[dim], Mat::new())
+        } else {
+            Mat::new()
+        };
+        // L2 mode forms every candidate Gram and keeps the running winner's; L1 mode scores
+        // `(base − G_l + G_l ⊙ E_dim)/K_g` without forming it and builds the winner's at the end.
         let mut cand = Self::take_buf(&mut self.buf_a, n);
         let mut best_gram = Self::take_buf(&mut self.buf_b, n);
         // (label, perturbed score, log-likelihood) of the running Gumbel-max winner.
         let mut best: Option<(usize, f64, f64)> = None;
-        let mut offer =
-            |l: usize, w: f64, ll: f64, g: f64, cand: &mut Mat<f64>, bg: &mut Mat<f64>| {
-                if w.is_finite() {
-                    let s = w + g;
-                    if best.is_none_or(|(_, b, _)| s > b) {
-                        best = Some((l, s, ll));
-                        std::mem::swap(cand, bg);
-                    }
+        let mut offer = |l: usize, w: f64, ll: f64, g: f64| -> bool {
+            if w.is_finite() {
+                let s = w + g;
+                if best.is_none_or(|(_, b, _)| s > b) {
+                    best = Some((l, s, ll));
+                    return true;
                 }
-            };
+            }
+            false
+        };
         for (i, &l) in labels.iter().enumerate() {
             let taken = if l == a { None } else { self.grams[l].take() };
             let old = if l == a {
@@ -386,72 +478,113 @@ impl<'a> State<'a> {
             } else {
                 taken.as_ref()
             };
-            match (self.norm, old) {
-                (GroupNorm::L1, Some(g)) => self.times_cache_into(g, &self.cache[dim], &mut cand),
+            let cached = match self.cur_ll {
+                // Moving `dim` back to its own group is the current state.
+                Some(cur) if l == a => Some(cur),
+                _ => None,
+            };
+            let ll = match (self.norm, old) {
+                (GroupNorm::L1, Some(g)) => match cached {
+                    Some(cur) => {
+                        #[cfg(debug_assertions)]
+                        check_cached(cur, self.loglik_moved(base_ref, g, &e_dim, kg_minus));
+                        cur
+                    }
+                    None => self.loglik_moved(base_ref, g, &e_dim, kg_minus),
+                },
                 _ => {
                     let mut dims = self.dims_of(l, Some(dim));
                     dims.push(dim);
-                    cand = self.group_gram(&dims, None);
+                    self.group_gram_into(&dims, None, &mut cand);
+                    match cached {
+                        Some(cur) => cur,
+                        None => self.loglik_combo(base_ref, old, &cand, kg_minus),
+                    }
                 }
-            }
-            let ll = match self.cur_ll {
-                // Moving `dim` back to its own group is the current state.
-                Some(cur) if l == a => {
-                    #[cfg(debug_assertions)]
-                    check_cached(cur, self.loglik_combo(&base, old, &cand, kg_minus));
-                    cur
-                }
-                _ => self.loglik_combo(&base, old, &cand, kg_minus),
             };
             if l != a {
                 self.grams[l] = taken;
             }
             let w = ll + (counts[l] as f64 + cfg.alpha).ln();
-            offer(l, w, ll, noise[i], &mut cand, &mut best_gram);
+            if offer(l, w, ll, noise[i]) && self.norm == GroupNorm::L2 {
+                std::mem::swap(&mut cand, &mut best_gram);
+            }
         }
         if let Some(empty) = empty {
-            match self.norm {
-                // `1 ⊙ E_dim`, exactly what `group_gram(&[dim])` forms in L1 mode.
-                GroupNorm::L1 => copy_lower(&mut cand, &self.cache[dim]),
-                GroupNorm::L2 => cand = self.group_gram(&[dim], None),
-            }
-            let ll = match self.cur_ll {
+            let cached = match self.cur_ll {
                 // `dim` alone in its group: a new group is the current state (labels are
                 // exchangeable).
-                Some(cur) if counts[a] == 0 => {
-                    #[cfg(debug_assertions)]
-                    check_cached(cur, self.loglik_combo(&base, None, &cand, kg_minus + 1));
-                    cur
+                Some(cur) if counts[a] == 0 => Some(cur),
+                _ => None,
+            };
+            let ll = match self.norm {
+                // `1 ⊙ E_dim` is `E_dim`: `(base + E_dim)/K_g`.
+                GroupNorm::L1 => match cached {
+                    Some(cur) => {
+                        #[cfg(debug_assertions)]
+                        check_cached(cur, self.loglik_times(base_ref, None, &e_dim, kg_minus + 1));
+                        cur
+                    }
+                    None => self.loglik_times(base_ref, None, &e_dim, kg_minus + 1),
+                },
+                GroupNorm::L2 => {
+                    self.group_gram_into(&[dim], None, &mut cand);
+                    match cached {
+                        Some(cur) => cur,
+                        None => self.loglik_combo(base_ref, None, &cand, kg_minus + 1),
+                    }
                 }
-                _ => self.loglik_combo(&base, None, &cand, kg_minus + 1),
             };
             let prior = match cfg.new_group_prior {
                 NewGroupPrior::Collapsed => cfg.alpha.ln() + ((m_labels - kg_minus) as f64).ln(),
                 NewGroupPrior::Single => cfg.alpha.ln(),
             };
-            offer(
-                empty,
-                ll + prior,
-                ll,
-                noise[labels.len()],
-                &mut cand,
-                &mut best_gram,
-            );
+            if offer(empty, ll + prior, ll, noise[labels.len()]) && self.norm == GroupNorm::L2 {
+                std::mem::swap(&mut cand, &mut best_gram);
+            }
         }
         self.buf_base = base;
+        self.buf_a = cand;
         let Some((l, _, ll)) = best else {
+            if l1 {
+                self.cache[dim] = e_dim;
+            }
+            self.buf_others = others;
+            self.buf_b = best_gram;
             return Err(EboError::Numerical {
                 what: "leaf Gibbs step z",
                 reason: format!("no candidate label of dimension {dim} has a finite likelihood"),
             });
         };
+        if l1 {
+            // The winner's Gram, formed exactly as the candidate was scored (an empty label,
+            // possibly `a` itself when `dim` was alone, gets `E_dim`).
+            let src = if l == a {
+                gram_a_minus.as_ref()
+            } else {
+                self.grams[l].as_ref()
+            };
+            match src {
+                Some(g) => self.times_cache_into(g, &e_dim, &mut best_gram),
+                None => copy_lower(&mut best_gram, &e_dim),
+            }
+            self.cache[dim] = e_dim;
+        }
+        self.buf_others = others;
         self.cur_ll = Some(ll);
-        self.grams[a] = gram_a_minus;
+        let full_a = self.grams[a].take();
+        self.free(full_a);
         self.z[dim] = l;
-        let old = self.grams[l].replace(best_gram);
-        self.buf_a = cand;
-        if let Some(old) = old {
-            self.buf_b = old;
+        if l == a {
+            self.grams[a] = Some(best_gram);
+            self.reuse = Some(ZReuse {
+                dim,
+                rest: gram_a_minus,
+            });
+        } else {
+            self.grams[a] = gram_a_minus;
+            let old = self.grams[l].replace(best_gram);
+            self.free(old);
         }
         Ok(())
     }
@@ -464,12 +597,40 @@ impl<'a> State<'a> {
         let n = self.n;
         let g = self.z[dim];
         let dims = self.dims_of(g, None);
-        let mut base = Self::take_buf(&mut self.buf_base, n);
-        self.sum_except_into(Some(g), &mut base);
+        // When the z step of `dim` kept its group, the sum of the other groups and the group
+        // without `dim` are the ones it formed (same Grams, same order of summation).
+        let reuse = match self.reuse.take() {
+            Some(r) if r.dim == dim => Some(r.rest),
+            other => {
+                if let Some(r) = other {
+                    self.free(r.rest);
+                }
+                None
+            }
+        };
+        let reuse_base = reuse.is_some();
+        let base = match reuse {
+            Some(_) => Self::take_buf(&mut self.buf_others, n),
+            None => {
+                let mut b = Self::take_buf(&mut self.buf_base, n);
+                self.sum_except_into(Some(g), &mut b);
+                b
+            }
+        };
         let kg = self.n_groups();
         let rest_dims: Vec<usize> = dims.iter().copied().filter(|&x| x != dim).collect();
-        let rest_gram = (!rest_dims.is_empty() && self.norm == GroupNorm::L1)
-            .then(|| self.group_gram(&rest_dims, None));
+        let rest_gram = match reuse {
+            Some(rest) if self.norm == GroupNorm::L1 => rest,
+            other => {
+                self.free(other.flatten());
+                (!rest_dims.is_empty() && self.norm == GroupNorm::L1).then(|| {
+                    let mut g = self.alloc();
+                    self.group_gram_into(&rest_dims, None, &mut g);
+                    g
+                })
+            }
+        };
+        let base_from_others = reuse_base;
         let kd = self.k[dim];
         let lo = kd.saturating_sub(cfg.k_window).max(cfg.k_min);
         let hi = kd.saturating_add(cfg.k_window).min(cfg.k_max);
@@ -559,7 +720,12 @@ impl<'a> State<'a> {
                 })
             }
         };
-        self.buf_base = base;
+        if base_from_others {
+            self.buf_others = base;
+        } else {
+            self.buf_base = base;
+        }
+        self.free(rest_gram);
         let (c, ll) = result.ok_or_else(|| EboError::Numerical {
             what: "leaf Gibbs step k",
             reason: format!("no cut rate of dimension {dim} has a finite likelihood"),
@@ -588,11 +754,30 @@ fn copy_lower(dst: &mut Mat<f64>, src: &Mat<f64>) {
     }
 }
 
-fn add_lower(dst: &mut Mat<f64>, src: &Mat<f64>, w: f64) {
-    let n = dst.nrows();
-    for c in 0..n {
-        for r in c..n {
-            dst[(r, c)] += w * src[(r, c)];
+/// The z step's leftovers for the k step of the same dimension (its group unchanged): the
+/// Gram of the group without the dimension (`None` when it is alone).
+struct ZReuse {
+    dim: usize,
+    rest: Option<Mat<f64>>,
+}
+
+/// `dst = a + b` on the lower triangles.
+fn sum_lower_into(dst: &mut Mat<f64>, a: &Mat<f64>, b: &Mat<f64>) {
+    for c in 0..a.nrows() {
+        let d = &mut dst.col_as_slice_mut(c)[c..];
+        let (x, y) = (&a.col_as_slice(c)[c..], &b.col_as_slice(c)[c..]);
+        for i in 0..d.len() {
+            d[i] = x[i] + y[i];
+        }
+    }
+}
+
+/// Adds the lower triangle of `src` to that of `dst`.
+fn add_lower(dst: &mut Mat<f64>, src: &Mat<f64>) {
+    for c in 0..src.nrows() {
+        let d = &mut dst.col_as_slice_mut(c)[c..];
+        for (d, &s) in d.iter_mut().zip(&src.col_as_slice(c)[c..]) {
+            *d += s;
         }
     }
 }
@@ -657,7 +842,6 @@ fn leaf_gibbs_laplace(
         scale: y_scale,
     } = model_units(y, cfg.standardize_y, cfg.noise_sd * cfg.noise_sd);
     let mut st = State {
-        x,
         n,
         d,
         ys,
@@ -665,15 +849,21 @@ fn leaf_gibbs_laplace(
         norm: cfg.group_norm,
         z: z0.to_vec(),
         k: k0.to_vec(),
+        xcols: (0..d)
+            .map(|dd| (0..n).map(|i| x[i * d + dd]).collect())
+            .collect(),
         cache: Vec::new(),
+        pool: Vec::new(),
         grams: vec![None; m_labels],
-        work: Mat::zeros(n, n),
-        rhs: Mat::zeros(n, 1),
-        scratch: cholesky_scratch(n),
+        work: PackedCholesky::new(n).buffer(),
+        rhs: vec![0.0; n],
+        chol: PackedCholesky::new(n),
         buf_a: Mat::new(),
         buf_b: Mat::new(),
         buf_base: Mat::new(),
         buf_step: Mat::new(),
+        buf_others: Mat::new(),
+        reuse: None,
         cur_ll: None,
     };
     st.cache = (0..d).map(|dd| st.build_cache(dd, st.k[dd])).collect();
@@ -710,7 +900,7 @@ fn leaf_gibbs_laplace(
         &st.ys,
         kernel,
         noise,
-        st.work.clone(),
+        st.chol.to_mat(&st.work),
         y_shift,
         y_scale,
     )?;
@@ -814,7 +1004,6 @@ pub fn sample_z_step(
     };
     let n = y.len();
     let mut st = State {
-        x,
         n,
         d,
         ys: y.to_vec(),
@@ -822,15 +1011,21 @@ pub fn sample_z_step(
         norm: cfg1.group_norm,
         z: z.to_vec(),
         k: k.to_vec(),
+        xcols: (0..d)
+            .map(|dd| (0..n).map(|i| x[i * d + dd]).collect())
+            .collect(),
         cache: Vec::new(),
+        pool: Vec::new(),
         grams: vec![None; cfg1.labels(d)],
-        work: Mat::zeros(n, n),
-        rhs: Mat::zeros(n, 1),
-        scratch: cholesky_scratch(n),
+        work: PackedCholesky::new(n).buffer(),
+        rhs: vec![0.0; n],
+        chol: PackedCholesky::new(n),
         buf_a: Mat::new(),
         buf_b: Mat::new(),
         buf_base: Mat::new(),
         buf_step: Mat::new(),
+        buf_others: Mat::new(),
+        reuse: None,
         cur_ll: None,
     };
     st.cache = (0..d).map(|dd| st.build_cache(dd, st.k[dd])).collect();

@@ -97,52 +97,111 @@ pub(crate) fn cholesky_lower(a: &mut Mat<f64>) -> Option<()> {
     cholesky_lower_with(a, &mut buffer)
 }
 
-/// Below this size a plain left-looking Cholesky beats faer's blocked one (measured 3× at
-/// n = 30, 1.7× at n = 50, even at n = 100; leaves hold ≤ S ≈ 100 points).
-const SMALL_CHOLESKY: usize = 96;
+/// Up to this size the panel Cholesky of [`small`] beats faer's blocked one (it was 3× at
+/// n = 30 for the plain column algorithm it replaces; leaves hold ≤ S ≈ 100–150 points);
+/// beyond it the matrix no longer sits in L2 and faer's cache blocking wins.
+pub(crate) const SMALL_CHOLESKY: usize = 256;
 
-/// Left-looking column Cholesky `A = LLᵀ` on the lower triangle (column-major, contiguous
-/// columns); zeroes the strict upper triangle. `None` at a non-positive pivot.
+mod small;
+pub(crate) use gp_core::vexp::exp_in_place;
+
+std::thread_local! {
+    /// Contiguous copy of a faer matrix for [`small::cholesky_in_place`] (faer's storage has
+    /// padded columns).
+    static PACKED: std::cell::RefCell<Vec<f64>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// [`small::cholesky_in_place`] on a faer matrix, through a contiguous copy of its lower
+/// triangle; zeroes the strict upper triangle. `None` at a non-positive pivot.
 fn cholesky_small(a: &mut Mat<f64>) -> Option<()> {
-    use faer::prelude::{Reborrow, ReborrowMut};
     let n = a.nrows();
-    for j in 0..n {
-        let (left, mut right) = a.as_mut().split_at_col_mut(j);
-        let colj = right
-            .rb_mut()
-            .col_mut(0)
-            .try_as_col_major_mut()
-            .expect("owned faer matrices are column-contiguous")
-            .as_slice_mut();
-        for k in 0..j {
-            let colk = left
-                .rb()
-                .col(k)
-                .try_as_col_major()
-                .expect("owned faer matrices are column-contiguous")
-                .as_slice();
-            let ljk = colk[j];
-            if ljk != 0.0 {
-                for (c, &l) in colj[j..].iter_mut().zip(&colk[j..]) {
-                    *c -= ljk * l;
-                }
-            }
+    PACKED.with(|buf| {
+        let mut buf = buf.borrow_mut();
+        let ld = small::padded_ld(n);
+        buf.clear();
+        buf.resize(ld * n, 0.0);
+        for c in 0..n {
+            buf[c * ld + c..c * ld + n].copy_from_slice(&a.col_as_slice(c)[c..]);
         }
-        let d = colj[j];
-        if !(d > 0.0 && d.is_finite()) {
+        if !small::cholesky_in_place(&mut buf, n, ld) {
             return None;
         }
-        let sq = d.sqrt();
-        colj[j] = sq;
-        let inv = 1.0 / sq;
-        for v in &mut colj[j + 1..] {
-            *v *= inv;
+        for c in 0..n {
+            a.col_as_slice_mut(c)
+                .copy_from_slice(&buf[c * ld..c * ld + n]);
         }
-        for v in &mut colj[..j] {
-            *v = 0.0;
+        Some(())
+    })
+}
+
+/// The Cholesky factor of a column-major `n × n` matrix in a plain buffer with leading
+/// dimension [`PackedCholesky::ld`] (lower triangle used; the rows below `n` are scratch) for
+/// the leaf sampler's candidates (ch. 8 §3.4): the panel kernel of [`small`] up to
+/// [`SMALL_CHOLESKY`], faer's blocked one (through a reused faer copy) beyond.
+pub(crate) struct PackedCholesky {
+    n: usize,
+    ld: usize,
+    big: Option<(Mat<f64>, MemBuffer)>,
+}
+
+impl PackedCholesky {
+    /// A factoriser for `n × n` matrices.
+    pub(crate) fn new(n: usize) -> Self {
+        let big = (n > SMALL_CHOLESKY).then(|| (Mat::zeros(n, n), cholesky_scratch(n)));
+        Self {
+            n,
+            ld: small::padded_ld(n),
+            big,
         }
     }
-    Some(())
+
+    /// The leading dimension of the buffers [`PackedCholesky::factor`] takes.
+    pub(crate) fn ld(&self) -> usize {
+        self.ld
+    }
+
+    /// A zeroed buffer for [`PackedCholesky::factor`] (`ld · n` values).
+    pub(crate) fn buffer(&self) -> Vec<f64> {
+        vec![0.0; self.ld * self.n]
+    }
+
+    /// `A = LLᵀ` in place on the lower triangle of `a` (from [`PackedCholesky::buffer`]),
+    /// strict upper triangle zeroed; `false` when `A` is not numerically positive definite.
+    pub(crate) fn factor(&mut self, a: &mut [f64]) -> bool {
+        let (n, ld) = (self.n, self.ld);
+        match &mut self.big {
+            None => small::cholesky_in_place(a, n, ld),
+            Some((m, scratch)) => {
+                for c in 0..n {
+                    m.col_as_slice_mut(c)[c..].copy_from_slice(&a[c * ld + c..c * ld + n]);
+                }
+                if cholesky_lower_with(m, scratch).is_none() {
+                    return false;
+                }
+                for c in 0..n {
+                    a[c * ld..c * ld + n].copy_from_slice(m.col_as_slice(c));
+                }
+                true
+            }
+        }
+    }
+
+    /// `log p(y) = −½ yᵀK⁻¹y − Σ log L_ii − (n/2) log 2π` of the factor `l` from
+    /// [`PackedCholesky::factor`]; writes `L⁻¹y` into `rhs` (§1.1).
+    pub(crate) fn loglik(&self, l: &[f64], y: &[f64], rhs: &mut [f64]) -> f64 {
+        let (n, ld) = (self.n, self.ld);
+        rhs[..n].copy_from_slice(y);
+        small::solve_lower_in_place(l, n, ld, rhs);
+        let quad: f64 = rhs[..n].iter().map(|v| v * v).sum();
+        let half_logdet: f64 = (0..n).map(|i| l[i * ld + i].ln()).sum();
+        -0.5 * quad - half_logdet - 0.5 * n as f64 * LN_2PI
+    }
+
+    /// The faer matrix of a buffer of [`PackedCholesky::buffer`]'s layout.
+    pub(crate) fn to_mat(&self, a: &[f64]) -> Mat<f64> {
+        let ld = self.ld;
+        Mat::from_fn(self.n, self.n, |i, j| a[j * ld + i])
+    }
 }
 
 /// Scratch memory for [`cholesky_lower_with`] on `n × n` matrices.
@@ -199,6 +258,8 @@ pub struct LeafGp {
     tile: Option<Box<TileKernel>>,
     /// Inputs, row-major `n × d`.
     x: Vec<f64>,
+    /// The inputs by dimension (`xcols[j][i] = x_ij`), for the blocked `η` of §3.5.
+    xcols: Vec<Vec<f64>>,
     d: usize,
     noise_var: f64,
     chol: Mat<f64>,
@@ -274,6 +335,9 @@ impl LeafGp {
         Ok(Self {
             kernel,
             tile: None,
+            xcols: (0..d)
+                .map(|j| (0..n).map(|i| x[i * d + j]).collect())
+                .collect(),
             x,
             d,
             noise_var: model_noise_var,
@@ -448,27 +512,56 @@ impl LeafGp {
         let mut kmat = Mat::<f64>::zeros(n, p);
         let mut row = vec![0.0; n];
         for (c, u) in us.iter().enumerate() {
-            for (j, &dd) in dims.iter().enumerate() {
-                pt[dd] = u[j];
-            }
+            let col = kmat.col_as_slice_mut(c);
             match &self.tile {
+                None if self.kernel.norm == GroupNorm::L1 => {
+                    // `component(m, u, x_i)` for every i at once, in its order of operations:
+                    // `Σ_j k_j |u_j − x_ij|` over the group's dims, then `exp(−·)`.
+                    for (j, &dd) in dims.iter().enumerate() {
+                        let (r, uj, xj) = (self.kernel.rates[dd], u[j], &self.xcols[dd]);
+                        if j == 0 {
+                            for (s, &xi) in col.iter_mut().zip(xj) {
+                                *s = r * (uj - xi).abs();
+                            }
+                        } else {
+                            for (s, &xi) in col.iter_mut().zip(xj) {
+                                *s += r * (uj - xi).abs();
+                            }
+                        }
+                    }
+                    for (s, &r) in col.iter_mut().zip(rest) {
+                        *s = (r + (-*s).exp()) / kg;
+                    }
+                }
                 None => {
-                    for i in 0..n {
+                    for (j, &dd) in dims.iter().enumerate() {
+                        pt[dd] = u[j];
+                    }
+                    for (i, s) in col.iter_mut().enumerate() {
                         let xi = &self.x[i * self.d..(i + 1) * self.d];
-                        kmat[(i, c)] = (rest[i] + self.kernel.component(m, &pt, xi)) / kg;
+                        *s = (rest[i] + self.kernel.component(m, &pt, xi)) / kg;
                     }
                 }
                 Some(t) => {
+                    for (j, &dd) in dims.iter().enumerate() {
+                        pt[dd] = u[j];
+                    }
                     row.copy_from_slice(rest);
                     t.add_component_row(m, &pt, &mut row);
-                    for i in 0..n {
-                        kmat[(i, c)] = row[i] / kg;
+                    for (s, &r) in col.iter_mut().zip(&row) {
+                        *s = r / kg;
                     }
                 }
             }
         }
         let means: Vec<f64> = (0..p)
-            .map(|c| (0..n).map(|i| kmat[(i, c)] * self.alpha[i]).sum())
+            .map(|c| {
+                kmat.col_as_slice(c)
+                    .iter()
+                    .zip(&self.alpha)
+                    .map(|(a, b)| a * b)
+                    .sum()
+            })
             .collect();
         if n > 0 {
             solve_lower_triangular_in_place(self.chol.as_ref(), kmat.as_mut(), Par::Seq);

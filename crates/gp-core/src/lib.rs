@@ -34,7 +34,7 @@ pub mod slice;
 pub mod stats;
 pub mod structure;
 pub mod surrogate;
-mod vexp;
+pub mod vexp;
 
 pub use additive::AdditiveGp;
 pub use cholesky::{cholesky_append, cholesky_with_jitter, JitterPolicy};

@@ -47,7 +47,7 @@ fn pow2(e: f64) -> f64 {
 
 /// `exp(x)` for one argument in the vectorised form (see the module docs).
 #[inline(always)]
-pub(crate) fn exp_lane(x: f64) -> f64 {
+pub fn exp_lane(x: f64) -> f64 {
     // (`clamp` passes NaN through.)
     let x = x.clamp(CLAMP_LO, CLAMP_HI);
     let k = (x * INV_LN2 + ROUNDER) - ROUNDER;
@@ -65,7 +65,7 @@ pub(crate) fn exp_lane(x: f64) -> f64 {
 
 /// [`exp_in_place`] without the SIMD dispatch, for inlining into AVX2 callers.
 #[inline(always)]
-pub(crate) fn exp_slice(xs: &mut [f64]) {
+pub fn exp_slice(xs: &mut [f64]) {
     for x in xs.iter_mut() {
         *x = exp_lane(*x);
     }
@@ -73,7 +73,7 @@ pub(crate) fn exp_slice(xs: &mut [f64]) {
 
 /// Whether the CPU runs the AVX2 versions (runtime detection, cached by std).
 #[inline(always)]
-pub(crate) fn has_avx2() -> bool {
+pub fn has_avx2() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         std::arch::is_x86_feature_detected!("avx2")
@@ -93,7 +93,7 @@ unsafe fn exp_avx2(xs: &mut [f64]) {
 /// Replaces every `x` by `exp x` (error below 1 ulp against the correctly rounded value for
 /// normal results; exact 0 below ≈ −745.1, `+∞` above ≈ 709.8, NaN for NaN). With AVX2 the
 /// loop runs 4 lanes wide; the results do not depend on the path.
-pub(crate) fn exp_in_place(xs: &mut [f64]) {
+pub fn exp_in_place(xs: &mut [f64]) {
     #[cfg(target_arch = "x86_64")]
     if has_avx2() {
         // SAFETY: AVX2 is available on this CPU (checked at run time).
@@ -153,6 +153,10 @@ mod tests {
         exp_in_place(&mut nan);
         assert!(nan[1].is_nan());
         assert!(ulps(nan[0], 0.5f64.exp()) <= 1 && ulps(nan[2], (-2.0f64).exp()) <= 1);
+        // A kernel's diagonal exp(0) stays exactly 1.
+        let mut zero = vec![0.0, -0.0];
+        exp_in_place(&mut zero);
+        assert_eq!(zero, vec![1.0, 1.0]);
     }
 
     /// The dispatched (AVX2) path and the scalar lane function agree bit for bit.

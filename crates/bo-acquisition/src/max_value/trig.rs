@@ -132,18 +132,8 @@ pub(crate) fn sin_cos_slice(xs: &[f64], sin: &mut [f64], cos: &mut [f64]) {
     }
 }
 
-/// Whether the CPU runs the AVX2 versions (runtime detection, cached by std).
-#[inline(always)]
-pub(crate) fn has_avx2() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx2")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
-}
+// Whether the CPU runs the AVX2 versions (runtime detection, shared with gp-core's exp).
+pub(crate) use gp_core::vexp::has_avx2;
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]

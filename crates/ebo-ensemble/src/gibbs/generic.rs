@@ -73,9 +73,10 @@ struct Generic<'s, G: GroupGrams> {
     z: Vec<usize>,
     k: Vec<u32>,
     grams: Vec<Option<Mat<f64>>>,
-    work: Mat<f64>,
-    rhs: Mat<f64>,
-    scratch: faer::dyn_stack::MemBuffer,
+    /// Candidate covariance, then its factor (packed column-major `n × n`).
+    work: Vec<f64>,
+    rhs: Vec<f64>,
+    chol: PackedCholesky,
     cur_ll: Option<f64>,
 }
 
@@ -102,17 +103,18 @@ impl<G: GroupGrams> Generic<'_, G> {
     ) -> f64 {
         let n = self.n;
         let inv = 1.0 / kg as f64;
+        let ld = self.chol.ld();
         for c in 0..n {
             for r in c..n {
                 let m = minus.map_or(0.0, |m| m[(r, c)]);
-                self.work[(r, c)] = (base[(r, c)] - m + plus[(r, c)]) * inv;
+                self.work[c * ld + r] = (base[(r, c)] - m + plus[(r, c)]) * inv;
             }
-            self.work[(c, c)] += self.noise;
+            self.work[c * ld + c] += self.noise;
         }
-        if cholesky_lower_with(&mut self.work, &mut self.scratch).is_none() {
+        if !self.chol.factor(&mut self.work) {
             return f64::NEG_INFINITY;
         }
-        loglik_from_chol(&self.work, self.ys, &mut self.rhs)
+        self.chol.loglik(&self.work, self.ys, &mut self.rhs)
     }
 
     fn sum_except(&self, skip: Option<usize>) -> Mat<f64> {
@@ -120,7 +122,7 @@ impl<G: GroupGrams> Generic<'_, G> {
         for (l, g) in self.grams.iter().enumerate() {
             if Some(l) != skip {
                 if let Some(g) = g {
-                    add_lower(&mut s, g, 1.0);
+                    add_lower(&mut s, g);
                 }
             }
         }
@@ -136,7 +138,7 @@ impl<G: GroupGrams> Generic<'_, G> {
         let gram_a_minus = (!rest_a.is_empty()).then(|| self.gram_of(&rest_a, &k));
         let mut base = self.sum_except(Some(a));
         if let Some(g) = &gram_a_minus {
-            add_lower(&mut base, g, 1.0);
+            add_lower(&mut base, g);
         }
         let ZCandidates {
             counts,
@@ -286,9 +288,9 @@ pub fn leaf_gibbs_with<G: GroupGrams>(
         z: z0.to_vec(),
         k: k0.to_vec(),
         grams: vec![None; m_labels],
-        work: Mat::zeros(n, n),
-        rhs: Mat::zeros(n, 1),
-        scratch: cholesky_scratch(n),
+        work: PackedCholesky::new(n).buffer(),
+        rhs: vec![0.0; n],
+        chol: PackedCholesky::new(n),
         cur_ll: None,
     };
     let k = st.k.clone();
@@ -322,6 +324,6 @@ pub fn leaf_gibbs_with<G: GroupGrams>(
         z: st.z,
         k: st.k,
         loglik: ll,
-        chol: st.work,
+        chol: st.chol.to_mat(&st.work),
     })
 }

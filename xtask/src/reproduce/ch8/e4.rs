@@ -7,6 +7,11 @@
 //! Times are for 10 sweeps; where SKL runs fewer sweeps (profile) its time is scaled to 10
 //! (per-sweep cost is constant), and where it does not reach `N = 1500` its time there is
 //! extrapolated from a log-log fit, both said in the report.
+//!
+//! Where the profile reaches `N = 30 000`, the report also times one whole EBO iteration at
+//! that size (issue #5): 30 000 uniform observations of a 14-D additive Laplace draw (groups of
+//! ≤ 3), the push-14 settings with `N_p = 1000`, `S = 150`, `ε = 0`, `B = 100`, on all cores,
+//! with where its time goes (partition, Gibbs, acquisition, synchronisation + filter).
 
 use super::util::{md_table, mean_sd, pair_agreement, plot_lines, write_csv, JsonlSink, Panel};
 use super::Prof;
@@ -17,7 +22,7 @@ use ebo_ensemble::gibbs::{leaf_gibbs, prior_draw};
 use ebo_ensemble::mondrian::mondrian_partition;
 use ebo_ensemble::rng::{stream, Purpose};
 use ebo_ensemble::sync::sync_z;
-use ebo_ensemble::{simulated_makespan, EboConfig};
+use ebo_ensemble::{simulated_makespan, BatchOptimizer, EboConfig, EboOptimizer, Local};
 use faer::Mat;
 use gp_core::structure::{learn_structure_gibbs, GibbsOptions, StructureHypers};
 use rand::{Rng, SeedableRng};
@@ -128,6 +133,99 @@ fn skl_pass(
         t0.elapsed().as_secs_f64(),
         pair_agreement(&res.best_z, truth).2,
     ))
+}
+
+/// One EBO iteration (`ask_with(100)`) at 30 000 observations in 14-D (issue #5's target (a)):
+/// the report section and its claim.
+fn iteration_30k(
+    args: &ReproduceArgs,
+    prof: &Prof,
+    cores: usize,
+) -> anyhow::Result<(String, Claim)> {
+    const D14: usize = 14;
+    const N: usize = 30_000;
+    let mut fcfg = AdditiveDrawConfig::ebo_laplace(D14, prof.e4_support);
+    fcfg.groups = GroupRule::UpToThree;
+    fcfg.grid_points = [201, 41, 11, 5];
+    fcfg.n_refine = 1;
+    let f = AdditiveGpDraw::new(&fcfg, sub_seed(args.seed, "e4-30k-fn", 0))?;
+    let mut rng = ChaCha8Rng::seed_from_u64(sub_seed(args.seed, "e4-30k-x", 0));
+    let xs: Vec<Vec<f64>> = (0..N)
+        .map(|_| (0..D14).map(|_| rng.random::<f64>()).collect())
+        .collect();
+    let ys: Vec<f64> = xs
+        .par_iter()
+        .enumerate()
+        .map(|(i, x)| {
+            let mut r = super::util::noise_rng(sub_seed(args.seed, "e4-30k-noise", 0), 0, i as u64);
+            f.eval_noisy(x, &mut r)
+        })
+        .collect::<Result<_, _>>()?;
+    let cfg = EboConfig {
+        max_leaves: 1000,
+        split_threshold: 150,
+        leaf_overlap: 0.0,
+        noise_sd: 0.01,
+        f_star: ebo_ensemble::FStar::ObservedMaxPlusSd(1.0),
+        seed: sub_seed(args.seed, "e4-30k-ebo", 0),
+        ..EboConfig::push14()
+    };
+    let mut opt = EboOptimizer::new(vec![(0.0, 1.0); D14], cfg)?;
+    for (x, y) in xs.iter().zip(&ys) {
+        opt.tell(x, *y)?;
+    }
+    let t0 = Instant::now();
+    let batch = opt.ask_with(100, &Local::new())?;
+    let wall = t0.elapsed().as_secs_f64();
+    let t = opt
+        .state()
+        .timings
+        .last()
+        .ok_or_else(|| anyhow::anyhow!("EBO recorded no timings"))?;
+    let max_leaf = t.leaf_sizes.iter().copied().max().unwrap_or(0);
+    let mean_leaf = t.leaf_sizes.iter().sum::<usize>() as f64 / t.leaf_sizes.len().max(1) as f64;
+    let header: Vec<String> = ["phase", "seconds"].iter().map(|s| s.to_string()).collect();
+    let rows = vec![
+        vec![
+            "partition + task assembly (wall)".into(),
+            format!("{:.3}", t.partition_s),
+        ],
+        vec![
+            format!("leaf workers (wall, {cores} threads)"),
+            format!("{:.2}", t.leaves_wall_s),
+        ],
+        vec![
+            "  Gibbs, summed over leaves".into(),
+            format!("{:.2}", t.gibbs_cpu_s),
+        ],
+        vec![
+            "  acquisition, summed over leaves".into(),
+            format!("{:.2}", t.acq_cpu_s),
+        ],
+        vec![
+            "synchronisation + filter (wall)".into(),
+            format!("{:.3}", t.filter_s),
+        ],
+        vec!["whole iteration (wall)".into(), format!("{wall:.2}")],
+    ];
+    let body = format!(
+        "\n### One EBO iteration at N = 30 000 (14-D)\n\n30 000 uniform observations of a \
+         14-D additive Laplace draw (groups of ≤ 3); push-14 settings with N_p = 1000, S = 150, \
+         ε = 0, B = 100; {} leaves (mean {mean_leaf:.1}, max {max_leaf} points), {} points \
+         proposed. The per-leaf sums are thread-seconds (wall time inside each worker, so they \
+         include time the machine gave to other processes).\n\n{}\n",
+        t.n_leaves,
+        batch.len(),
+        md_table(&header, &rows)
+    );
+    let claim = Claim {
+        claim: "E4 (issue #5): one EBO iteration at 30 000 observations in 14-D under 30 s".into(),
+        reference: "issue #5 target on the 2-core reference machine".into(),
+        ours: format!("{wall:.1} s on {cores} threads ({} leaves)", t.n_leaves),
+        rule: "wall < 30 s, excluding function evaluation".into(),
+        pass: wall < 30.0,
+    };
+    Ok((body, claim))
 }
 
 /// Least-squares slope and intercept of `log t` on `log n`.
@@ -365,6 +463,11 @@ pub fn run(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
         rule: "< 1.5×".into(),
         pass: r500_240 < 1.5,
     });
+    if n_max >= 30_000 {
+        let (section, claim) = iteration_30k(args, prof, cores)?;
+        body.push_str(&section);
+        claims.push(claim);
+    }
     let (rm, _) = mean_sd(&ebo_rand.iter().map(|r| r.1).collect::<Vec<_>>());
     body.push_str(&format!(
         "\nMean EBO Rand index over all N: {:.1} %.\n",
