@@ -10,14 +10,15 @@
 //! The standard deviation is that of [`VarianceMode`]: noisy `v_f + σ²` by default ([C], P2).
 
 mod est;
+mod fast_normal;
 mod scores;
 
 pub use est::{est_equivalent_ucb_lambda, m_hat, MHatOptions};
-pub(crate) use scores::mills_and_log_cdf;
 pub use scores::{
     ei, est, mes, mes_g, mes_g_and_prime, mes_g_prime, pi, posterior_mean, ucb, ucb_lambda,
     EiScore, MeanScore, MesScore, TargetScore, UcbParams, UcbScore,
 };
+pub(crate) use scores::{fast_log_norm_cdf, fast_mills_and_log_cdf};
 
 use crate::error::{AcqError, Result};
 use faer::MatRef;
@@ -211,6 +212,19 @@ pub trait Score: Send + Sync {
     fn bound_prep(&self) -> (f64, f64) {
         (0.0, 0.0)
     }
+
+    /// Tighter (and dearer) `(lower, upper)` bounds than [`Score::bounds`], tried on the
+    /// candidates those cannot rule out before the exact value; `prep` is
+    /// [`Score::refine_prep`]'s value. `None` (the default) skips this stage.
+    fn refined_bounds(&self, mean: f64, sd: f64, prep: &[f64]) -> Option<(f64, f64)> {
+        let _ = (mean, sd, prep);
+        None
+    }
+
+    /// Per-rule data for [`Score::refined_bounds`] (e.g. MES's sorted samples in bins).
+    fn refine_prep(&self) -> Vec<f64> {
+        Vec::new()
+    }
 }
 
 /// An acquisition `α(x) = (1/|E|) Σ_η h_η(μ_η(x), σ_η(x))`: one [`Score`] per ensemble member,
@@ -381,12 +395,30 @@ impl<R: Score> Marginalised<'_, R> {
                 upper[c] += w * hi;
             }
         }
+        // The `top` candidates with the largest lower bounds (ties: the lower index), i.e. the
+        // first `top` of a stable sort by decreasing lower bound; found by selection, O(m).
+        let rank = |&a: &usize, &b: &usize| lower[b].total_cmp(&lower[a]).then(a.cmp(&b));
         let mut by_lower: Vec<usize> = (0..m).collect();
-        by_lower.sort_by(|&a, &b| lower[b].total_cmp(&lower[a]));
+        by_lower.select_nth_unstable_by(top - 1, rank);
         let threshold = by_lower[..top]
             .iter()
             .map(|&c| exact(c))
             .fold(f64::INFINITY, f64::min);
+        // Those `top` always get their exact values (a bound rounded below its own exact value
+        // must not hide the candidate that set the threshold).
+        let mut in_top = vec![false; m];
+        for &c in &by_lower[..top] {
+            in_top[c] = true;
+        }
+        // Second stage: the rules' refined bounds, where every rule has them.
+        let refine: Vec<Vec<f64>> = self.rules.iter().map(Score::refine_prep).collect();
+        let refined = |c: usize| -> Option<f64> {
+            let mut hi_total = 0.0;
+            for ((rule, prep), (ms, ss)) in self.rules.iter().zip(&refine).zip(moments) {
+                hi_total += w * rule.refined_bounds(ms[c], ss[c], prep)?.1;
+            }
+            Some(hi_total)
+        };
         let mut out = vec![0.0; m];
         // Each candidate is independent of the others: the parallel split changes nothing.
         out.par_chunks_mut(VALUE_CHUNK)
@@ -395,10 +427,15 @@ impl<R: Score> Marginalised<'_, R> {
                 for (k, v) in o.iter_mut().enumerate() {
                     let c = chunk * VALUE_CHUNK + k;
                     // NaN bounds fall through to the exact value.
-                    *v = if upper[c] < threshold {
+                    *v = if in_top[c] {
+                        exact(c)
+                    } else if upper[c] < threshold {
                         upper[c]
                     } else {
-                        exact(c)
+                        match refined(c) {
+                            Some(hi) if hi < threshold => hi,
+                            _ => exact(c),
+                        }
                     };
                 }
             });

@@ -1,9 +1,10 @@
 //! The per-member rules of PI, EI, GP-UCB, EST and MES (thesis ch. 6 §2.1–2.5) and their
 //! constructors over an [`Ensemble`].
 
+use super::fast_normal::{mes_table, mills_table};
 use super::{Ensemble, Marginalised, Score};
 use crate::error::{ensure, ensure_finite, Result};
-use gp_core::stats::{norm_cdf, norm_pdf, norm_sf};
+use gp_core::stats::{inv_mills, log_norm_cdf, norm_cdf, norm_pdf, norm_sf};
 use serde::{Deserialize, Serialize};
 
 /// Below this `γ` the MES entropy term uses its tail expansion (see [`mes_g`]).
@@ -83,7 +84,7 @@ impl Score for MesScore {
         let (mut value, mut dgamma_mean, mut dgamma_sd) = (0.0, 0.0, 0.0);
         for &y_star in &self.samples {
             let gamma = (y_star - mean) / sd;
-            let (g, gp) = mes_g_and_prime(gamma);
+            let (g, gp) = fast_mes_g_and_prime(gamma);
             value += g;
             // ∂γ/∂μ = −1/σ, ∂γ/∂σ = −γ/σ.
             dgamma_mean -= gp / sd;
@@ -98,7 +99,7 @@ impl Score for MesScore {
         let total: f64 = self
             .samples
             .iter()
-            .map(|&y| mes_g((y - mean) * inv_sd))
+            .map(|&y| fast_mes_g((y - mean) * inv_sd))
             .sum();
         total / self.samples.len() as f64
     }
@@ -106,7 +107,7 @@ impl Score for MesScore {
     /// `g` is decreasing, so the average lies in `[g((y*_max − μ)/σ), g((y*_min − μ)/σ)]`.
     fn bounds(&self, mean: f64, sd: f64, prep: (f64, f64)) -> Option<(f64, f64)> {
         let (lo, hi) = prep;
-        Some((mes_g((hi - mean) / sd), mes_g((lo - mean) / sd)))
+        Some((fast_mes_g((hi - mean) / sd), fast_mes_g((lo - mean) / sd)))
     }
 
     /// `(min, max)` of the samples.
@@ -117,6 +118,82 @@ impl Score for MesScore {
                 (a.min(y), b.max(y))
             })
     }
+
+    /// The same monotonicity bin by bin: with the sorted samples cut into `B` bins of nearly
+    /// equal counts `n_b` at edges `e_0 ≤ … ≤ e_B` (each bin's samples lie in
+    /// `[e_b, e_{b+1}]`), `(1/K) Σ_b n_b g((e_{b+1} − μ)/σ) ≤ α ≤ (1/K) Σ_b n_b g((e_b − μ)/σ)`:
+    /// `B + 1` evaluations of `g`, and a gap `B` times smaller than [`Score::bounds`]'s.
+    fn refined_bounds(&self, mean: f64, sd: f64, prep: &[f64]) -> Option<(f64, f64)> {
+        if prep.len() < 3 {
+            return None;
+        }
+        let b = (prep.len() - 1) / 2;
+        let (edges, counts) = prep.split_at(b + 1);
+        let inv_sd = 1.0 / sd;
+        let mut g_prev = fast_mes_g((edges[0] - mean) * inv_sd);
+        let (mut lo, mut hi) = (0.0, 0.0);
+        for (e, n) in edges[1..].iter().zip(counts) {
+            let g_next = fast_mes_g((e - mean) * inv_sd);
+            hi += n * g_prev;
+            lo += n * g_next;
+            g_prev = g_next;
+        }
+        let k = self.samples.len() as f64;
+        Some((lo / k, hi / k))
+    }
+
+    /// `[e_0, …, e_B, n_0, …, n_{B−1}]` for `B = ⌊K/10⌋` bins, at most [`MES_BINS`] (empty, no
+    /// refined stage, for `K < 20`, where the exact sum is as cheap).
+    fn refine_prep(&self) -> Vec<f64> {
+        let k = self.samples.len();
+        let b = (k / 10).min(MES_BINS);
+        if b < 2 {
+            return Vec::new();
+        }
+        let mut sorted = self.samples.clone();
+        sorted.sort_by(f64::total_cmp);
+        let start = |i: usize| i * k / b;
+        let mut prep: Vec<f64> = (0..b).map(|i| sorted[start(i)]).collect();
+        prep.push(sorted[k - 1]);
+        prep.extend((0..b).map(|i| (start(i + 1) - start(i)) as f64));
+        prep
+    }
+}
+
+/// Most bins of [`MesScore`]'s refined bounds.
+const MES_BINS: usize = 10;
+
+/// [`mes_g`] from the piecewise-polynomial table on `[−30, 8)` (relative difference to the
+/// exact form below `1e-13`, see [`super::fast_normal`]), the exact form elsewhere.
+#[inline]
+pub(crate) fn fast_mes_g(u: f64) -> f64 {
+    mes_table().first(u).unwrap_or_else(|| mes_g(u))
+}
+
+/// [`mes_g_and_prime`] from the table on `[−30, 8)`, the exact forms elsewhere.
+#[inline]
+pub(crate) fn fast_mes_g_and_prime(u: f64) -> (f64, f64) {
+    mes_table().pair(u).unwrap_or_else(|| mes_g_and_prime(u))
+}
+
+/// `(r(u), log Ψ(u))` (inverse Mills ratio and log-CDF) from the table on `[−30, 8)`; the exact
+/// forms elsewhere ([`mills_and_log_cdf`] on `[−30, ∞)`, the Mills series of gp-core below).
+#[inline]
+pub(crate) fn fast_mills_and_log_cdf(u: f64) -> (f64, f64) {
+    mills_table().pair(u).unwrap_or_else(|| {
+        if u < MES_TAIL {
+            (inv_mills(u), log_norm_cdf(u))
+        } else {
+            mills_and_log_cdf(u)
+        }
+    })
+}
+
+/// `log Ψ(u)`: the second value of [`fast_mills_and_log_cdf`], bit for bit.
+#[inline]
+pub(crate) fn fast_log_norm_cdf(u: f64) -> f64 {
+    // Outside the table gp-core's log Ψ is the same arithmetic as mills_and_log_cdf's.
+    mills_table().second(u).unwrap_or_else(|| log_norm_cdf(u))
 }
 
 /// The MES entropy reduction for one sample, `g(u) = u ψ(u)/(2Ψ(u)) − log Ψ(u)` (ch. 6 §2.5,

@@ -429,3 +429,78 @@ fn pruned_candidate_scoring_keeps_the_best_exact() {
         assert!(pruned > exact.len() / 2, "only {pruned} pruned (top {top})");
     }
 }
+
+#[test]
+fn mes_refined_bounds_bracket_the_exact_sum_and_shrink_the_gap() {
+    // K = 100 Gumbel-like samples; B = 10 bins.
+    let mut rng = ChaCha8Rng::seed_from_u64(31);
+    let samples: Vec<f64> = (0..100)
+        .map(|_| 2.0 - 0.4 * (-rng.random::<f64>().ln()).ln())
+        .collect();
+    let rule = MesScore {
+        samples: samples.clone(),
+    };
+    let prep = rule.refine_prep();
+    assert_eq!(prep.len(), 21, "10 bins: 11 edges and 10 counts");
+    let coarse_prep = rule.bound_prep();
+    for _ in 0..2000 {
+        let mean = 4.0 * rng.random::<f64>() - 1.0;
+        let sd = 0.01 + 2.0 * rng.random::<f64>();
+        // The exact average from the exact g, independently of the table.
+        let exact: f64 = samples.iter().map(|&y| mes_g((y - mean) / sd)).sum::<f64>() / 100.0;
+        let (lo, hi) = rule.refined_bounds(mean, sd, &prep).unwrap();
+        let (clo, chi) = rule.bounds(mean, sd, coarse_prep).unwrap();
+        let tol = 1e-13 * exact.abs().max(1e-300);
+        assert!(
+            lo <= exact + tol && exact <= hi + tol,
+            "{lo} ≤ {exact} ≤ {hi}"
+        );
+        assert!(clo <= lo + tol && hi <= chi + tol, "refined inside coarse");
+        // Equal counts: the refined gap is the coarse gap over B (up to rounding).
+        assert!(hi - lo <= (chi - clo) / 10.0 * (1.0 + 1e-9) + tol, "gap");
+    }
+    // Fewer than 20 samples: no refined stage.
+    let small = MesScore {
+        samples: vec![1.0; 19],
+    };
+    assert!(small
+        .refined_bounds(0.0, 1.0, &small.refine_prep())
+        .is_none());
+}
+
+#[test]
+fn pruned_scoring_with_k_100_keeps_the_argmax_and_only_bounds_the_rest() {
+    // Two members, K = 100 each: both bound stages active.
+    let (a, b) = (
+        random_gp(41, 40, 3, 0.3, 1e-3),
+        random_gp(42, 40, 3, 0.2, 1e-2),
+    );
+    let ensemble = Ensemble::new(vec![&a, &b], VarianceMode::Noisy).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(43);
+    let samples: Vec<Vec<f64>> = (0..2)
+        .map(|_| {
+            (0..100)
+                .map(|_| 3.5 - 0.3 * (-rng.random::<f64>().ln()).ln())
+                .collect()
+        })
+        .collect();
+    let acq = mes(ensemble, samples).unwrap();
+    let xs = random_points(44, 4000, 3);
+    let exact = acq.values_many(xs.as_ref()).unwrap();
+    let best = argmax(&exact);
+    for top in [1, 4] {
+        let fast = acq.values_many_top(xs.as_ref(), top).unwrap();
+        assert_eq!(argmax(&fast), best, "top {top}");
+        let mut sorted = exact.clone();
+        sorted.sort_by(|p, q| q.total_cmp(p));
+        let kth = sorted[top - 1];
+        let mut pruned = 0;
+        for (i, (&f, &e)) in fast.iter().zip(&exact).enumerate() {
+            if f != e {
+                pruned += 1;
+                assert!(f >= e - 1e-12 && f < kth, "{i}: {f} vs {e}, kth {kth}");
+            }
+        }
+        assert!(pruned > exact.len() / 2, "only {pruned} pruned");
+    }
+}

@@ -1,10 +1,9 @@
 //! The mean-field CDF of the maximum over a finite set (thesis ch. 6 §2.6(a)).
 
-use crate::acquisition::mills_and_log_cdf;
+use crate::acquisition::{fast_log_norm_cdf, fast_mills_and_log_cdf};
 use crate::acquisition::{sd_for, Ensemble};
 use crate::error::{ensure, AcqError, Result};
 use faer::MatRef;
-use gp_core::stats::{inv_mills, log_norm_cdf};
 use gp_core::{Surrogate, VarianceMode};
 use rayon::prelude::*;
 
@@ -106,17 +105,24 @@ impl MeanFieldCdf {
 
     /// `log F̂(z) = Σ log Ψ(γ_z(x))`: partial sums over fixed chunks of candidates, computed in
     /// parallel and added in chunk order, so the result does not depend on the thread count.
+    /// `log Ψ` comes from the piecewise-polynomial kernel of `acquisition::fast_normal`
+    /// (relative difference to the exact form below 1e-13), the exact form outside `[−30, 8)`.
     pub fn log_cdf(&self, z: f64) -> f64 {
+        let chunk_sum = |ms: &[f64], ss: &[f64]| -> f64 {
+            ms.iter()
+                .zip(ss)
+                .map(|(&m, &s)| fast_log_norm_cdf((z - m) / s))
+                .sum::<f64>()
+        };
+        if self.means.len() <= CDF_CHUNK {
+            // One chunk: the same sum without a round trip through the thread pool.
+            return [chunk_sum(&self.means, &self.sds)].iter().sum();
+        }
         let partial: Vec<f64> = self
             .means
             .par_chunks(CDF_CHUNK)
             .zip(self.sds.par_chunks(CDF_CHUNK))
-            .map(|(ms, ss)| {
-                ms.iter()
-                    .zip(ss)
-                    .map(|(&m, &s)| log_norm_cdf((z - m) / s))
-                    .sum::<f64>()
-            })
+            .map(|(ms, ss)| chunk_sum(ms, ss))
             .collect();
         partial.iter().sum()
     }
@@ -126,25 +132,25 @@ impl MeanFieldCdf {
     /// independent). `log F̂` is concave in `z`, so Newton's method on it converges from any
     /// start inside a bracket.
     pub fn log_cdf_and_slope(&self, z: f64) -> (f64, f64) {
+        let chunk_sum = |ms: &[f64], ss: &[f64]| -> (f64, f64) {
+            ms.iter().zip(ss).fold((0.0, 0.0), |(lf, sl), (&m, &s)| {
+                let (r, l) = fast_mills_and_log_cdf((z - m) / s);
+                (lf + l, sl + r / s)
+            })
+        };
+        let add = |(a, b): (f64, f64), &(c, d): &(f64, f64)| (a + c, b + d);
+        if self.means.len() <= CDF_CHUNK {
+            return [chunk_sum(&self.means, &self.sds)]
+                .iter()
+                .fold((0.0, 0.0), add);
+        }
         let partial: Vec<(f64, f64)> = self
             .means
             .par_chunks(CDF_CHUNK)
             .zip(self.sds.par_chunks(CDF_CHUNK))
-            .map(|(ms, ss)| {
-                ms.iter().zip(ss).fold((0.0, 0.0), |(lf, sl), (&m, &s)| {
-                    let u = (z - m) / s;
-                    let (r, l) = if u < -30.0 {
-                        (inv_mills(u), log_norm_cdf(u))
-                    } else {
-                        mills_and_log_cdf(u)
-                    };
-                    (lf + l, sl + r / s)
-                })
-            })
+            .map(|(ms, ss)| chunk_sum(ms, ss))
             .collect();
-        partial
-            .iter()
-            .fold((0.0, 0.0), |(a, b), &(c, d)| (a + c, b + d))
+        partial.iter().fold((0.0, 0.0), add)
     }
 
     /// `F̂(z)`.

@@ -525,3 +525,50 @@ fn sample_maxima_match_the_sequential_reference_on_any_thread_count() {
         assert_eq!(*y, m.value.max(ctx.y_max + sampler.epsilon));
     }
 }
+
+#[test]
+fn mean_field_log_cdf_matches_the_exact_log_normal_cdf_sum() {
+    // The table kernel of log Ψ and r against gp-core's exact forms, summed in the same order,
+    // on a CDF whose γ_z(x) spread over the table's cells and both tails.
+    let (cdf, y_max) = test_cdf();
+    for z in [y_max - 3.0, y_max, y_max + 0.3, y_max + 1.7, y_max + 6.0] {
+        let exact: f64 = cdf
+            .means()
+            .iter()
+            .zip(cdf.sds())
+            .map(|(m, s)| gp_core::stats::log_norm_cdf((z - m) / s))
+            .sum();
+        let slope_exact: f64 = cdf
+            .means()
+            .iter()
+            .zip(cdf.sds())
+            .map(|(m, s)| gp_core::stats::inv_mills((z - m) / s) / s)
+            .sum();
+        let (lf, slope) = cdf.log_cdf_and_slope(z);
+        assert!(
+            (lf - exact).abs() <= 1e-13 * exact.abs(),
+            "z {z}: {lf} vs {exact}"
+        );
+        assert!(
+            (slope - slope_exact).abs() <= 1e-13 * slope_exact.abs(),
+            "z {z}: {slope} vs {slope_exact}"
+        );
+    }
+    // More candidates than one parallel chunk: the same sum, thread-count independent.
+    let gp = random_gp(13, 20, 3, 0.3, 1e-3);
+    let c = cands(14, 5000, 3);
+    let big = MeanFieldCdf::from_model(&gp, gp_core::VarianceMode::Noisy, c.as_ref()).unwrap();
+    let z = big.max_mean();
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap()
+        .install(|| big.log_cdf_and_slope(z));
+    let three = rayon::ThreadPoolBuilder::new()
+        .num_threads(3)
+        .build()
+        .unwrap()
+        .install(|| big.log_cdf_and_slope(z));
+    assert_eq!(one, three);
+    assert_eq!(one.0, big.log_cdf(z));
+}
