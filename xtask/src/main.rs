@@ -23,6 +23,9 @@ struct Cli {
 enum Cmd {
     /// Reproduce a thesis chapter: `cargo xtask reproduce ch2 --profile smoke`.
     Reproduce(reproduce::ReproduceArgs),
+    /// Assemble `docs/reproduction/<chapter>.md` from the per-experiment reports of a
+    /// `reproduce` run, without rerunning: `cargo xtask reproduce-doc ch8 --results results`.
+    ReproduceDoc(reproduce::doc::ReproduceDocArgs),
     /// List the chapters and experiments that `reproduce` knows.
     List,
     /// Render a pushing rollout: `cargo xtask sim push14 --random --seed 1 --out push.gif`.
@@ -39,6 +42,7 @@ fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.cmd {
         Cmd::Reproduce(args) => reproduce::run(&args),
+        Cmd::ReproduceDoc(args) => reproduce::doc::run(&args),
         Cmd::Sim(args) => sim::run(&args),
         Cmd::BenchReport(args) => bench_report::run(&args),
         Cmd::Plan(args) => plan::run(&args),

@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 pub mod ch2;
 pub mod ch6;
 pub mod ch8;
+pub mod doc;
 pub mod table;
 
 /// Every chapter `reproduce` knows, with a one-line description.
@@ -164,10 +165,11 @@ pub fn write_report(
     seconds: f64,
 ) -> anyhow::Result<()> {
     let mut md = format!(
-        "# {title}\n\nProfile `{:?}`, master seed `{}`, wall time {seconds:.2} s. \
+        "# {title}\n\nProfile `{:?}`, master seed `{}`, wall time {seconds:.2} s. Build `{}`. \
          Regenerate with `cargo xtask reproduce {} --profile {} --seed {}`.\n\n{body}\n\n",
         args.profile,
         args.seed,
+        doc::build_id(),
         args.chapter,
         format!("{:?}", args.profile).to_lowercase(),
         args.seed

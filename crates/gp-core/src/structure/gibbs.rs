@@ -14,7 +14,12 @@
 //! underflow trouble), and adding `j` to group `m` multiplies `G_m` by `exp(−½ l_j Δ_j²)`, so a
 //! candidate Gram is `base + G_m ⊙ expm1(−½ l_j Δ_j²)`: O(n²) fused multiply-adds, then one
 //! Cholesky and one triangular solve.
+//!
+//! Opt-in, not in the thesis: [`GibbsOptions::split_merge`] adds random split-merge
+//! Metropolis–Hastings proposals after every sweep (module `split_merge`), which move whole
+//! groups and keep the same posterior stationary.
 
+mod split_merge;
 mod state;
 
 use super::{check_data, check_labels, StructureHypers};
@@ -74,6 +79,17 @@ pub struct GibbsOptions {
     pub jitter: JitterPolicy,
     /// Seed of the chain (prior draw, Gumbel noise, dimension order).
     pub seed: u64,
+    /// Random split-merge Metropolis–Hastings proposals after every sweep (Jain & Neal 2004:
+    /// an ordered pair of dims `(i, j)`; if they share a group, split it, `j` to a random
+    /// empty label and every other member following `j` with probability ½; otherwise merge
+    /// the two groups or re-split their union (w.p. ½ each); accepted by the MH ratio).
+    /// **Not in the thesis**, which runs plain single-site
+    /// Gibbs (the default, 0): an opt-in remedy for chains trapped in coarse or over-split
+    /// modes when the data are informative. It keeps the exact collapsed posterior of §8.3
+    /// stationary, so it needs `count_self = false` and [`NewGroupWeight::PerEmptyLabel`].
+    /// With 0 no extra random numbers are drawn (bit-identical to the plain sampler).
+    #[serde(default)]
+    pub split_merge: usize,
 }
 
 impl Default for GibbsOptions {
@@ -94,6 +110,7 @@ impl Default for GibbsOptions {
             initial_z: None,
             jitter: JitterPolicy::default(),
             seed: 0,
+            split_merge: 0,
         }
     }
 }
@@ -153,6 +170,7 @@ impl GibbsOptions {
                 );
             }
         }
+        split_merge::validate(self)?;
         self.jitter.validate()
     }
 
@@ -197,6 +215,9 @@ pub struct GibbsResult {
     pub loglik_trace: Vec<f64>,
     /// Number of observations used (`min(n, max_points)`).
     pub n_points: usize,
+    /// Accepted split-merge proposals (of `sweeps × split_merge`; 0 for the plain sampler).
+    #[serde(default)]
+    pub split_merge_accepted: usize,
 }
 
 /// Collapsed Gibbs sampling of the additive structure with the SE components of `hypers`
@@ -242,6 +263,7 @@ pub fn learn_structure_gibbs(
         sample_logliks: Vec::new(),
         loglik_trace: Vec::with_capacity(opts.sweeps),
         n_points,
+        split_merge_accepted: 0,
     };
     for sweep in 0..opts.sweeps {
         let cap = opts.cap_at(sweep);
@@ -263,6 +285,17 @@ pub fn learn_structure_gibbs(
             loglik = state.gibbs_step(j, opts, cap, &mut rng)?;
             if fits(&state, cap) && best.as_ref().is_none_or(|(_, b)| loglik > *b) {
                 best = Some((state.z.clone(), loglik));
+            }
+        }
+        for _ in 0..opts.split_merge {
+            let (ll, moved) =
+                split_merge::split_merge_step(&mut state, opts.alpha, cap, loglik, &mut rng)?;
+            loglik = ll;
+            if moved {
+                result.split_merge_accepted += 1;
+                if fits(&state, cap) && best.as_ref().is_none_or(|(_, b)| loglik > *b) {
+                    best = Some((state.z.clone(), loglik));
+                }
             }
         }
         result.loglik_trace.push(loglik);
@@ -316,6 +349,29 @@ pub fn gibbs_conditional(
             })
         })
         .collect()
+}
+
+/// Runs `steps` split-merge proposals only (no Gibbs sweeps) from `z0` and returns the state
+/// after each: the move alone must leave the posterior stationary.
+#[cfg(test)]
+pub(super) fn split_merge_chain(
+    x: MatRef<'_, f64>,
+    y: &[f64],
+    hypers: &StructureHypers,
+    opts: &GibbsOptions,
+    z0: Vec<usize>,
+    steps: usize,
+) -> Result<Vec<Vec<usize>>> {
+    let (xs, ys) = prepare(x, y, hypers, opts)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
+    let mut state = GibbsState::new(xs, ys, hypers, z0, opts.jitter);
+    let mut loglik = state.current_loglik()?;
+    let mut out = Vec::with_capacity(steps);
+    for _ in 0..steps {
+        loglik = split_merge::split_merge_step(&mut state, opts.alpha, None, loglik, &mut rng)?.0;
+        out.push(state.z.clone());
+    }
+    Ok(out)
 }
 
 /// Validates everything and returns the (possibly truncated) data as owned column-major

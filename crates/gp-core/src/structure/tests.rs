@@ -737,3 +737,168 @@ fn bad_input_is_an_error() {
     )
     .is_err());
 }
+
+/// A 3-dim problem whose labels have different hyperparameters, so the posterior over the 27
+/// labelled states (not only the 5 partitions) is spread and label choices matter.
+fn labelled_problem() -> (Mat<f64>, Vec<f64>, StructureHypers) {
+    let (x, y, _) = tiny_problem();
+    let h = StructureHypers {
+        inv_sq_lengthscales: vec![4.0, 4.0, 4.0],
+        signal_vars: vec![1.0, 0.6, 1.5],
+        noise_vars: vec![0.3, 0.2, 0.4],
+    };
+    (x, y, h)
+}
+
+#[test]
+fn split_merge_move_alone_leaves_the_posterior_stationary() {
+    let (x, y, h) = labelled_problem();
+    let alpha = 0.8;
+    let labelings = all_labelings(3, 3);
+    let exact = softmax(
+        &labelings
+            .iter()
+            .map(|z| log_joint(&x, &y, z, &h, alpha))
+            .collect::<Vec<_>>(),
+    );
+    assert!(
+        exact.iter().all(|&p| p > 0.005),
+        "the test needs a spread posterior: {exact:?}"
+    );
+    let opts = GibbsOptions {
+        alpha,
+        max_group_size: None,
+        size_cap_from_sweep: 0,
+        split_merge: 1,
+        seed: 3,
+        ..GibbsOptions::default()
+    };
+    let steps = 200_000;
+    let chain = gibbs::split_merge_chain(x.as_ref(), &y, &h, &opts, vec![0, 0, 0], steps).unwrap();
+    let index = |z: &[usize]| z[0] + 3 * z[1] + 9 * z[2];
+    let mut freq = [0.0f64; 27];
+    for z in &chain {
+        freq[index(z)] += 1.0 / steps as f64;
+    }
+    let mut tv = 0.0;
+    for (z, p) in labelings.iter().zip(&exact) {
+        let f = freq[index(z)];
+        assert!((f - p).abs() < 0.01, "z={z:?}: visited {f}, posterior {p}");
+        tv += 0.5 * (f - p).abs();
+    }
+    assert!(tv < 0.03, "total variation {tv}");
+}
+
+#[test]
+fn gibbs_with_split_merge_targets_the_same_posterior() {
+    let (x, y, h) = labelled_problem();
+    let alpha = 1.0;
+    let labelings = all_labelings(3, 3);
+    let lj: Vec<f64> = labelings
+        .iter()
+        .map(|z| log_joint(&x, &y, z, &h, alpha))
+        .collect();
+    let mut exact: Vec<(Vec<usize>, f64)> = Vec::new();
+    for (z, p) in labelings.iter().zip(softmax(&lj)) {
+        let key = canonical_labels(z);
+        match exact.iter_mut().find(|(k, _)| *k == key) {
+            Some(e) => e.1 += p,
+            None => exact.push((key, p)),
+        }
+    }
+    let opts = GibbsOptions {
+        alpha,
+        sweeps: 12_000,
+        burn_in: 200,
+        max_group_size: None,
+        size_cap_from_sweep: 0,
+        split_merge: 2,
+        seed: 41,
+        ..GibbsOptions::default()
+    };
+    let run = learn_structure_gibbs(x.as_ref(), &y, &h, &opts).unwrap();
+    assert!(
+        run.split_merge_accepted > 1000,
+        "{}",
+        run.split_merge_accepted
+    );
+    let n = run.samples.len() as f64;
+    for (key, p) in &exact {
+        let f = run
+            .samples
+            .iter()
+            .filter(|s| canonical_labels(s) == *key)
+            .count() as f64
+            / n;
+        assert!((f - p).abs() < 0.015, "{key:?}: visited {f}, posterior {p}");
+    }
+    // The tracked likelihoods stay exact after accepted proposals.
+    for (s, ll) in run.samples.iter().zip(&run.sample_logliks).step_by(997) {
+        assert!(close(*ll, direct(&x, &y, s, &h), 1e-9));
+    }
+    assert!(close(
+        run.best_loglik,
+        direct(&x, &y, &run.best_z, &h),
+        1e-9
+    ));
+    // 0 proposals draws no extra random numbers: the plain chain is unchanged, and the
+    // compat conditionals (another target) are refused.
+    let plain = GibbsOptions {
+        sweeps: 30,
+        burn_in: 0,
+        split_merge: 0,
+        ..opts.clone()
+    };
+    let a = learn_structure_gibbs(x.as_ref(), &y, &h, &plain).unwrap();
+    assert_eq!(a.split_merge_accepted, 0);
+    for bad in [
+        GibbsOptions {
+            count_self: true,
+            ..opts.clone()
+        },
+        GibbsOptions {
+            new_group_weight: NewGroupWeight::Single,
+            ..opts.clone()
+        },
+    ] {
+        assert!(matches!(
+            learn_structure_gibbs(x.as_ref(), &y, &h, &bad),
+            Err(GpError::InvalidArgument { .. })
+        ));
+    }
+}
+
+/// Merging two true groups one dimension at a time costs tens of nats on the way, so single-site
+/// Gibbs started from the one-group state can stay there; merge/split proposals move whole
+/// groups. Both chains start from the all-in-one state on a planted 3-group problem.
+#[test]
+fn split_merge_escapes_a_coarse_mode() {
+    let planted = vec![0, 0, 1, 1, 2, 2];
+    let h = StructureHypers::skl(6).unwrap();
+    let (x, y) = additive_draw(&planted, &h, 150, 10);
+    let ll_planted = direct(&x, &y, &planted, &h);
+    let run = |split_merge| {
+        learn_structure_gibbs(
+            x.as_ref(),
+            &y,
+            &h,
+            &GibbsOptions {
+                sweeps: 6,
+                burn_in: 3,
+                initial_z: Some(vec![0; 6]),
+                split_merge,
+                seed: 8,
+                ..GibbsOptions::skl()
+            },
+        )
+        .unwrap()
+    };
+    let with = run(20);
+    assert!(
+        same_partition(&with.best_z, &planted),
+        "split-merge found {:?} ({} vs planted {ll_planted})",
+        groups_from_labels(&with.best_z),
+        with.best_loglik
+    );
+    assert!(with.samples.iter().all(|s| same_partition(s, &planted)));
+}

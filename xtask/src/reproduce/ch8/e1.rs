@@ -1,7 +1,8 @@
 //! E1 — decomposition recovery by SKL's Gibbs sampler (spec ch. 8 §6 E1, Tables 8.1–8.3).
 //!
 //! For every `(D, N, repeat)`: a §5.1 function (gp-core/bo-benchmarks `AdditiveGpDraw` with
-//! the SKL kernel `s_m = 5`, `1/ℓ² = 50`), `N` uniform points with noise-free values, the
+//! the SKL kernel `s_m = 5`, `1/ℓ² = 50`; redrawn until it has at least two groups, as the
+//! thesis' §8.5.1 says), `N` uniform points with noise-free values, the
 //! collapsed Gibbs sampler of §2.2 (`α`, `M = D`, no size cap, all points) from a prior
 //! draw; the statistics are averaged over the post-burn-in samples of the chain and then
 //! reported as mean ± sd over repeats.
@@ -20,6 +21,35 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use std::time::Instant;
 
+/// The §5.1 function of one E1 chain: the first of the draws named by `fseed`, then
+/// `sub_seed(fseed, "e1-redraw", k)` for k = 1, 2, …, whose decomposition has at least two
+/// groups. The thesis (§8.5.1) samples "decomposition settings that have at least two groups
+/// in the decomposition and at most 3 dimensions in each group"; the §5.1 group rule alone
+/// gives a single group for D = 2 with probability 5/6 (D = 3: 1/3), which leaves Table 8.2's
+/// D = 2 cell without any apart pair. For D ≥ 4 the first draw always qualifies, so those
+/// functions are unchanged.
+fn draw_function(fc: &AdditiveDrawConfig, fseed: u64) -> anyhow::Result<AdditiveGpDraw> {
+    anyhow::ensure!(
+        fc.dim >= 2,
+        "E1 needs D >= 2 for a decomposition with two groups"
+    );
+    for k in 0..1000u64 {
+        let seed = if k == 0 {
+            fseed
+        } else {
+            sub_seed(fseed, "e1-redraw", k)
+        };
+        let f = AdditiveGpDraw::new(fc, seed)?;
+        if f.groups().len() >= 2 {
+            return Ok(f);
+        }
+    }
+    anyhow::bail!(
+        "no §5.1 draw with at least two groups in 1000 tries (D = {})",
+        fc.dim
+    )
+}
+
 /// Per-chain statistics: mean over post-burn-in samples of (together, apart, rand).
 fn chain_stats(
     d: usize,
@@ -34,7 +64,7 @@ fn chain_stats(
     let mut fc = AdditiveDrawConfig::ch8_skl(d);
     fc.grid_points = [2, 2, 2, 2];
     fc.n_refine = 1;
-    let f = AdditiveGpDraw::new(&fc, fseed)?;
+    let f = draw_function(&fc, fseed)?;
     let truth = labels_of(f.groups(), d);
     let mut rng = ChaCha8Rng::seed_from_u64(sub_seed(seed, "e1-x", fseed));
     let xs = uniform_points(n, d, &mut rng);
@@ -126,7 +156,8 @@ pub fn run(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
     let mut claims = Vec::new();
     let mut body = format!(
         "Gibbs: {} sweeps, {} burn-in (thesis 100/50), {} repeats (thesis 10 [I]), α = 1, \
-         M = D, no size cap, all N points, noise-free observations of §5.1 functions.\n\n",
+         M = D, no size cap, all N points, noise-free observations of §5.1 functions (each with at \
+         least two groups, thesis §8.5.1).\n\n",
         prof.e1_sweeps, prof.e1_burn_in, prof.e1_repeats
     );
     let mut all_within = (0usize, 0usize);
@@ -311,4 +342,42 @@ pub fn run(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
         t0.elapsed().as_secs_f64(),
     )?;
     Ok(claims)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Thesis §8.5.1: every E1 function has at least two groups (so Table 8.2 has an apart pair
+    /// for D = 2), and at most 3 dims per group.
+    #[test]
+    fn e1_functions_have_at_least_two_groups() {
+        for d in [2usize, 3, 5] {
+            let mut fc = AdditiveDrawConfig::ch8_skl(d);
+            fc.n_support = 40;
+            fc.grid_points = [2, 2, 2, 2];
+            fc.n_refine = 1;
+            let mut first_draw_single = 0;
+            for r in 0..12u64 {
+                let fseed = sub_seed(7, "e1-test", r);
+                let f = draw_function(&fc, fseed).unwrap();
+                assert!(f.groups().len() >= 2, "D={d}: {:?}", f.groups());
+                assert!(f.groups().iter().all(|g| g.len() <= 3));
+                let plain = AdditiveGpDraw::new(&fc, fseed).unwrap();
+                if plain.groups().len() < 2 {
+                    first_draw_single += 1;
+                } else {
+                    // A qualifying first draw is kept as it is.
+                    assert_eq!(plain.groups(), f.groups());
+                }
+            }
+            if d == 2 {
+                // The plain §5.1 rule gives one group w.p. 5/6: the redraw is exercised.
+                assert!(first_draw_single > 0);
+            }
+        }
+        let mut fc = AdditiveDrawConfig::ch8_skl(1);
+        fc.n_support = 10;
+        assert!(draw_function(&fc, 1).is_err());
+    }
 }

@@ -158,6 +158,52 @@ impl<'h> GibbsState<'h> {
         loglik_in_place(&mut self.cand, &self.y, &self.jitter, refill, &mut self.rhs)
     }
 
+    /// `log p(y | z)` of an arbitrary labelling `z` (a split-merge proposal), built from
+    /// scratch in the work buffers (the state itself is left unchanged); `−∞` when the Gram
+    /// stays non-positive-definite, as for a Gibbs candidate.
+    pub(super) fn loglik_of(&mut self, z: &[usize]) -> Result<f64> {
+        let n = self.x.nrows();
+        let labels = crate::structure::occupied_labels(z);
+        let noise: f64 = labels.iter().map(|&m| self.hypers.noise_vars[m]).sum();
+        // `base` accumulates the noise-free additive Gram, `removed` holds one group's Gram.
+        for c in 0..n {
+            self.base.col_as_slice_mut(c)[c..].fill(0.0);
+        }
+        for &m in &labels {
+            let dims: Vec<usize> = (0..z.len()).filter(|&j| z[j] == m).collect();
+            group_gram_lower(
+                &self.x,
+                &dims,
+                &self.hypers.inv_sq_lengthscales,
+                self.hypers.signal_vars[m],
+                self.removed.as_mut(),
+            );
+            for c in 0..n {
+                let g = &self.removed.col_as_slice(c)[c..];
+                for (b, &g) in self.base.col_as_slice_mut(c)[c..].iter_mut().zip(g) {
+                    *b += g;
+                }
+            }
+        }
+        let base = &self.base;
+        let refill = |mut dst: MatMut<'_, f64>| {
+            for c in 0..dst.ncols() {
+                let o = &mut col_mut(dst.rb_mut(), c)[c..];
+                o.copy_from_slice(&base.col_as_slice(c)[c..]);
+                o[0] += noise;
+            }
+        };
+        refill(self.cand.as_mut());
+        match loglik_in_place(&mut self.cand, &self.y, &self.jitter, refill, &mut self.rhs) {
+            Ok(ll) => Ok(ll),
+            Err(e @ GpError::NotPositiveDefinite { .. }) => {
+                tracing::debug!(error = %e, "split-merge proposal rejected");
+                Ok(f64::NEG_INFINITY)
+            }
+            Err(e) => Err(e),
+        }
+    }
+
     /// Computes `ej`, `G_a^{¬j}` and `base` for dimension `j`.
     pub(super) fn prepare(&mut self, j: usize) -> Prep {
         let n = self.x.nrows();
