@@ -630,7 +630,6 @@ impl State {
                 })
             }
         };
-        let base_from_others = reuse_base;
         let kd = self.k[dim];
         let lo = kd.saturating_sub(cfg.k_window).max(cfg.k_min);
         let hi = kd.saturating_add(cfg.k_window).min(cfg.k_max);
@@ -720,7 +719,7 @@ impl State {
                 })
             }
         };
-        if base_from_others {
+        if reuse_base {
             self.buf_others = base;
         } else {
             self.buf_base = base;

@@ -128,14 +128,11 @@ mod tests {
         xs.extend([0.0, -0.0, 1e-300, -1e-300, 1e-17, -1e-17, 709.78, -708.39]);
         let mut v = xs.clone();
         exp_in_place(&mut v);
-        let mut worst = 0;
         for (&x, &e) in xs.iter().zip(&v) {
             let want = x.exp();
             let u = ulps(e, want);
-            worst = worst.max(u);
             assert!(u <= 1, "exp({x}) = {e:e} vs {want:e} ({u} ulp)");
         }
-        assert!(worst <= 1);
         // Subnormal results: absolute error within one subnormal step; underflow to +0.
         let mut sub: Vec<f64> = (0..2000).map(|i| -708.4 - 0.02 * i as f64).collect();
         let xs_sub = sub.clone();
