@@ -45,6 +45,36 @@ fn targets(x: &Mat<f64>) -> Vec<f64> {
         .collect()
 }
 
+/// `−log p(y | X, η)` and its gradient at log-parameters `η` (`+∞` where it fails), the ML-II
+/// objective as the optimiser sees it.
+fn neg_lml<'a>(
+    k: &'a SeArd,
+    x: faer::MatRef<'a, f64>,
+    y: &'a [f64],
+) -> impl FnMut(&[f64], &mut [f64]) -> f64 + 'a {
+    move |t, g| match lml_and_grad_at(k, x, y, t, FitOptions::default()) {
+        Ok((l, gr)) if l.is_finite() => {
+            for (a, b) in g.iter_mut().zip(&gr) {
+                *a = -b;
+            }
+            -l
+        }
+        _ => f64::INFINITY,
+    }
+}
+
+/// fit_ml2's box (kernel bounds and log σ² ∈ [log 1e-6, log 10]) and its 6 starts: the
+/// kernel's own hyperparameters with σ² = 1e-2, and 5 uniform ones from `seed`.
+fn ml2_box_and_starts(k: &SeArd, seed: u64) -> (Vec<(f64, f64)>, Vec<Vec<f64>>) {
+    let mut bounds = k.log_param_bounds();
+    bounds.push((1e-6f64.ln(), 10f64.ln()));
+    let mut x0 = k.log_params();
+    x0.push(1e-2f64.ln());
+    let mut starts = vec![x0];
+    starts.extend(gp_core::optim::random_starts(&bounds, 5, seed).unwrap());
+    (bounds, starts)
+}
+
 fn main() {
     let what: Vec<String> = std::env::args().skip(1).collect();
     let has = |w: &str| what.is_empty() || what.iter().any(|a| a == w);
@@ -83,18 +113,13 @@ fn main() {
         }
     }
     if has("evals") {
-        use gp_core::optim::{minimize_bounded, random_starts, LbfgsbOptions};
+        use gp_core::optim::{minimize_bounded, LbfgsbOptions};
         let d = 6;
         for n in [200usize, 500] {
             let x = points(n, d, 9);
             let y = targets(&x);
             let k = SeArd::isotropic(1.0, 0.5, d).unwrap();
-            let mut bounds = k.log_param_bounds();
-            bounds.push((1e-6f64.ln(), 10f64.ln()));
-            let mut x0 = k.log_params();
-            x0.push(1e-2f64.ln());
-            let mut starts = vec![x0];
-            starts.extend(random_starts(&bounds, 5, 0).unwrap());
+            let (bounds, starts) = ml2_box_and_starts(&k, 0);
             for (pg, ft) in [
                 (1e-5, 1e7 * f64::EPSILON),
                 (1e-5, 1e-8),
@@ -109,29 +134,96 @@ fn main() {
                 };
                 let mut line = format!("n={n} pgtol {pg:e} ftol {ft:e}:");
                 for s0 in &starts {
-                    let mut f = |t: &[f64], g: &mut [f64]| match lml_and_grad_at(
-                        &k,
-                        x.as_ref(),
-                        &y,
-                        t,
-                        FitOptions::default(),
-                    ) {
-                        Ok((l, gr)) if l.is_finite() => {
-                            for (a, b) in g.iter_mut().zip(&gr) {
-                                *a = -b;
-                            }
-                            -l
-                        }
-                        _ => f64::INFINITY,
-                    };
+                    let mut f = neg_lml(&k, x.as_ref(), &y);
                     let r = minimize_bounded(&mut f, s0, &bounds, &o).unwrap();
                     line += &format!(
                         " [{} it {} ev f={:.9} conv={}]",
                         r.iters, r.evals, r.f, r.converged
                     );
+                    // The same start with the value-first line search (as fit_ml2 runs it).
+                    let mut g_full = vec![0.0; s0.len()];
+                    let mut f2 = |t: &[f64], g: Option<&mut [f64]>| {
+                        let v = f(t, &mut g_full);
+                        if let Some(g) = g {
+                            g.copy_from_slice(&g_full);
+                        }
+                        v
+                    };
+                    let r = gp_core::optim::minimize_bounded_value_first(&mut f2, s0, &bounds, &o)
+                        .unwrap();
+                    line += &format!(
+                        " vf[{} it {} ev {} grad f={:.9}]",
+                        r.iters, r.evals, r.grad_evals, r.f
+                    );
                 }
                 println!("{line}");
             }
+        }
+    }
+    if what.iter().any(|a| a == "one") {
+        // Five lml+gradient evaluations at the ML-II n = 500 size, for callgrind.
+        let (d, n) = (6, 500);
+        let x = points(n, d, 9);
+        let y = targets(&x);
+        let k = SeArd::isotropic(1.0, 0.5, d).unwrap();
+        let mut p = k.log_params();
+        p.push(1e-2f64.ln());
+        for _ in 0..5 {
+            std::hint::black_box(
+                lml_and_grad_at(&k, x.as_ref(), &y, &p, FitOptions::default()).unwrap(),
+            );
+        }
+    }
+    if what.iter().any(|a| a == "vf") {
+        // Eager vs value-first line search over several data sets: total value and gradient
+        // evaluations of the 6 ML-II starts, and the best -lml each finds.
+        use gp_core::optim::{minimize_bounded, minimize_bounded_value_first};
+        let d = 6;
+        for n in [200usize, 500] {
+            let (mut e_tot, mut v_val, mut v_grad) = (0, 0, 0);
+            for seed in 0..8u64 {
+                let x = points(n, d, 100 + seed);
+                let y: Vec<f64> = (0..n)
+                    .map(|i| {
+                        (0..d)
+                            .map(|j| ((2.0 + seed as f64) * x[(i, j)] + j as f64).sin())
+                            .sum::<f64>()
+                            + 0.1 * (i as f64 * 0.7).cos()
+                    })
+                    .collect();
+                let k = SeArd::isotropic(1.0, 0.5, d).unwrap();
+                let (bounds, starts) = ml2_box_and_starts(&k, seed);
+                let o = gp_core::optim::LbfgsbOptions {
+                    memory: 10,
+                    max_iters: 100,
+                    max_evals: 220,
+                    pgtol: 1e-5,
+                    ftol: 1e7 * f64::EPSILON,
+                };
+                let mut f = neg_lml(&k, x.as_ref(), &y);
+                let (mut best_e, mut best_v) = (f64::INFINITY, f64::INFINITY);
+                for s0 in &starts {
+                    let r = minimize_bounded(&mut f, s0, &bounds, &o).unwrap();
+                    e_tot += r.evals;
+                    best_e = best_e.min(r.f);
+                    let mut g_full = vec![0.0; s0.len()];
+                    let mut f2 = |t: &[f64], g: Option<&mut [f64]>| {
+                        let v = f(t, &mut g_full);
+                        if let Some(g) = g {
+                            g.copy_from_slice(&g_full);
+                        }
+                        v
+                    };
+                    let r = minimize_bounded_value_first(&mut f2, s0, &bounds, &o).unwrap();
+                    v_val += r.evals;
+                    v_grad += r.grad_evals;
+                    best_v = best_v.min(r.f);
+                }
+                println!("n={n} seed {seed}: best -lml eager {best_e:.6} value-first {best_v:.6}");
+            }
+            println!(
+                "n={n}: eager {e_tot} full evaluations; value-first {v_val} values, {v_grad} gradients"
+            );
         }
     }
     if has("ml2") {

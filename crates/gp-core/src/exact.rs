@@ -807,6 +807,8 @@ pub fn lml_and_grad_at<K: Kernel + Clone>(
 /// matrix.
 pub(crate) struct LmlWorkspace {
     gram: Mat<f64>,
+    /// `K_y⁻¹ ỹ` of the factor in `gram` (set by [`lml_in`]).
+    alpha: Vec<f64>,
     w: Mat<f64>,
     scratch: MemBuffer,
     par: Par,
@@ -818,6 +820,7 @@ impl LmlWorkspace {
     pub(crate) fn new(n: usize, par: Par) -> Self {
         Self {
             gram: Mat::zeros(n, n),
+            alpha: vec![0.0; n],
             w: Mat::zeros(n, n),
             scratch: MemBuffer::new(inverse_scratch::<f64>(n, par)),
             par,
@@ -835,6 +838,20 @@ pub(crate) fn lml_and_grad_in<K: Kernel>(
     policy: &JitterPolicy,
     ws: &mut LmlWorkspace,
 ) -> Result<(f64, Vec<f64>)> {
+    let lml = lml_in(kernel, noise_var, x, ys, policy, ws)?;
+    Ok((lml, lml_grad_in(kernel, noise_var, x, ws)))
+}
+
+/// `log p(ỹ | X)` alone (ch. 6 §1.3: the Cholesky factor, `α` and `log|K_y|`), validated like
+/// [`lml_and_grad_at`]; the factor and `α` stay in `ws` for [`lml_grad_in`].
+pub(crate) fn lml_in<K: Kernel>(
+    kernel: &K,
+    noise_var: f64,
+    x: MatRef<'_, f64>,
+    ys: &[f64],
+    policy: &JitterPolicy,
+    ws: &mut LmlWorkspace,
+) -> Result<f64> {
     validate_data(kernel, x, ys, noise_var)?;
     policy.validate()?;
     let n = x.nrows();
@@ -845,18 +862,28 @@ pub(crate) fn lml_and_grad_in<K: Kernel>(
     let chol = ws.gram.as_ref();
     let (_, alpha) = cho_solve(chol, ys);
     let fit: f64 = ys.iter().zip(&alpha).map(|(y, a)| y * a).sum();
-    let lml = lml_from_factor(chol, fit);
-    let grad = lml_grad_from_factor(
+    ws.alpha = alpha;
+    Ok(lml_from_factor(chol, fit))
+}
+
+/// The gradient of `log p(ỹ | X)` in the log-parameters at the `(kernel, noise_var)` of the
+/// last successful [`lml_in`] on `ws` (its factor and `α`; the caller keeps them paired).
+pub(crate) fn lml_grad_in<K: Kernel>(
+    kernel: &K,
+    noise_var: f64,
+    x: MatRef<'_, f64>,
+    ws: &mut LmlWorkspace,
+) -> Vec<f64> {
+    lml_grad_from_factor(
         kernel,
         x,
-        chol,
-        &alpha,
+        ws.gram.as_ref(),
+        &ws.alpha,
         noise_var,
         ws.w.as_mut(),
         &mut ws.scratch,
         ws.par,
-    );
-    Ok((lml, grad))
+    )
 }
 
 /// A copy of `kernel` with the leading log-parameters set, and the noise variance from the last.

@@ -14,10 +14,12 @@
 
 use crate::error::{check_finite_mat, check_finite_vec, GpError, Result};
 use crate::exact::{
-    lml_and_grad_in, split_log_params, ExactGp, FitOptions, LmlWorkspace, OutputScaling,
+    lml_grad_in, lml_in, split_log_params, ExactGp, FitOptions, LmlWorkspace, OutputScaling,
 };
 use crate::kernel::Kernel;
-use crate::optim::{best_of, minimize_bounded, random_starts, LbfgsbOptions, OptResult};
+use crate::optim::{
+    best_of, minimize_bounded_value_first, random_starts, LbfgsbOptions, OptResult,
+};
 use crate::slice::slice_sample;
 use faer::{MatRef, Par};
 use rand::SeedableRng;
@@ -116,7 +118,9 @@ fn check_noise(name: &str, v: f64) -> Result<()> {
 
 /// ML-II: the GP whose hyperparameters maximise the log marginal likelihood (ch. 6 §1.3–1.4).
 ///
-/// Minimises `−log p(y | X, η)` with projected L-BFGS ([`minimize_bounded`], as in
+/// Minimises `−log p(y | X, η)` with projected L-BFGS ([`minimize_bounded_value_first`]: trial
+/// points get the Cholesky factor and value, and `K⁻¹` for the gradient only where the line
+/// search may accept them; otherwise as in
 /// [`crate::optim::multistart`], the starts run in parallel) over `η = [kernel
 /// log-params…, log σ²]` inside `kernel.log_param_bounds()` and `opts.noise_bounds` (or over
 /// the kernel's log-params alone when `opts.fixed_noise` is set). The first start is the given
@@ -194,15 +198,32 @@ pub fn fit_ml2<K: Kernel + Clone>(
         let mut ws = LmlWorkspace::new(x.nrows(), Par::Seq);
         // The last evaluation error, reported if every start fails.
         let mut last_error = None;
-        let mut objective = |theta: &[f64], grad: &mut [f64]| -> f64 {
+        // The log-parameters whose factor is in `ws`, with their lml (`None` when the last
+        // value evaluation failed): the line search asks for the value first and for the
+        // gradient (K⁻¹, two thirds of the work) only at trials it may accept.
+        let mut factored: Option<(Vec<f64>, f64)> = None;
+        let mut objective = |theta: &[f64], grad: Option<&mut [f64]>| -> f64 {
             full[..theta.len()].copy_from_slice(theta);
+            let want_grad = grad.is_some();
             let eval = split_log_params(&kernel, &full).and_then(|(k, noise_var)| {
-                lml_and_grad_in(&k, noise_var, x, &ys, &fit_opts.jitter, &mut ws)
+                let lml = match &factored {
+                    Some((at, lml)) if at.as_slice() == theta => *lml,
+                    _ => {
+                        factored = None;
+                        let lml = lml_in(&k, noise_var, x, &ys, &fit_opts.jitter, &mut ws)?;
+                        factored = Some((theta.to_vec(), lml));
+                        lml
+                    }
+                };
+                let g = want_grad.then(|| lml_grad_in(&k, noise_var, x, &mut ws));
+                Ok((lml, g))
             });
             match eval {
                 Ok((lml, g)) if lml.is_finite() => {
-                    for (gi, &v) in grad.iter_mut().zip(&g) {
-                        *gi = -v;
+                    if let (Some(out), Some(g)) = (grad, g) {
+                        for (gi, &v) in out.iter_mut().zip(&g) {
+                            *gi = -v;
+                        }
                     }
                     -lml
                 }
@@ -214,7 +235,7 @@ pub fn fit_ml2<K: Kernel + Clone>(
                 }
             }
         };
-        let run = minimize_bounded(&mut objective, x0, &bounds, &lbfgs);
+        let run = minimize_bounded_value_first(&mut objective, x0, &bounds, &lbfgs);
         (run, last_error)
     });
     let last_eval_error = runs.iter().rev().find_map(|(_, e)| e.clone());

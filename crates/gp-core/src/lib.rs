@@ -45,7 +45,9 @@ pub use fit::{
     fit_ml2, sample_hyperparameters, sample_hyperparameters_with, HyperPrior, Ml2Options,
 };
 pub use kernel::{Additive, AnyKernel, Kernel, Laplace, Matern32Ard, Matern52Ard, SeArd};
-pub use optim::{minimize_bounded, multistart, LbfgsbOptions, OptResult};
+pub use optim::{
+    minimize_bounded, minimize_bounded_value_first, multistart, LbfgsbOptions, OptResult,
+};
 pub use rff::{
     sample_posterior_rff, RandomFourierFeatures, RffForm, RffPosterior, RffSample, SpectralDensity,
     SpectralKernel,
@@ -68,7 +70,9 @@ pub mod prelude {
     pub use crate::kernel::{
         Additive, AnyKernel, Kernel, Laplace, Matern32Ard, Matern52Ard, SeArd,
     };
-    pub use crate::optim::{minimize_bounded, LbfgsbOptions, OptResult};
+    pub use crate::optim::{
+        minimize_bounded, minimize_bounded_value_first, LbfgsbOptions, OptResult,
+    };
     pub use crate::rff::{
         sample_posterior_rff, RandomFourierFeatures, RffForm, RffPosterior, RffSample,
         SpectralDensity, SpectralKernel,

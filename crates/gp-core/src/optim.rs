@@ -72,6 +72,9 @@ pub struct OptResult {
     pub iters: usize,
     /// Objective evaluations (start point included).
     pub evals: usize,
+    /// Of those, evaluations that also computed the gradient (equal to `evals` for
+    /// [`minimize_bounded`]; fewer for [`minimize_bounded_value_first`]).
+    pub grad_evals: usize,
     /// `true` when the `pgtol` or `ftol` test stopped the run; `false` when it ran out of
     /// iterations or evaluations, or when no decrease could be found along the steepest
     /// descent direction (typically the limit of floating-point precision).
@@ -259,6 +262,18 @@ impl Memory {
     }
 }
 
+/// An objective that computes its gradient only on request, as
+/// [`minimize_bounded_value_first`] calls it: `f(x, None)` is the value alone, `f(x,
+/// Some(grad))` the value with the gradient written into `grad`.
+pub type ValueFirstObjective<'a> = dyn FnMut(&[f64], Option<&mut [f64]>) -> f64 + 'a;
+
+/// Objective evaluations so far: all of them, and those that computed the gradient.
+#[derive(Debug, Default, Clone, Copy)]
+struct EvalCounts {
+    values: usize,
+    grads: usize,
+}
+
 /// The current point of a line search and its search direction.
 struct Ray<'a> {
     x: &'a [f64],
@@ -358,14 +373,20 @@ fn zoom_step(lo: Trial, hi: Trial) -> f64 {
 /// trial budget runs out, the lowest point with sufficient decrease found so far is taken.
 /// Returns its value (point and gradient in `ls.x_lo`, `ls.g_lo`), or `None` when no trial
 /// gave sufficient decrease.
+///
+/// With `value_first`, a trial asks `f` for its value alone and for the gradient only when the
+/// trial can be accepted (sufficient decrease, and below the best trial so far): a rejected
+/// trial then carries no slope, and the zoom interpolates it quadratically.
+#[allow(clippy::too_many_arguments)]
 fn wolfe_search(
-    f: &mut dyn FnMut(&[f64], &mut [f64]) -> f64,
+    f: &mut ValueFirstObjective<'_>,
     r: Ray<'_>,
     step0: f64,
     extrapolate: bool,
     max_evals: usize,
     ls: &mut LineSearchBuffers,
-    evals: &mut usize,
+    counts: &mut EvalCounts,
+    value_first: bool,
 ) -> Option<f64> {
     let n = r.x.len();
     // Beyond `step_cap` every moving variable is on a bound.
@@ -383,7 +404,9 @@ fn wolfe_search(
     let budget = max_evals.min(MAX_LINE_SEARCH);
     let mut used = 0;
     // Evaluates φ at `step` into `ls.x_t`/`ls.g_t`; `None` when the point does not move.
-    let mut eval = |step: f64, ls: &mut LineSearchBuffers| -> Option<(Trial, bool)> {
+    // `lo_f` is the value of the best accepted trial so far (`+∞` before the first one): a
+    // value-first trial above it cannot be accepted and needs no gradient.
+    let mut eval = |step: f64, lo_f: f64, ls: &mut LineSearchBuffers| -> Option<(Trial, bool)> {
         let mut moved = false;
         let mut g_delta = 0.0;
         for i in 0..n {
@@ -397,7 +420,29 @@ fn wolfe_search(
         if !moved {
             return None;
         }
-        let ft = f(&ls.x_t, &mut ls.g_t);
+        counts.values += 1;
+        let (ft, with_grad) = if value_first {
+            let ft = f(&ls.x_t, None);
+            let acceptable = ft.is_finite() && g_delta < 0.0 && ft <= r.f + WOLFE_C1 * g_delta;
+            if acceptable && ft < lo_f {
+                counts.grads += 1;
+                (f(&ls.x_t, Some(&mut ls.g_t)), true)
+            } else {
+                (ft, false)
+            }
+        } else {
+            counts.grads += 1;
+            (f(&ls.x_t, Some(&mut ls.g_t)), true)
+        };
+        if !with_grad {
+            // Rejected whatever its slope: keep its value (or +∞), no slope.
+            let t = Trial {
+                step,
+                f: if ft.is_finite() { ft } else { f64::INFINITY },
+                slope: f64::NAN,
+            };
+            return Some((t, false));
+        }
         let finite = ft.is_finite() && ls.g_t.iter().all(|v| v.is_finite());
         let t = if finite {
             let slope = (0..n)
@@ -436,11 +481,11 @@ fn wolfe_search(
         if used >= budget {
             break None;
         }
-        let Some((t, sufficient)) = eval(step, ls) else {
+        let lo_f = if lo.step > 0.0 { lo.f } else { f64::INFINITY };
+        let Some((t, sufficient)) = eval(step, lo_f, ls) else {
             break None;
         };
         used += 1;
-        *evals += 1;
         if !sufficient || (lo.step > 0.0 && t.f >= lo.f) {
             break Some(t);
         }
@@ -467,11 +512,11 @@ fn wolfe_search(
         if used >= budget || (h.step - lo.step).abs() <= 1e-12 * h.step.abs().max(lo.step.abs()) {
             break;
         }
-        let Some((t, sufficient)) = eval(zoom_step(lo, h), ls) else {
+        let lo_f = if lo.step > 0.0 { lo.f } else { f64::INFINITY };
+        let Some((t, sufficient)) = eval(zoom_step(lo, h), lo_f, ls) else {
             break;
         };
         used += 1;
-        *evals += 1;
         if !sufficient || (lo.step > 0.0 && t.f >= lo.f) {
             hi = Some(t);
             continue;
@@ -505,6 +550,39 @@ pub fn minimize_bounded(
     bounds: &[(f64, f64)],
     opts: &LbfgsbOptions,
 ) -> Result<OptResult> {
+    // Every call asks for the gradient, so the scratch buffer is never written.
+    let mut scratch = vec![0.0; x0.len()];
+    let mut both = |x: &[f64], g: Option<&mut [f64]>| f(x, g.unwrap_or(&mut scratch));
+    minimize(&mut both, x0, bounds, opts, false)
+}
+
+/// [`minimize_bounded`] for an objective whose value is much cheaper than its gradient (ML-II:
+/// a Cholesky factor for the value, `K⁻¹` and a contraction for the gradient): line-search
+/// trials ask for the value alone, `f(x, None)`, and the gradient, `f(x, Some(grad))` (which
+/// must return the same value), only at trials that can be accepted. Same method, stopping
+/// tests and budgets (`max_evals` counts value evaluations); a rejected trial carries no
+/// slope, so the zoom interpolates it quadratically rather than cubically and the iterates
+/// can differ from [`minimize_bounded`]'s in the last digits.
+///
+/// Errors: as [`minimize_bounded`].
+pub fn minimize_bounded_value_first(
+    f: &mut ValueFirstObjective<'_>,
+    x0: &[f64],
+    bounds: &[(f64, f64)],
+    opts: &LbfgsbOptions,
+) -> Result<OptResult> {
+    minimize(f, x0, bounds, opts, true)
+}
+
+/// The projected L-BFGS loop behind [`minimize_bounded`] and
+/// [`minimize_bounded_value_first`].
+fn minimize(
+    f: &mut ValueFirstObjective<'_>,
+    x0: &[f64],
+    bounds: &[(f64, f64)],
+    opts: &LbfgsbOptions,
+    value_first: bool,
+) -> Result<OptResult> {
     let n = x0.len();
     validate_bounds(bounds, n)?;
     validate_options(opts)?;
@@ -522,8 +600,11 @@ pub fn minimize_bounded(
         .map(|(&v, &b)| project(v, b))
         .collect();
     let mut g = vec![0.0; n];
-    let mut fx = f(&x, &mut g);
-    let mut evals = 1;
+    let mut fx = f(&x, Some(&mut g));
+    let mut counts = EvalCounts {
+        values: 1,
+        grads: 1,
+    };
     if !fx.is_finite() || g.iter().any(|v| !v.is_finite()) {
         return Err(GpError::Numerical {
             what: "minimize_bounded",
@@ -545,7 +626,7 @@ pub fn minimize_bounded(
             converged = true;
             break;
         }
-        if iters >= opts.max_iters || evals >= opts.max_evals {
+        if iters >= opts.max_iters || counts.values >= opts.max_evals {
             break;
         }
         for i in 0..n {
@@ -598,9 +679,10 @@ pub fn minimize_bounded(
             },
             step0,
             have_curvature,
-            opts.max_evals - evals,
+            opts.max_evals - counts.values,
             &mut ls,
-            &mut evals,
+            &mut counts,
+            value_first,
         ) else {
             if mem.len > 0 {
                 // The quasi-Newton model misled the search: forget it and retry with
@@ -626,7 +708,8 @@ pub fn minimize_bounded(
         x,
         f: fx,
         iters,
-        evals,
+        evals: counts.values,
+        grad_evals: counts.grads,
         converged,
     })
 }

@@ -391,13 +391,27 @@ fn line_search(
     step0: f64,
     extrapolate: bool,
 ) -> (Option<f64>, Vec<f64>, usize) {
+    line_search_mode(f, x, bounds, step0, extrapolate, false)
+}
+
+/// [`line_search`] with the value-first trials of [`minimize_bounded_value_first`] or not.
+fn line_search_mode(
+    f: &mut dyn FnMut(&[f64], &mut [f64]) -> f64,
+    x: &[f64],
+    bounds: &[(f64, f64)],
+    step0: f64,
+    extrapolate: bool,
+    value_first: bool,
+) -> (Option<f64>, Vec<f64>, usize) {
     let n = x.len();
     let mut g = vec![0.0; n];
     let fx = f(x, &mut g);
     let d: Vec<f64> = g.iter().map(|v| -v).collect();
     let slope = -g.iter().map(|v| v * v).sum::<f64>();
     let mut ls = LineSearchBuffers::new(n);
-    let mut evals = 0;
+    let mut counts = EvalCounts::default();
+    let mut scratch = vec![0.0; n];
+    let mut both = |x: &[f64], g: Option<&mut [f64]>| f(x, g.unwrap_or(&mut scratch));
     let ray = Ray {
         x,
         f: fx,
@@ -406,8 +420,17 @@ fn line_search(
         slope,
         bounds,
     };
-    let r = wolfe_search(f, ray, step0, extrapolate, 100, &mut ls, &mut evals);
-    (r, ls.x_lo.clone(), evals)
+    let r = wolfe_search(
+        &mut both,
+        ray,
+        step0,
+        extrapolate,
+        100,
+        &mut ls,
+        &mut counts,
+        value_first,
+    );
+    (r, ls.x_lo.clone(), counts.values)
 }
 
 /// `φ(α) = α⁴/4 − α` from `x = 0` (`φ'(0) = −1`): the strong Wolfe steps with `c₂ = 0.9` are
@@ -484,10 +507,99 @@ fn wolfe_search_is_exact_on_a_quadratic() {
     let gg: f64 = g0.iter().map(|v| v * v).sum();
     let gag: f64 = (0..3).map(|i| a[i] * g0[i] * g0[i]).sum();
     let alpha = gg / (2.0 * gag);
-    let (_, x, evals) = line_search(&mut f, &x0, &[FREE; 3], 5.0 * alpha, true);
-    assert_eq!(evals, 2);
-    for i in 0..3 {
-        let want = x0[i] - alpha * g0[i];
-        assert!((x[i] - want).abs() < 1e-12, "{x:?}");
+    // The value-first search has no slope at the overshoot and interpolates quadratically,
+    // which is just as exact here.
+    for value_first in [false, true] {
+        let (_, x, evals) =
+            line_search_mode(&mut f, &x0, &[FREE; 3], 5.0 * alpha, true, value_first);
+        assert_eq!(evals, 2);
+        for i in 0..3 {
+            let want = x0[i] - alpha * g0[i];
+            assert!((x[i] - want).abs() < 1e-12, "{x:?}");
+        }
     }
+}
+
+/// Wraps an eager objective for [`minimize_bounded_value_first`] and checks its contract: a
+/// gradient is asked for only at the point of the value request just before it (or at the
+/// start), and the counts it keeps match the optimiser's.
+struct ValueFirstProbe<'a> {
+    f: &'a mut dyn FnMut(&[f64], &mut [f64]) -> f64,
+    last_value_at: Option<Vec<f64>>,
+    values: usize,
+    grads: usize,
+}
+
+impl ValueFirstProbe<'_> {
+    fn call(&mut self, x: &[f64], g: Option<&mut [f64]>) -> f64 {
+        let mut scratch = vec![0.0; x.len()];
+        match g {
+            None => {
+                self.values += 1;
+                self.last_value_at = Some(x.to_vec());
+                (self.f)(x, &mut scratch)
+            }
+            Some(g) => {
+                self.grads += 1;
+                match self.last_value_at.take() {
+                    Some(at) => assert_eq!(at, x, "gradient asked at a new point"),
+                    // Only the start point is evaluated with its gradient at once.
+                    None => assert_eq!((self.values, self.grads), (0, 1)),
+                }
+                (self.f)(x, g)
+            }
+        }
+    }
+}
+
+fn value_first(
+    f: &mut dyn FnMut(&[f64], &mut [f64]) -> f64,
+    x0: &[f64],
+    bounds: &[(f64, f64)],
+) -> OptResult {
+    let mut probe = ValueFirstProbe {
+        f,
+        last_value_at: None,
+        values: 0,
+        grads: 0,
+    };
+    let r = minimize_bounded_value_first(
+        &mut |x: &[f64], g: Option<&mut [f64]>| probe.call(x, g),
+        x0,
+        bounds,
+        &tight(),
+    )
+    .unwrap();
+    // The start point's one call counts as a value evaluation with its gradient.
+    assert_eq!((r.evals, r.grad_evals), (probe.values + 1, probe.grads));
+    assert!(r.grad_evals <= r.evals);
+    r
+}
+
+#[test]
+fn value_first_reaches_the_same_minimisers() {
+    let r = value_first(&mut rosenbrock, &[-1.2, 1.0], &[FREE; 2]);
+    assert!(r.converged, "{r:?}");
+    assert!(r.x.iter().all(|v| (v - 1.0).abs() < 1e-6), "{r:?}");
+    // The overshooting trials of Rosenbrock's valley are rejected without a gradient.
+    assert!(r.grad_evals < r.evals, "{r:?}");
+    let x0: Vec<f64> = (0..10)
+        .map(|i| if i % 2 == 0 { -1.2 } else { 1.0 })
+        .collect();
+    let r = value_first(&mut rosenbrock, &x0, &[FREE; 10]);
+    assert!(r.x.iter().all(|v| (v - 1.0).abs() < 1e-5), "{r:?}");
+    let r = value_first(&mut rosenbrock, &[-1.2, 1.0], &[(-2.0, 0.5), (-2.0, 2.0)]);
+    assert_eq!(r.x[0], 0.5);
+    assert!((r.x[1] - 0.25).abs() < 1e-8, "{r:?}");
+    let r = value_first(&mut beale, &[1.0, 1.0], &[(-4.5, 4.5); 2]);
+    assert!(
+        (r.x[0] - 3.0).abs() < 1e-6 && (r.x[1] - 0.5).abs() < 1e-6,
+        "{r:?}"
+    );
+}
+
+#[test]
+fn eager_search_computes_every_gradient() {
+    let r = minimize_bounded(&mut rosenbrock, &[-1.2, 1.0], &[FREE; 2], &tight()).unwrap();
+    assert_eq!(r.grad_evals, r.evals);
 }
