@@ -5,14 +5,18 @@
 //!   §3.10; prints the phase breakdown of the iteration log.
 //! - `e4 [n] [threads]`: the E4 leaf phase (20-D, Mondrian `N_p = 1000`, `S = 100`,
 //!   10 sweeps per leaf) at `n` points (default 1500).
-//! - `sweep [reps] [n]`: the minimum time of one Gibbs sweep on one 14-D leaf of 100 and of
-//!   150 points (or `n` only; the `ebo_gibbs` bench without criterion).
+//! - `sweep [reps] [n|all] [kernel]`: the minimum time of one Gibbs sweep on one 14-D leaf of
+//!   100 and of 150 points (or `n` only; the `ebo_gibbs` bench without criterion), under the
+//!   leaf back-end `kernel`: `laplace` (exact, L1 norm, the default), `l2` (exact, L2 norm),
+//!   `tile` (TileCoding, `L = 100`), `tile-layers` (the same with per-layer cut counts
+//!   `k_{di}`) or `mondrian` (MondrianGrid, `L = 100`).
 //!
 //! - `skl [n] [sweeps]`: the E4 baseline, gp-core's single-threaded §2 structure sampler on all
 //!   `n` points (default 1500) in 20-D, `sweeps` sweeps (default 1; E4 scales to 10).
 //!
 //! `cargo run --release -p ebo-ensemble --example ebo_speed -- iter30k`
 
+use ebo_ensemble::config::{CutCounts, GroupNorm, LeafKernel};
 use ebo_ensemble::gibbs::{leaf_gibbs, prior_draw};
 use ebo_ensemble::mondrian::mondrian_partition;
 use ebo_ensemble::rng::{stream, Purpose};
@@ -153,8 +157,19 @@ fn skl(n: usize, sweeps: usize) {
     );
 }
 
-fn sweep(reps: usize, only: Option<usize>) {
+fn sweep(reps: usize, only: Option<usize>, kernel: &str) {
     let d = 14;
+    let (leaf_kernel, group_norm) = match kernel {
+        "l2" => (LeafKernel::ExactLaplace, GroupNorm::L2),
+        "tile" | "tile-layers" => (LeafKernel::TileCoding, GroupNorm::L1),
+        "mondrian" => (LeafKernel::MondrianGrid, GroupNorm::L1),
+        _ => (LeafKernel::ExactLaplace, GroupNorm::L1),
+    };
+    let cut_counts = if kernel == "tile-layers" {
+        CutCounts::PerLayer
+    } else {
+        CutCounts::Shared
+    };
     for n in [100usize, 150]
         .into_iter()
         .filter(|&n| only.is_none_or(|o| o == n))
@@ -163,6 +178,9 @@ fn sweep(reps: usize, only: Option<usize>) {
         let flat: Vec<f64> = x.concat();
         let cfg = EboConfig {
             gibbs_sweeps: 1,
+            leaf_kernel,
+            group_norm,
+            cut_counts,
             ..EboConfig::push14()
         };
         let (z0, k0) = prior_draw(d, &cfg, &mut stream(0, 0, 0, Purpose::Prior));
@@ -176,7 +194,7 @@ fn sweep(reps: usize, only: Option<usize>) {
             ll = fit.gp.loglik();
         }
         println!(
-            "sweep n={n}: min {:.3} ms over {reps} runs; loglik {ll:.15e}",
+            "sweep {kernel} n={n}: min {:.3} ms over {reps} runs; loglik {ll:.15e}",
             best * 1e3
         );
     }
@@ -191,10 +209,14 @@ fn main() {
         Some("iter30k") => iter30k(arg(&args, 2, 0.0), arg(&args, 3, cores)),
         Some("e4") => e4(arg(&args, 2, 1500), arg(&args, 3, cores)),
         Some("skl") => skl(arg(&args, 2, 1500), arg(&args, 3, 1)),
-        Some("sweep") => sweep(arg(&args, 2, 20), args.get(3).and_then(|s| s.parse().ok())),
+        Some("sweep") => sweep(
+            arg(&args, 2, 20),
+            args.get(3).and_then(|s| s.parse().ok()),
+            args.get(4).map_or("laplace", String::as_str),
+        ),
         _ => {
             eprintln!(
-                "usage: ebo_speed iter30k [eps] [threads] | e4 [n] [threads] | skl [n] [sweeps] | sweep [reps] [n]"
+                "usage: ebo_speed iter30k [eps] [threads] | e4 [n] [threads] | skl [n] [sweeps] | sweep [reps] [n|all] [laplace|l2|tile|tile-layers|mondrian]"
             )
         }
     }

@@ -29,6 +29,18 @@ pub enum LeafKernel {
     MondrianGrid,
 }
 
+/// How many cut counts a dimension has under a tile back-end (ch. 8 §3.3, §9 item 5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum CutCounts {
+    /// One `k_d` shared by all layers, with the negative-binomial prior ([C], default).
+    #[default]
+    Shared,
+    /// One `k_{di}` per layer (the thesis's model), with the collapsed prior
+    /// `Γ(a + |k_d|) / (Π_i k_{di}! (r + L)^{a+|k_d|})`; `L` times the `k` steps. Tile
+    /// back-ends only.
+    PerLayer,
+}
+
 /// The prior weight of the "new group" candidate in the leaf Gibbs step (§9 item 8).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub enum NewGroupPrior {
@@ -102,6 +114,8 @@ pub struct EboConfig {
     pub leaf_kernel: LeafKernel,
     /// Norm inside a group of the Laplace kernel.
     pub group_norm: GroupNorm,
+    /// Shared or per-layer cut counts of the tile back-ends (default shared).
+    pub cut_counts: CutCounts,
     /// `n_bo`: minimum number of candidates per leaf (§3.6).
     pub min_candidates_per_leaf: usize,
     /// `top_frac`: fraction of each block's rows taken from its best points (§3.5).
@@ -167,6 +181,7 @@ impl EboConfig {
             n_layers: 100,
             leaf_kernel: LeafKernel::ExactLaplace,
             group_norm: GroupNorm::L1,
+            cut_counts: CutCounts::Shared,
             min_candidates_per_leaf: 10,
             top_frac: 0.5,
             n_top: 10,
@@ -336,6 +351,11 @@ impl EboConfig {
                 "0: a tile back-end needs at least one layer".into()
             })?;
         }
+        ensure(
+            self.cut_counts == CutCounts::Shared || self.leaf_kernel != LeafKernel::ExactLaplace,
+            "EboConfig::cut_counts",
+            || "PerLayer needs a tile back-end (ExactLaplace has no layers)".into(),
+        )?;
         ensure(self.dim_limit >= 1, "EboConfig::dim_limit", || "0".into())?;
         let m = self.labels(d);
         ensure(m >= 1, "EboConfig::n_labels", || "0".into())?;

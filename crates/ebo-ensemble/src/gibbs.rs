@@ -19,7 +19,7 @@
 //! Changing `k_d` over the window walks `E_d(c+1) = E_d(c) ⊙ exp(−|Δ_d|)`. L2 mode keeps
 //! `Δ_d²` and recomputes a group Gram from them.
 
-use crate::config::{EboConfig, GroupNorm, LeafKernel, NewGroupPrior};
+use crate::config::{CutCounts, EboConfig, GroupNorm, LeafKernel, NewGroupPrior};
 use crate::error::{EboError, Result};
 use crate::laplace::{model_units, AdditiveLaplace, LeafGp, ModelUnits, PackedCholesky};
 use faer::Mat;
@@ -132,6 +132,53 @@ struct State {
 }
 
 impl State {
+    /// The state at `(z0, k0)` on the leaf data `x` (row-major `n × d`) with model-unit
+    /// observations `ys` and noise variance `noise`: caches and group Grams built.
+    fn new(
+        x: &[f64],
+        d: usize,
+        ys: Vec<f64>,
+        noise: f64,
+        z0: &[usize],
+        k0: &[u32],
+        cfg: &EboConfig,
+    ) -> Self {
+        let n = ys.len();
+        let mut st = State {
+            n,
+            d,
+            ys,
+            noise,
+            norm: cfg.group_norm,
+            z: z0.to_vec(),
+            k: k0.to_vec(),
+            xcols: (0..d)
+                .map(|dd| (0..n).map(|i| x[i * d + dd]).collect())
+                .collect(),
+            cache: Vec::new(),
+            pool: Vec::new(),
+            grams: vec![None; cfg.labels(d)],
+            work: PackedCholesky::new(n).buffer(),
+            rhs: vec![0.0; n],
+            chol: PackedCholesky::new(n),
+            buf_a: Mat::new(),
+            buf_b: Mat::new(),
+            buf_base: Mat::new(),
+            buf_step: Mat::new(),
+            buf_others: Mat::new(),
+            reuse: None,
+            cur_ll: None,
+        };
+        st.cache = (0..d).map(|dd| st.build_cache(dd, st.k[dd])).collect();
+        for l in 0..st.grams.len() {
+            let dims = st.dims_of(l, None);
+            if !dims.is_empty() {
+                st.grams[l] = Some(st.group_gram(&dims, None));
+            }
+        }
+        st
+    }
+
     /// Writes `E_dim(k) = exp(−k |Δ_dim|)` (L1) or `Δ_dim²` (L2) into the lower triangle of
     /// `out`.
     fn fill_cache(&self, dim: usize, k: u32, out: &mut Mat<f64>) {
@@ -400,13 +447,14 @@ impl State {
         self.grams.iter().filter(|g| g.is_some()).count()
     }
 
-    /// Takes a reusable `n × n` buffer out of `slot` (a fresh one if it is missing).
-    fn take_buf(slot: &mut Mat<f64>, n: usize) -> Mat<f64> {
+    /// Takes a reusable `n × n` buffer out of `slot` (one from `pool`, or a fresh one, if it
+    /// is missing; contents unspecified).
+    fn take_buf(slot: &mut Mat<f64>, pool: &mut Vec<Mat<f64>>, n: usize) -> Mat<f64> {
         let m = std::mem::replace(slot, Mat::new());
         if m.nrows() == n && m.ncols() == n {
             m
         } else {
-            Mat::zeros(n, n)
+            pool.pop().unwrap_or_else(|| Mat::zeros(n, n))
         }
     }
 
@@ -428,9 +476,9 @@ impl State {
         });
         // others = every group but `a` (the k step of `dim` reuses it when `z_dim` stays);
         // base = every group with `dim` removed = others + (a without dim).
-        let mut others = Self::take_buf(&mut self.buf_others, n);
+        let mut others = Self::take_buf(&mut self.buf_others, &mut self.pool, n);
         self.sum_except_into(Some(a), &mut others);
-        let mut base = Self::take_buf(&mut self.buf_base, n);
+        let mut base = Self::take_buf(&mut self.buf_base, &mut self.pool, n);
         if let Some(g) = &gram_a_minus {
             sum_lower_into(&mut base, &others, g);
         }
@@ -457,8 +505,8 @@ impl State {
         };
         // L2 mode forms every candidate Gram and keeps the running winner's; L1 mode scores
         // `(base − G_l + G_l ⊙ E_dim)/K_g` without forming it and builds the winner's at the end.
-        let mut cand = Self::take_buf(&mut self.buf_a, n);
-        let mut best_gram = Self::take_buf(&mut self.buf_b, n);
+        let mut cand = Self::take_buf(&mut self.buf_a, &mut self.pool, n);
+        let mut best_gram = Self::take_buf(&mut self.buf_b, &mut self.pool, n);
         // (label, perturbed score, log-likelihood) of the running Gumbel-max winner.
         let mut best: Option<(usize, f64, f64)> = None;
         let mut offer = |l: usize, w: f64, ll: f64, g: f64| -> bool {
@@ -610,9 +658,9 @@ impl State {
         };
         let reuse_base = reuse.is_some();
         let base = match reuse {
-            Some(_) => Self::take_buf(&mut self.buf_others, n),
+            Some(_) => Self::take_buf(&mut self.buf_others, &mut self.pool, n),
             None => {
-                let mut b = Self::take_buf(&mut self.buf_base, n);
+                let mut b = Self::take_buf(&mut self.buf_base, &mut self.pool, n);
                 self.sum_except_into(Some(g), &mut b);
                 b
             }
@@ -639,9 +687,9 @@ impl State {
         let prior = |c: u32| log_cut_prior(c, cfg.cut_prior_shape, cfg.cut_prior_scale);
         let result = match self.norm {
             GroupNorm::L1 => {
-                let mut step = Self::take_buf(&mut self.buf_step, n);
-                let mut walk = Self::take_buf(&mut self.buf_a, n);
-                let mut best_cache = Self::take_buf(&mut self.buf_b, n);
+                let mut step = Self::take_buf(&mut self.buf_step, &mut self.pool, n);
+                let mut walk = Self::take_buf(&mut self.buf_a, &mut self.pool, n);
+                let mut best_cache = Self::take_buf(&mut self.buf_b, &mut self.pool, n);
                 self.fill_cache(dim, 1, &mut step);
                 for (i, c) in (lo..=hi).enumerate() {
                     if i == 0 {
@@ -693,30 +741,53 @@ impl State {
                 })
             }
             GroupNorm::L2 => {
-                let mut best_gram = None;
+                // Candidates are formed in `cand` and the running winner's Gram kept in
+                // `best_gram` (swapped, no allocation); `k_dim` itself, when its likelihood is
+                // known, keeps the current group Gram (the same `group_gram_into` of the same
+                // dims and caches).
+                let mut cand = Self::take_buf(&mut self.buf_a, &mut self.pool, n);
+                let mut best_gram = Self::take_buf(&mut self.buf_b, &mut self.pool, n);
+                let mut formed_best = false;
                 for (i, c) in (lo..=hi).enumerate() {
-                    let gg = self.group_gram(&dims, Some((dim, &self.cache[dim], c)));
-                    let ll = match self.cur_ll {
+                    let (ll, formed) = match self.cur_ll {
                         Some(cur) if c == kd => {
                             #[cfg(debug_assertions)]
-                            check_cached(cur, self.loglik_combo(&base, None, &gg, kg));
-                            cur
+                            {
+                                let cur_gram = self.grams[g].take().expect("group Gram");
+                                check_cached(cur, self.loglik_combo(&base, None, &cur_gram, kg));
+                                self.grams[g] = Some(cur_gram);
+                            }
+                            (cur, false)
                         }
-                        _ => self.loglik_combo(&base, None, &gg, kg),
+                        _ => {
+                            self.group_gram_into(
+                                &dims,
+                                Some((dim, &self.cache[dim], c)),
+                                &mut cand,
+                            );
+                            (self.loglik_combo(&base, None, &cand, kg), true)
+                        }
                     };
                     let w = ll + prior(c);
                     if w.is_finite() {
                         let s = w + noise[i];
                         if best.is_none_or(|(_, b, _)| s > b) {
                             best = Some((c, s, ll));
-                            best_gram = Some(gg);
+                            formed_best = formed;
+                            if formed {
+                                std::mem::swap(&mut cand, &mut best_gram);
+                            }
                         }
                     }
                 }
-                best.map(|(c, _, ll)| {
-                    self.grams[g] = best_gram;
-                    (c, ll)
-                })
+                self.buf_a = cand;
+                if best.is_some() && formed_best {
+                    let old = self.grams[g].replace(best_gram);
+                    self.buf_b = old.unwrap_or_else(Mat::new);
+                } else {
+                    self.buf_b = best_gram;
+                }
+                best.map(|(c, _, ll)| (c, ll))
             }
         };
         if reuse_base {
@@ -787,8 +858,11 @@ fn add_lower(dst: &mut Mat<f64>, src: &Mat<f64>) {
 pub struct LeafFit {
     /// Final grouping.
     pub z: Vec<usize>,
-    /// Final cut rates.
+    /// Final cut rates (with per-layer counts: their [`layer_count_summary`]).
     pub k: Vec<u32>,
+    /// Final per-layer cut counts `k_{di}` (index `dim · L + layer`) of a tile back-end under
+    /// [`CutCounts::PerLayer`]; `None` otherwise.
+    pub k_layers: Option<Vec<u32>>,
     /// The leaf GP at `(z, k)`.
     pub gp: LeafGp,
 }
@@ -815,6 +889,13 @@ pub fn leaf_gibbs(
         });
     }
     match cfg.leaf_kernel {
+        LeafKernel::ExactLaplace if cfg.cut_counts == CutCounts::PerLayer => {
+            Err(EboError::InvalidArgument {
+                what: "EboConfig::cut_counts",
+                reason: "per-layer cut counts need a tile back-end (ExactLaplace has no layers)"
+                    .into(),
+            })
+        }
         LeafKernel::ExactLaplace => leaf_gibbs_laplace(x, d, y, z0, k0, cfg, rng),
         LeafKernel::TileCoding | LeafKernel::MondrianGrid => {
             crate::tile::tile_leaf_gibbs(x, d, y, z0, k0, cfg, rng)
@@ -833,45 +914,13 @@ fn leaf_gibbs_laplace(
     rng: &mut impl Rng,
 ) -> Result<LeafFit> {
     let n = y.len();
-    let m_labels = cfg.labels(d);
     let ModelUnits {
         ys,
         noise_var: noise,
         shift: y_shift,
         scale: y_scale,
     } = model_units(y, cfg.standardize_y, cfg.noise_sd * cfg.noise_sd);
-    let mut st = State {
-        n,
-        d,
-        ys,
-        noise,
-        norm: cfg.group_norm,
-        z: z0.to_vec(),
-        k: k0.to_vec(),
-        xcols: (0..d)
-            .map(|dd| (0..n).map(|i| x[i * d + dd]).collect())
-            .collect(),
-        cache: Vec::new(),
-        pool: Vec::new(),
-        grams: vec![None; m_labels],
-        work: PackedCholesky::new(n).buffer(),
-        rhs: vec![0.0; n],
-        chol: PackedCholesky::new(n),
-        buf_a: Mat::new(),
-        buf_b: Mat::new(),
-        buf_base: Mat::new(),
-        buf_step: Mat::new(),
-        buf_others: Mat::new(),
-        reuse: None,
-        cur_ll: None,
-    };
-    st.cache = (0..d).map(|dd| st.build_cache(dd, st.k[dd])).collect();
-    for l in 0..m_labels {
-        let dims = st.dims_of(l, None);
-        if !dims.is_empty() {
-            st.grams[l] = Some(st.group_gram(&dims, None));
-        }
-    }
+    let mut st = State::new(x, d, ys, noise, z0, k0, cfg);
     let mut order: Vec<usize> = (0..d).collect();
     for _ in 0..cfg.gibbs_sweeps {
         for i in (1..d).rev() {
@@ -906,6 +955,7 @@ fn leaf_gibbs_laplace(
     Ok(LeafFit {
         z: st.z,
         k: st.k,
+        k_layers: None,
         gp,
     })
 }
@@ -1001,45 +1051,19 @@ pub fn sample_z_step(
         gibbs_sweeps: 0,
         ..cfg.clone()
     };
-    let n = y.len();
-    let mut st = State {
-        n,
-        d,
-        ys: y.to_vec(),
-        noise: cfg1.noise_sd * cfg1.noise_sd,
-        norm: cfg1.group_norm,
-        z: z.to_vec(),
-        k: k.to_vec(),
-        xcols: (0..d)
-            .map(|dd| (0..n).map(|i| x[i * d + dd]).collect())
-            .collect(),
-        cache: Vec::new(),
-        pool: Vec::new(),
-        grams: vec![None; cfg1.labels(d)],
-        work: PackedCholesky::new(n).buffer(),
-        rhs: vec![0.0; n],
-        chol: PackedCholesky::new(n),
-        buf_a: Mat::new(),
-        buf_b: Mat::new(),
-        buf_base: Mat::new(),
-        buf_step: Mat::new(),
-        buf_others: Mat::new(),
-        reuse: None,
-        cur_ll: None,
-    };
-    st.cache = (0..d).map(|dd| st.build_cache(dd, st.k[dd])).collect();
-    for l in 0..st.grams.len() {
-        let dims = st.dims_of(l, None);
-        if !dims.is_empty() {
-            st.grams[l] = Some(st.group_gram(&dims, None));
-        }
-    }
+    let mut st = State::new(x, d, y.to_vec(), cfg1.noise_sd * cfg1.noise_sd, z, k, &cfg1);
     st.step_z(dim, &cfg1, rng)?;
     Ok(st.z[dim])
 }
 
+#[cfg(test)]
+mod tests;
+
 mod generic;
-pub use generic::{leaf_gibbs_with, GenericFit, GroupGrams, LaplaceGrams};
+pub use generic::{
+    layer_count_summary, leaf_gibbs_with, log_cut_prior_layers, GenericFit, GroupGrams,
+    LaplaceGrams,
+};
 
 /// The candidates of one `z_dim` step (§3.4): group sizes without `dim`, the number of
 /// non-empty groups without it (`K_g^{¬d}`), the non-empty groups that can take one more

@@ -46,7 +46,7 @@ pub mod tile;
 
 pub use baselines::{Cem, CemConfig, Turbo, TurboConfig};
 pub use config::{
-    EboConfig, FStar, FilterKind, GroupNorm, LeafKernel, NewGroupPrior, PartitionKind,
+    CutCounts, EboConfig, FStar, FilterKind, GroupNorm, LeafKernel, NewGroupPrior, PartitionKind,
 };
 pub use ebo::{
     BatchOptimizer, EboOptimizer, EboState, Failure, HistoryRecord, IterationTimings, PendingBatch,

@@ -27,7 +27,7 @@
 //! per group; a Mondrian grid with `k_d` cuts gives `Π_d (1 − |Δ_d|)^{k_d}`, and with
 //! `Poisson(λ_d)` cuts per layer the Laplace kernel `exp(−Σ λ_d|Δ_d|)` (the Lemma).
 
-use crate::config::{EboConfig, LeafKernel};
+use crate::config::{CutCounts, EboConfig, LeafKernel};
 use crate::error::{EboError, Result};
 use crate::gibbs::{leaf_gibbs_with, LeafFit};
 use crate::laplace::{groups_of, model_units, AdditiveLaplace, LeafGp, ModelUnits};
@@ -66,6 +66,15 @@ impl AxisGrid {
             AxisGrid::Cuts(c) => c.partition_point(|&v| v < x) as i64,
         }
     }
+}
+
+/// The first `k` cuts of the Mondrian cut stream `seed` (iid `U[0, 1)`), sorted, into `out`.
+fn mondrian_cuts_into(seed: u64, k: u32, out: &mut Vec<f64>) {
+    out.clear();
+    out.extend(
+        (0..u64::from(k)).map(|j| (splitmix(seed, j) >> 11) as f64 * (1.0 / (1u64 << 53) as f64)),
+    );
+    out.sort_unstable_by(f64::total_cmp);
 }
 
 /// SplitMix64 finaliser of position `j` of the stream `seed` (a counter-based generator, so a
@@ -138,12 +147,8 @@ impl TileGrids {
                 width: 1.0 / kf,
             },
             TileScheme::MondrianGrid => {
-                let mut c: Vec<f64> = (0..u64::from(k))
-                    .map(|j| {
-                        (splitmix(self.seeds[i], j) >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
-                    })
-                    .collect();
-                c.sort_unstable_by(f64::total_cmp);
+                let mut c = Vec::with_capacity(k as usize);
+                mondrian_cuts_into(self.seeds[i], k, &mut c);
                 AxisGrid::Cuts(c)
             }
         }
@@ -154,16 +159,109 @@ impl TileGrids {
         (axis.bin(x.clamp(0.0, 1.0)) + 1).max(0) as u32
     }
 
-    /// Shifted bins of `dim` with `k` cuts for the points `x` (row-major `n × d`), layer-major
-    /// (`layer * n + row`).
-    pub(crate) fn bins(&self, x: &[f64], n: usize, dim: usize, k: u32) -> Vec<u32> {
-        let mut out = Vec::with_capacity(self.layers * n);
-        for layer in 0..self.layers {
-            let axis = self.axis(dim, layer, k);
-            out.extend((0..n).map(|r| Self::shifted_bin(&axis, x[r * self.d + dim])));
+    /// Shifted bins (`≥ 0`, `< k + 2`: [`AxisGrid::bin`] of the coordinate clamped to
+    /// `[0, 1]`, plus one) of `dim` with `k` cuts for the points `x` (row-major `n × d`),
+    /// layer-major (`layer * n + row`), written into `out`; `x_order` is the rows sorted by
+    /// their clamped coordinate ([`coordinate_order`]) and `cuts` scratch for the Mondrian cut
+    /// positions (no allocation once both have grown to size). A Mondrian layer's bins are
+    /// counted in one merge of its sorted cuts with `x_order` instead of a binary search each.
+    /// (The sampler's source fills layers one at a time, [`TileGrids::layer_bins_into`].)
+    #[cfg(test)]
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn bins_into(
+        &self,
+        x: &[f64],
+        n: usize,
+        dim: usize,
+        k: u32,
+        x_order: &[u32],
+        out: &mut Vec<u32>,
+        cuts: &mut Vec<f64>,
+    ) {
+        out.clear();
+        out.resize(self.layers * n, 0);
+        for (layer, o) in out.chunks_exact_mut(n.max(1)).enumerate().take(self.layers) {
+            self.layer_bins_into(x, dim, layer, k, x_order, o, cuts);
         }
-        out
     }
+
+    /// The bins of one layer of [`TileGrids::bins_into`] (`out`: one per row).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn layer_bins_into(
+        &self,
+        x: &[f64],
+        dim: usize,
+        layer: usize,
+        k: u32,
+        x_order: &[u32],
+        out: &mut [u32],
+        cuts: &mut Vec<f64>,
+    ) {
+        let coord = |r: usize| x[r * self.d + dim].clamp(0.0, 1.0);
+        match self.scheme {
+            TileScheme::TileCoding => {
+                let AxisGrid::Uniform { offset, width } = self.axis(dim, layer, k) else {
+                    unreachable!("tile coding axes are uniform")
+                };
+                for (r, o) in out.iter_mut().enumerate() {
+                    *o = (floor_i64((coord(r) - offset) / width) + 1).max(0) as u32;
+                }
+            }
+            TileScheme::MondrianGrid => {
+                mondrian_cuts_into(self.seeds[dim * self.layers + layer], k, cuts);
+                // `partition_point(c < v)` = the number of cuts below `v`, non-decreasing in
+                // `v`.
+                let mut j = 0;
+                for &r in x_order {
+                    let v = coord(r as usize);
+                    if v.is_nan() {
+                        out[r as usize] = 1;
+                        continue;
+                    }
+                    while j < cuts.len() && cuts[j] < v {
+                        j += 1;
+                    }
+                    out[r as usize] = j as u32 + 1;
+                }
+            }
+        }
+    }
+}
+
+/// Cut count of `(dim, layer)` in `k`: one per dim (`k.len() = d`, shared by the layers) or
+/// one per `(dim, layer)` (index `dim · L + layer`).
+#[inline]
+pub(crate) fn layer_k(k: &[u32], d: usize, layers: usize, dim: usize, layer: usize) -> u32 {
+    if k.len() == d {
+        k[dim]
+    } else {
+        k[dim * layers + layer]
+    }
+}
+
+/// `t.floor() as i64` (saturating) without a libm call.
+#[inline]
+fn floor_i64(t: f64) -> i64 {
+    let i = t as i64;
+    if (i as f64) > t {
+        i.saturating_sub(1)
+    } else {
+        i
+    }
+}
+
+/// The rows `0..n` of `x` (row-major `n × d`) sorted by their coordinate `dim` clamped to
+/// `[0, 1]` (total order, ties by row): every bin of `dim` is non-decreasing along it.
+pub(crate) fn coordinate_order(x: &[f64], n: usize, d: usize, dim: usize) -> Vec<u32> {
+    let mut o: Vec<u32> = (0..n as u32).collect();
+    o.sort_by(|&a, &b| {
+        let (va, vb) = (
+            x[a as usize * d + dim].clamp(0.0, 1.0),
+            x[b as usize * d + dim].clamp(0.0, 1.0),
+        );
+        va.total_cmp(&vb).then(a.cmp(&b))
+    });
+    o
 }
 
 /// Encodes the per-dimension bins of a group into one cell id: exact mixed radix (radix
@@ -195,33 +293,90 @@ impl CellCoder {
 }
 
 /// The Gram caches of the tile back-end for the Gibbs sampler: per-dimension training bins at
-/// the current `k_d` (ch. 8 §3.4 "Speed", tile analogue of the `E_d` caches).
+/// the current `k_d` (ch. 8 §3.4 "Speed", tile analogue of the `E_d` caches) and the rows in
+/// the order of each coordinate.
 pub(crate) struct TileGramSource<'a> {
     x: &'a [f64],
     n: usize,
     grids: &'a TileGrids,
+    /// Whether the sampler's cut counts are per `(dim, layer)` (§3.3, §9 item 5) instead of
+    /// one per dim.
+    per_layer: bool,
+    /// Current cut count of every `(dim, layer)` (index `dim · L + layer`).
     k: Vec<u32>,
+    /// Shifted bins per dim at `k`, layer-major (`layer * n + row`).
     bins: Vec<Vec<u32>>,
+    /// Per dim: the rows sorted by their clamped coordinate (bins never decrease along it).
+    x_order: Vec<Vec<u32>>,
     /// Scratch of the per-layer counting sort: row order, its copy, and bin counts.
     order: Vec<u32>,
     tmp: Vec<u32>,
     counts: Vec<u32>,
+    /// Bins of the group's `j`-th dim at cut counts other than the current ones (reused), and
+    /// whether they are in use.
+    fresh: Vec<Vec<u32>>,
+    fresh_on: Vec<bool>,
+    /// Scratch Mondrian cut positions.
+    cuts: Vec<f64>,
+    /// Scratch cell ids: of every layer (dense path, bytes) or of one layer (bucket path).
+    ids: Vec<u8>,
+    ids64: Vec<u64>,
+    /// Shared-layer counts of one column (dense path).
+    shared: Vec<u8>,
 }
 
+/// Groups with at most this many cells per layer (`Π_d (k_d + 2)`) count shared layers
+/// pair by pair (when `L ≤ 255`, in bytes); larger ones bucket each layer's rows by cell
+/// (few pairs share a cell). One-dim groups bucket without sorting, so their bound is lower
+/// (rough instruction counts at `n = 150`).
+const DENSE_MAX_CELLS: u64 = 256;
+const DENSE_MAX_CELLS_ONE_DIM: u64 = 32;
+
 impl<'a> TileGramSource<'a> {
-    pub(crate) fn new(x: &'a [f64], n: usize, grids: &'a TileGrids, k: &[u32]) -> Self {
-        let bins = (0..grids.d)
-            .map(|dim| grids.bins(x, n, dim, k[dim]))
+    /// The source at cut counts `k`: one per dim (`d` values, shared by the layers) or one
+    /// per `(dim, layer)` (`d · L` values, index `dim · L + layer`). `per_layer` makes the
+    /// sampler's cut-count variables `(dim, layer)` pairs
+    /// ([`crate::gibbs::GroupGrams::set_k`]).
+    pub(crate) fn new(
+        x: &'a [f64],
+        n: usize,
+        grids: &'a TileGrids,
+        k: &[u32],
+        per_layer: bool,
+    ) -> Self {
+        let (d, layers) = (grids.d, grids.layers);
+        let x_order: Vec<Vec<u32>> = (0..d).map(|dim| coordinate_order(x, n, d, dim)).collect();
+        let flat: Vec<u32> = (0..d * layers)
+            .map(|v| layer_k(k, d, layers, v / layers, v % layers))
+            .collect();
+        let mut cuts = Vec::new();
+        let bins = (0..d)
+            .map(|dim| {
+                let mut b = vec![0; layers * n];
+                for (layer, o) in b.chunks_exact_mut(n.max(1)).enumerate().take(layers) {
+                    let kl = flat[dim * layers + layer];
+                    grids.layer_bins_into(x, dim, layer, kl, &x_order[dim], o, &mut cuts);
+                }
+                b
+            })
             .collect();
         Self {
             x,
             n,
             grids,
-            k: k.to_vec(),
+            per_layer,
+            k: flat,
             bins,
+            x_order,
             order: Vec::with_capacity(n),
             tmp: vec![0; n],
             counts: Vec::new(),
+            fresh: Vec::new(),
+            fresh_on: Vec::new(),
+            cuts,
+            ids: Vec::new(),
+            ids64: vec![0; n],
+            shared: vec![0; n],
         }
     }
 }
@@ -236,8 +391,9 @@ fn counting_sort(
 ) {
     counts.clear();
     counts.resize(radix + 1, 0);
-    for &r in order.iter() {
-        counts[key[r as usize] as usize + 1] += 1;
+    // The histogram does not depend on the order.
+    for &b in key {
+        counts[b as usize + 1] += 1;
     }
     for i in 1..counts.len() {
         counts[i] += counts[i - 1];
@@ -251,51 +407,163 @@ fn counting_sort(
 }
 
 impl crate::gibbs::GroupGrams for TileGramSource<'_> {
+    /// `G = (1/L) Σ_i χ_i` of the group (§3.3) as exact integer counts of shared cells
+    /// scaled by `1/L`. Groups with few cells per layer compare per-layer cell ids pair by
+    /// pair; otherwise, per layer, the rows (in the order of the first dim's coordinate, along
+    /// which its bins never decrease) are stably radix-sorted by the other dims' bins so that
+    /// each cell's rows are contiguous, and every pair in a cell adds 1. Allocation-free once
+    /// the scratch buffers have grown.
     fn gram(&mut self, dims: &[usize], k: &[u32], out: &mut Mat<f64>) {
         let n = self.n;
+        let layers = self.grids.layers;
+        let inv = 1.0 / layers as f64;
+        let Some(last) = dims.len().checked_sub(1) else {
+            // The empty group: one cell holding every row in every layer.
+            for c in 0..n {
+                out.col_as_slice_mut(c)[c..].fill(layers as f64 * inv);
+            }
+            return;
+        };
+        if self.fresh.len() < dims.len() {
+            self.fresh.resize_with(dims.len(), Vec::new);
+        }
+        let Self {
+            x,
+            grids,
+            k: cur_k,
+            bins,
+            x_order,
+            order,
+            tmp,
+            counts,
+            fresh,
+            fresh_on,
+            cuts,
+            ids: ids_buf,
+            ids64,
+            shared,
+            ..
+        } = self;
+        let d = grids.d;
+        let kl = |dd: usize, layer: usize| layer_k(k, d, layers, dd, layer);
+        // Fresh bins of the layers whose cut count differs from the current one.
+        fresh_on.clear();
+        for (j, &dd) in dims.iter().enumerate() {
+            let differs = |layer: usize| kl(dd, layer) != cur_k[dd * layers + layer];
+            let on = (0..layers).any(differs);
+            fresh_on.push(on);
+            if on {
+                let f = &mut fresh[j];
+                f.resize(layers * n, 0);
+                for (layer, o) in f.chunks_exact_mut(n.max(1)).enumerate().take(layers) {
+                    if differs(layer) {
+                        grids.layer_bins_into(x, dd, layer, kl(dd, layer), &x_order[dd], o, cuts);
+                    } else {
+                        o.copy_from_slice(&bins[dd][layer * n..(layer + 1) * n]);
+                    }
+                }
+            }
+        }
+        let fresh_on = &*fresh_on;
+        let col = |j: usize| -> &[u32] {
+            if fresh_on[j] {
+                &fresh[j]
+            } else {
+                &bins[dims[j]]
+            }
+        };
+        // Radix of a dim: its largest cut count over the layers, plus 2 (bins `< k + 2`).
+        let kmax = |dd: usize| (0..layers).map(|layer| kl(dd, layer)).max().unwrap_or(0);
+        let radices = dims.iter().map(|&dd| u64::from(kmax(dd)) + 2);
+        let cells = radices.clone().try_fold(1u64, |a, r| a.checked_mul(r));
+        let max_cells = if last == 0 {
+            DENSE_MAX_CELLS_ONE_DIM
+        } else {
+            DENSE_MAX_CELLS
+        };
+        if layers <= usize::from(u8::MAX) && cells.is_some_and(|c| c <= max_cells) {
+            // Cell ids `< 256` and counts `≤ L ≤ 255` in bytes (16 lanes per compare).
+            ids_buf.clear();
+            ids_buf.extend(col(0).iter().map(|&b| b as u8));
+            for (j, r) in radices.enumerate().skip(1) {
+                let r = r as u8;
+                for (id, &b) in ids_buf.iter_mut().zip(col(j)) {
+                    *id = *id * r + b as u8;
+                }
+            }
+            for c in 0..n {
+                let acc = &mut shared[..n - c];
+                acc.fill(0);
+                for layer in 0..layers {
+                    let l = &ids_buf[layer * n + c..(layer + 1) * n];
+                    let v = l[0];
+                    for (a, &id) in acc.iter_mut().zip(l) {
+                        *a += u8::from(id == v);
+                    }
+                }
+                // The same exact integer count as adding 1 per shared cell, scaled by `1/L`.
+                let o = &mut out.col_as_slice_mut(c)[c..];
+                for (o, &a) in o.iter_mut().zip(acc.iter()) {
+                    *o = f64::from(a) * inv;
+                }
+            }
+            return;
+        }
         for c in 0..n {
             out.col_as_slice_mut(c)[c..].fill(0.0);
         }
-        let fresh: Vec<Option<Vec<u32>>> = dims
-            .iter()
-            .map(|&dd| (k[dd] != self.k[dd]).then(|| self.grids.bins(self.x, n, dd, k[dd])))
-            .collect();
-        let layers = self.grids.layers;
-        let cols: Vec<&[u32]> = dims
-            .iter()
-            .enumerate()
-            .map(|(j, &dd)| fresh[j].as_deref().unwrap_or(&self.bins[dd]))
-            .collect();
         for layer in 0..layers {
-            let keys: Vec<&[u32]> = cols
-                .iter()
-                .map(|b| &b[layer * n..(layer + 1) * n])
-                .collect();
-            // LSD radix sort of the rows by their bin tuple (stable: rows stay ascending inside
-            // a cell), so that the rows of one cell are contiguous.
-            self.order.clear();
-            self.order.extend(0..n as u32);
-            for (j, key) in keys.iter().enumerate().rev() {
-                let radix = k[dims[j]] as usize + 2;
-                counting_sort(&mut self.order, key, radix, &mut self.counts, &mut self.tmp);
+            let rows = layer * n..(layer + 1) * n;
+            let key = |j: usize| &col(j)[rows.clone()];
+            // Rows by the first dim's coordinate (its bins non-decreasing), then stable
+            // counting sorts by the other dims' bins: the rows of a cell are contiguous.
+            order.clear();
+            order.extend_from_slice(&x_order[dims[0]]);
+            for (j, &dd) in dims.iter().enumerate().skip(1) {
+                let radix = kl(dd, layer) as usize + 2;
+                counting_sort(order, key(j), radix, counts, tmp);
             }
-            let same = |a: u32, b: u32| keys.iter().all(|key| key[a as usize] == key[b as usize]);
+            // One id per row for the cell test when the mixed radix fits in 64 bits.
+            let single = cells.is_some().then(|| {
+                if last == 0 {
+                    for (id, &b) in ids64.iter_mut().zip(key(0)) {
+                        *id = u64::from(b);
+                    }
+                } else {
+                    ids64.iter_mut().for_each(|v| *v = 0);
+                    for (j, r) in radices.clone().enumerate() {
+                        for (id, &b) in ids64.iter_mut().zip(key(j)) {
+                            *id = *id * r + u64::from(b);
+                        }
+                    }
+                }
+                &ids64[..]
+            });
+            let same = |a: u32, b: u32| match single {
+                Some(ids) => ids[a as usize] == ids[b as usize],
+                None => (0..dims.len()).all(|j| {
+                    let kj = key(j);
+                    kj[a as usize] == kj[b as usize]
+                }),
+            };
             let mut s = 0;
             while s < n {
                 let mut e = s + 1;
-                while e < n && same(self.order[s], self.order[e]) {
+                while e < n && same(order[s], order[e]) {
                     e += 1;
                 }
-                for p in s..e {
-                    let rp = self.order[p] as usize;
-                    for &rq in &self.order[s..=p] {
-                        out[(rp, rq as usize)] += 1.0;
+                // Rows ascending inside the cell: pair (p ≥ q) is entry (order[p], order[q])
+                // of the lower triangle.
+                order[s..e].sort_unstable();
+                for q in s..e {
+                    let o = out.col_as_slice_mut(order[q] as usize);
+                    for &rp in &order[q..e] {
+                        o[rp as usize] += 1.0;
                     }
                 }
                 s = e;
             }
         }
-        let inv = 1.0 / layers as f64;
         for c in 0..n {
             out.col_as_slice_mut(c)[c..]
                 .iter_mut()
@@ -303,11 +571,33 @@ impl crate::gibbs::GroupGrams for TileGramSource<'_> {
         }
     }
 
-    fn set_k(&mut self, dim: usize, k: u32) {
-        if self.k[dim] != k {
-            self.k[dim] = k;
-            self.bins[dim] = self.grids.bins(self.x, self.n, dim, k);
+    /// `var` is a dim, or with per-layer counts a `(dim, layer)` index `dim · L + layer`.
+    fn set_k(&mut self, var: usize, k: u32) {
+        let (n, layers) = (self.n, self.grids.layers);
+        let (dim, range) = if self.per_layer {
+            (var / layers, var % layers..var % layers + 1)
+        } else {
+            (var, 0..layers)
+        };
+        for layer in range {
+            let v = dim * layers + layer;
+            if self.k[v] != k {
+                self.k[v] = k;
+                self.grids.layer_bins_into(
+                    self.x,
+                    dim,
+                    layer,
+                    k,
+                    &self.x_order[dim],
+                    &mut self.bins[dim][layer * n..(layer + 1) * n],
+                    &mut self.cuts,
+                );
+            }
         }
+    }
+
+    fn layers(&self) -> Option<usize> {
+        self.per_layer.then_some(self.grids.layers)
     }
 }
 
@@ -327,15 +617,55 @@ pub struct TileKernel {
 }
 
 impl TileKernel {
-    /// Builds the kernel of `groups` (non-empty, dims of `0..d`) and cut counts `k` on the
-    /// training inputs `x` (row-major `n × d`).
+    /// Builds the kernel of `groups` (non-empty, dims of `0..d`) and cut counts `k` (one per
+    /// dim, shared by the layers) on the training inputs `x` (row-major `n × d`).
     pub fn new(grids: TileGrids, groups: Vec<Vec<usize>>, k: &[u32], x: &[f64]) -> Result<Self> {
         let d = grids.d;
-        if k.len() != d || x.len() % d != 0 {
+        if k.len() != d {
             return Err(EboError::DimensionMismatch {
-                what: "TileKernel cut counts (d) / inputs (n × d)",
+                what: "TileKernel cut counts (d)",
                 expected: d,
-                got: if k.len() != d { k.len() } else { x.len() },
+                got: k.len(),
+            });
+        }
+        Self::build(grids, groups, k, k.to_vec(), x)
+    }
+
+    /// Builds the kernel with one cut count `k_{di}` per `(dim, layer)` (ch. 8 §3.3, the
+    /// thesis's per-layer counts; `k_layers[dim · L + layer]`); [`TileKernel::k`] then holds
+    /// `summary` (one value per dim, e.g. [`crate::gibbs::layer_count_summary`]).
+    pub fn with_layer_counts(
+        grids: TileGrids,
+        groups: Vec<Vec<usize>>,
+        k_layers: &[u32],
+        summary: Vec<u32>,
+        x: &[f64],
+    ) -> Result<Self> {
+        let (d, layers) = (grids.d, grids.layers);
+        if k_layers.len() != d * layers || summary.len() != d {
+            return Err(EboError::DimensionMismatch {
+                what: "TileKernel per-layer cut counts (d · L) and summary (d)",
+                expected: d * layers + d,
+                got: k_layers.len() + summary.len(),
+            });
+        }
+        Self::build(grids, groups, k_layers, summary, x)
+    }
+
+    /// [`TileKernel::new`] / [`TileKernel::with_layer_counts`] (`k` of either length).
+    fn build(
+        grids: TileGrids,
+        groups: Vec<Vec<usize>>,
+        k: &[u32],
+        summary: Vec<u32>,
+        x: &[f64],
+    ) -> Result<Self> {
+        let d = grids.d;
+        if x.len() % d != 0 {
+            return Err(EboError::DimensionMismatch {
+                what: "TileKernel inputs (n × d)",
+                expected: d,
+                got: x.len(),
             });
         }
         if let Some(g) = groups
@@ -348,18 +678,25 @@ impl TileKernel {
             });
         }
         let layers = grids.layers;
+        let kl = |dim: usize, layer: usize| layer_k(k, d, layers, dim, layer);
         let axes = (0..d)
             .flat_map(|dim| (0..layers).map(move |layer| (dim, layer)))
-            .map(|(dim, layer)| grids.axis(dim, layer, k[dim]))
+            .map(|(dim, layer)| grids.axis(dim, layer, kl(dim, layer)))
             .collect();
+        // The radix of a dim covers the bins of its largest per-layer count.
         let coders = groups
             .iter()
-            .map(|g| CellCoder::new(g.iter().map(|&dd| k[dd])))
+            .map(|g| {
+                CellCoder::new(
+                    g.iter()
+                        .map(|&dd| (0..layers).map(|l| kl(dd, l)).max().unwrap_or(0)),
+                )
+            })
             .collect();
         let mut me = Self {
             grids,
             groups,
-            k: k.to_vec(),
+            k: summary,
             axes,
             coders,
             buckets: Vec::new(),
@@ -384,7 +721,7 @@ impl TileKernel {
         &self.groups
     }
 
-    /// Cut counts per unit length.
+    /// Cut counts per unit length (one per dim; with per-layer counts, their summary).
     pub fn k(&self) -> &[u32] {
         &self.k
     }
@@ -511,11 +848,22 @@ pub(crate) fn tile_leaf_gibbs(
         shift: y_shift,
         scale: y_scale,
     } = model_units(y, cfg.standardize_y, cfg.noise_sd * cfg.noise_sd);
+    let per_layer = cfg.cut_counts == CutCounts::PerLayer;
+    if k0.len() != d {
+        return Err(EboError::DimensionMismatch {
+            what: "tile leaf cut counts (d)",
+            expected: d,
+            got: k0.len(),
+        });
+    }
     let fit = {
-        let mut src = TileGramSource::new(x, n, &grids, k0);
+        let mut src = TileGramSource::new(x, n, &grids, k0, per_layer);
         leaf_gibbs_with(&mut src, n, d, &ys, noise, z0, k0, cfg, rng)?
     };
-    let tk = TileKernel::new(grids, groups_of(&fit.z), &fit.k, x)?;
+    let tk = match &fit.k_layers {
+        Some(kl) => TileKernel::with_layer_counts(grids, groups_of(&fit.z), kl, fit.k.clone(), x)?,
+        None => TileKernel::new(grids, groups_of(&fit.z), &fit.k, x)?,
+    };
     let gp = LeafGp::from_chol_tile(
         x.to_vec(),
         d,
@@ -531,6 +879,7 @@ pub(crate) fn tile_leaf_gibbs(
     Ok(LeafFit {
         z: fit.z,
         k: fit.k,
+        k_layers: fit.k_layers,
         gp,
     })
 }

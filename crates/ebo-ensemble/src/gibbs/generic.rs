@@ -10,12 +10,22 @@ use super::*;
 /// ([`crate::tile`]); [`LaplaceGrams`] is the exact Laplace kernel computed directly (used to
 /// check that the generic sampler is the same chain as [`leaf_gibbs`]).
 pub trait GroupGrams {
-    /// Writes `G` of the group `dims` (ascending) under cut counts `k` (one per dimension;
-    /// it may differ from the current counts in the dimension being resampled) into the lower
-    /// triangle of the `n × n` matrix `out`.
+    /// Writes `G` of the group `dims` (ascending) under cut counts `k` (one per dimension, or
+    /// per `(dim, layer)` for a per-layer source; it may differ from the current counts in the
+    /// variable being resampled) into the lower
+    /// triangle of the `n × n` matrix `out` (whose contents on entry are unspecified). The
+    /// result must be a function of `(dims, k)` only: the sampler keeps a group's Gram instead
+    /// of recomputing it for an unchanged `(dims, k)`.
     fn gram(&mut self, dims: &[usize], k: &[u32], out: &mut Mat<f64>);
-    /// Tells the source that `k_dim` is now `k` (caches may be refreshed).
-    fn set_k(&mut self, dim: usize, k: u32);
+    /// Tells the source that the cut count `var` is now `k` (caches may be refreshed): `var`
+    /// is a dim, or with per-layer counts ([`GroupGrams::layers`]) `dim · L + layer`.
+    fn set_k(&mut self, var: usize, k: u32);
+    /// `Some(L)` when the source was built for per-layer cut counts `k_{di}` of `L` layers
+    /// (ch. 8 §3.3; then `k` in [`GroupGrams::gram`] has `d · L` entries, index
+    /// `dim · L + layer`); `None` (the default) for one count per dim.
+    fn layers(&self) -> Option<usize> {
+        None
+    }
 }
 
 /// The additive Laplace component Grams computed directly from the inputs (no caches); for
@@ -55,88 +65,172 @@ impl GroupGrams for LaplaceGrams<'_> {
 pub struct GenericFit {
     /// Final grouping.
     pub z: Vec<usize>,
-    /// Final cut counts.
+    /// Final cut counts (with per-layer counts: their [`layer_count_summary`]).
     pub k: Vec<u32>,
+    /// Final per-layer cut counts `k_{di}` (index `dim · L + layer`), under
+    /// [`CutCounts::PerLayer`].
+    pub k_layers: Option<Vec<u32>>,
     /// `log p(y | z, k)` (model units).
     pub loglik: f64,
     /// Lower Cholesky factor of the final covariance.
     pub chol: Mat<f64>,
 }
 
-/// State of the generic sampler.
-struct Generic<'s, G: GroupGrams> {
-    src: &'s mut G,
+/// The likelihood half of the generic sampler's state (separate from the Grams so that a
+/// candidate can be scored while the Grams are borrowed).
+struct Lik<'s> {
     n: usize,
-    d: usize,
     ys: &'s [f64],
     noise: f64,
-    z: Vec<usize>,
-    k: Vec<u32>,
-    grams: Vec<Option<Mat<f64>>>,
     /// Candidate covariance, then its factor (packed column-major `n × n`).
     work: Vec<f64>,
     rhs: Vec<f64>,
     chol: PackedCholesky,
-    cur_ll: Option<f64>,
 }
 
-impl<G: GroupGrams> Generic<'_, G> {
-    fn dims_of(&self, label: usize, without: Option<usize>) -> Vec<usize> {
-        (0..self.d)
-            .filter(|&dd| self.z[dd] == label && Some(dd) != without)
-            .collect()
-    }
-
-    fn gram_of(&mut self, dims: &[usize], k: &[u32]) -> Mat<f64> {
-        let mut g = Mat::<f64>::zeros(self.n, self.n);
-        self.src.gram(dims, k, &mut g);
-        g
-    }
-
-    /// `log p(y)` of `(base − minus + plus)/kg + σ² I` (−∞ if not positive definite).
+impl Lik<'_> {
+    /// `log p(y)` of `(base − minus + plus)/kg + σ² I` (`plus = None`: of `base/kg + σ² I`);
+    /// −∞ if not positive definite. Reads the lower triangles only.
     fn loglik(
         &mut self,
         base: &Mat<f64>,
         minus: Option<&Mat<f64>>,
-        plus: &Mat<f64>,
+        plus: Option<&Mat<f64>>,
         kg: usize,
     ) -> f64 {
         let n = self.n;
         let inv = 1.0 / kg as f64;
         let ld = self.chol.ld();
         for c in 0..n {
-            for r in c..n {
-                let m = minus.map_or(0.0, |m| m[(r, c)]);
-                self.work[c * ld + r] = (base[(r, c)] - m + plus[(r, c)]) * inv;
+            let b = &base.col_as_slice(c)[c..];
+            let w = &mut self.work[c * ld + c..c * ld + n];
+            match (minus, plus) {
+                (Some(m), Some(p)) => {
+                    let (m, p) = (&m.col_as_slice(c)[c..], &p.col_as_slice(c)[c..]);
+                    for i in 0..w.len() {
+                        w[i] = (b[i] - m[i] + p[i]) * inv;
+                    }
+                }
+                // `b − 0` is exact.
+                (None, Some(p)) => {
+                    let p = &p.col_as_slice(c)[c..];
+                    for i in 0..w.len() {
+                        w[i] = (b[i] + p[i]) * inv;
+                    }
+                }
+                (Some(m), None) => {
+                    let m = &m.col_as_slice(c)[c..];
+                    for i in 0..w.len() {
+                        w[i] = (b[i] - m[i]) * inv;
+                    }
+                }
+                (None, None) => {
+                    for i in 0..w.len() {
+                        w[i] = b[i] * inv;
+                    }
+                }
             }
-            self.work[c * ld + c] += self.noise;
+            w[0] += self.noise;
         }
         if !self.chol.factor(&mut self.work) {
             return f64::NEG_INFINITY;
         }
         self.chol.loglik(&self.work, self.ys, &mut self.rhs)
     }
+}
 
-    fn sum_except(&self, skip: Option<usize>) -> Mat<f64> {
-        let mut s = Mat::<f64>::zeros(self.n, self.n);
-        for (l, g) in self.grams.iter().enumerate() {
-            if Some(l) != skip {
-                if let Some(g) = g {
-                    add_lower(&mut s, g);
-                }
+/// State of the generic sampler. Every `n × n` matrix of a step comes from reusable buffers
+/// (the pool and the candidate / running-winner / base buffers), so a sweep allocates no
+/// Gram after the first steps.
+struct Generic<'s, G: GroupGrams> {
+    src: &'s mut G,
+    n: usize,
+    z: Vec<usize>,
+    /// Cut counts: one per dim (`lk = 1`) or per `(dim, layer)` (`lk = L`, index
+    /// `dim · L + layer`).
+    k: Vec<u32>,
+    lk: usize,
+    /// Group Gram per label (`None` for empty labels); always `src.gram(dims of l, k)`.
+    grams: Vec<Option<Mat<f64>>>,
+    /// Spare `n × n` matrices (contents unspecified).
+    pool: Vec<Mat<f64>>,
+    /// Candidate Gram, running winner's Gram, sum of the other groups.
+    buf_cand: Mat<f64>,
+    buf_best: Mat<f64>,
+    buf_base: Mat<f64>,
+    /// Scratch dims and cut counts.
+    dims: Vec<usize>,
+    kk: Vec<u32>,
+    lik: Lik<'s>,
+    cur_ll: Option<f64>,
+}
+
+/// Fills `out` with the dims of `label` in `z` (ascending), `without` left out.
+fn dims_into(z: &[usize], label: usize, without: Option<usize>, out: &mut Vec<usize>) {
+    out.clear();
+    out.extend((0..z.len()).filter(|&dd| z[dd] == label && Some(dd) != without));
+}
+
+/// Writes the sum of the lower triangles of the `Some` Grams except label `skip` into `out`
+/// (from zero, in label order: the same additions as accumulating into a zero matrix).
+fn sum_except_into(grams: &[Option<Mat<f64>>], skip: Option<usize>, out: &mut Mat<f64>) {
+    for c in 0..out.ncols() {
+        out.col_as_slice_mut(c)[c..].fill(0.0);
+    }
+    for (l, g) in grams.iter().enumerate() {
+        if Some(l) != skip {
+            if let Some(g) = g {
+                add_lower(out, g);
             }
         }
-        s
+    }
+}
+
+impl<G: GroupGrams> Generic<'_, G> {
+    /// A spare `n × n` matrix (contents unspecified).
+    fn alloc(&mut self) -> Mat<f64> {
+        let n = self.n;
+        self.pool.pop().unwrap_or_else(|| Mat::zeros(n, n))
     }
 
-    /// One `z_dim` step: the candidates, priors and Gumbel draws of [`State::step_z`].
+    /// Returns a matrix to the pool.
+    fn free(&mut self, m: Option<Mat<f64>>) {
+        if let Some(m) = m {
+            self.pool.push(m);
+        }
+    }
+
+    /// A matrix from `slot` if it is `n × n`, else from the pool.
+    fn take_buf(&mut self, which: Buf) -> Mat<f64> {
+        let slot = match which {
+            Buf::Cand => &mut self.buf_cand,
+            Buf::Best => &mut self.buf_best,
+            Buf::Base => &mut self.buf_base,
+        };
+        let m = std::mem::replace(slot, Mat::new());
+        if m.nrows() == self.n && m.ncols() == self.n {
+            m
+        } else {
+            self.alloc()
+        }
+    }
+
+    /// One `z_dim` step: the candidates, priors and Gumbel draws of [`State::step_z`]. The
+    /// current label's Gram with `dim` is the current `grams[a]` (a Gram is a function of its
+    /// dims and `k`), so it is not recomputed when the current likelihood is known.
     fn step_z(&mut self, dim: usize, cfg: &EboConfig, rng: &mut impl Rng) -> Result<()> {
         let m_labels = self.grams.len();
         let a = self.z[dim];
-        let rest_a = self.dims_of(a, Some(dim));
-        let k = self.k.clone();
-        let gram_a_minus = (!rest_a.is_empty()).then(|| self.gram_of(&rest_a, &k));
-        let mut base = self.sum_except(Some(a));
+        dims_into(&self.z, a, Some(dim), &mut self.dims);
+        let gram_a_minus = if self.dims.is_empty() {
+            None
+        } else {
+            let mut g = self.alloc();
+            self.src.gram(&self.dims, &self.k, &mut g);
+            Some(g)
+        };
+        let mut base = self.take_buf(Buf::Base);
+        sum_except_into(&self.grams, Some(a), &mut base);
         if let Some(g) = &gram_a_minus {
             add_lower(&mut base, g);
         }
@@ -149,36 +243,49 @@ impl<G: GroupGrams> Generic<'_, G> {
         let noise: Vec<f64> = (0..labels.len() + usize::from(empty.is_some()))
             .map(|_| gumbel(rng))
             .collect();
-        let mut best: Option<(usize, f64, f64, Mat<f64>)> = None;
+        let mut cand = self.take_buf(Buf::Cand);
+        let mut best_gram = self.take_buf(Buf::Best);
+        // (label, perturbed score, log-likelihood, Gram in `best_gram` (else: the current
+        // `grams[a]`)) of the running Gumbel-max winner.
+        let mut best: Option<(usize, f64, f64, bool)> = None;
         for (i, &l) in labels.iter().enumerate() {
-            let mut dims = self.dims_of(l, Some(dim));
-            dims.push(dim);
-            dims.sort_unstable();
-            let cand = self.gram_of(&dims, &k);
-            let ll = match self.cur_ll {
-                Some(cur) if l == a => cur,
+            let (ll, formed) = match self.cur_ll {
+                Some(cur) if l == a => (cur, false),
                 _ => {
+                    dims_into(&self.z, l, Some(dim), &mut self.dims);
+                    self.dims.push(dim);
+                    self.dims.sort_unstable();
+                    self.src.gram(&self.dims, &self.k, &mut cand);
                     let old = if l == a {
-                        gram_a_minus.clone()
+                        gram_a_minus.as_ref()
                     } else {
-                        self.grams[l].clone()
+                        self.grams[l].as_ref()
                     };
-                    self.loglik(&base, old.as_ref(), &cand, kg_minus)
+                    (self.lik.loglik(&base, old, Some(&cand), kg_minus), true)
                 }
             };
             let w = ll + (counts[l] as f64 + cfg.alpha).ln();
             if w.is_finite() {
                 let s = w + noise[i];
                 if best.as_ref().is_none_or(|b| s > b.1) {
-                    best = Some((l, s, ll, cand));
+                    best = Some((l, s, ll, formed));
+                    if formed {
+                        std::mem::swap(&mut cand, &mut best_gram);
+                    }
                 }
             }
         }
         if let Some(empty) = empty {
-            let cand = self.gram_of(&[dim], &k);
-            let ll = match self.cur_ll {
-                Some(cur) if counts[a] == 0 => cur,
-                _ => self.loglik(&base, None, &cand, kg_minus + 1),
+            let (ll, formed) = match self.cur_ll {
+                // `dim` alone: its current Gram is the new group's.
+                Some(cur) if counts[a] == 0 => (cur, false),
+                _ => {
+                    self.src.gram(&[dim], &self.k, &mut cand);
+                    (
+                        self.lik.loglik(&base, None, Some(&cand), kg_minus + 1),
+                        true,
+                    )
+                }
             };
             let prior = match cfg.new_group_prior {
                 NewGroupPrior::Collapsed => cfg.alpha.ln() + ((m_labels - kg_minus) as f64).ln(),
@@ -188,64 +295,143 @@ impl<G: GroupGrams> Generic<'_, G> {
             if w.is_finite() {
                 let s = w + noise[labels.len()];
                 if best.as_ref().is_none_or(|b| s > b.1) {
-                    best = Some((empty, s, ll, cand));
+                    best = Some((empty, s, ll, formed));
+                    if formed {
+                        std::mem::swap(&mut cand, &mut best_gram);
+                    }
                 }
             }
         }
-        let Some((l, _, ll, gram)) = best else {
+        self.buf_cand = cand;
+        self.buf_base = base;
+        let Some((l, _, ll, formed)) = best else {
+            self.buf_best = best_gram;
+            self.free(gram_a_minus);
             return Err(EboError::Numerical {
                 what: "leaf Gibbs step z",
                 reason: format!("no candidate label of dimension {dim} has a finite likelihood"),
             });
         };
+        let full_a = self.grams[a].take();
+        let gram = if formed {
+            self.buf_best = full_a.unwrap_or_else(Mat::new);
+            best_gram
+        } else {
+            self.buf_best = best_gram;
+            full_a.expect("the current group has a Gram")
+        };
         self.cur_ll = Some(ll);
         self.grams[a] = gram_a_minus;
         self.z[dim] = l;
-        self.grams[l] = Some(gram);
+        let old = self.grams[l].replace(gram);
+        self.free(old);
         Ok(())
     }
 
-    /// One `k_dim` step: the window, prior and Gumbel draws of [`State::step_k`].
+    /// One `k_dim` step: the window, prior and Gumbel draws of [`State::step_k`]; with
+    /// per-layer counts, one such step for each `k_{dim,i}` in layer order, with the
+    /// conditional of the collapsed per-layer prior ([`log_cut_prior_layers`]).
     fn step_k(&mut self, dim: usize, cfg: &EboConfig, rng: &mut impl Rng) -> Result<()> {
         let g = self.z[dim];
-        let dims = self.dims_of(g, None);
-        let base = self.sum_except(Some(g));
+        dims_into(&self.z, g, None, &mut self.dims);
+        let mut base = self.take_buf(Buf::Base);
+        sum_except_into(&self.grams, Some(g), &mut base);
         let kg = self.grams.iter().filter(|m| m.is_some()).count();
-        let kd = self.k[dim];
+        let result = if self.lk == 1 {
+            let prior = |c: u32| log_cut_prior(c, cfg.cut_prior_shape, cfg.cut_prior_scale);
+            self.cut_step(dim, g, &base, kg, prior, cfg, rng)
+        } else {
+            let lk = self.lk;
+            // `ln p(k_{dim,i} = c | rest) = ln Γ(a + S + c) − ln c! − c ln(r + L) + const`
+            // (shape `a`, rate `r = 1/β1`, `S` the other layers' sum; §3.3).
+            let shape = cfg.cut_prior_shape;
+            let log_rate_l = (1.0 / cfg.cut_prior_scale + lk as f64).ln();
+            (0..lk).try_for_each(|layer| {
+                let var = dim * lk + layer;
+                let rest: f64 = (0..lk)
+                    .filter(|&i| i != layer)
+                    .map(|i| f64::from(self.k[dim * lk + i]))
+                    .sum();
+                let prior = |c: u32| {
+                    let cf = f64::from(c);
+                    libm::lgamma(shape + rest + cf) - libm::lgamma(cf + 1.0) - cf * log_rate_l
+                };
+                self.cut_step(var, g, &base, kg, prior, cfg, rng)
+            })
+        };
+        self.buf_base = base;
+        result
+    }
+
+    /// The window step of the cut-count variable `var` (a dim, or `dim · L + layer`) of the
+    /// group `g`, with `base` the sum of the other groups' Grams and `kg` the group count.
+    #[allow(clippy::too_many_arguments)]
+    fn cut_step(
+        &mut self,
+        var: usize,
+        g: usize,
+        base: &Mat<f64>,
+        kg: usize,
+        prior: impl Fn(u32) -> f64,
+        cfg: &EboConfig,
+        rng: &mut impl Rng,
+    ) -> Result<()> {
+        let kd = self.k[var];
         let lo = kd.saturating_sub(cfg.k_window).max(cfg.k_min);
         let hi = kd.saturating_add(cfg.k_window).min(cfg.k_max);
         let noise: Vec<f64> = (lo..=hi).map(|_| gumbel(rng)).collect();
-        let mut best: Option<(u32, f64, f64, Option<Mat<f64>>)> = None;
-        let mut kk = self.k.clone();
+        let mut cand = self.take_buf(Buf::Cand);
+        let mut best_gram = self.take_buf(Buf::Best);
+        // (cut count, perturbed score, log-likelihood, Gram in `best_gram`).
+        let mut best: Option<(u32, f64, f64, bool)> = None;
+        self.kk.clone_from(&self.k);
         for (i, c) in (lo..=hi).enumerate() {
-            let (ll, gram) = match self.cur_ll {
-                Some(cur) if c == kd => (cur, None),
+            let (ll, formed) = match self.cur_ll {
+                Some(cur) if c == kd => (cur, false),
                 _ => {
-                    kk[dim] = c;
-                    let cand = self.gram_of(&dims, &kk);
-                    (self.loglik(&base, None, &cand, kg), Some(cand))
+                    self.kk[var] = c;
+                    self.src.gram(&self.dims, &self.kk, &mut cand);
+                    (self.lik.loglik(base, None, Some(&cand), kg), true)
                 }
             };
-            let w = ll + log_cut_prior(c, cfg.cut_prior_shape, cfg.cut_prior_scale);
+            let w = ll + prior(c);
             if w.is_finite() {
                 let s = w + noise[i];
                 if best.as_ref().is_none_or(|b| s > b.1) {
-                    best = Some((c, s, ll, gram));
+                    best = Some((c, s, ll, formed));
+                    if formed {
+                        std::mem::swap(&mut cand, &mut best_gram);
+                    }
                 }
             }
         }
-        let (c, _, ll, gram) = best.ok_or_else(|| EboError::Numerical {
-            what: "leaf Gibbs step k",
-            reason: format!("no cut rate of dimension {dim} has a finite likelihood"),
-        })?;
-        self.k[dim] = c;
-        self.src.set_k(dim, c);
-        if let Some(gram) = gram {
-            self.grams[g] = Some(gram);
+        self.buf_cand = cand;
+        let Some((c, _, ll, formed)) = best else {
+            self.buf_best = best_gram;
+            return Err(EboError::Numerical {
+                what: "leaf Gibbs step k",
+                reason: format!("no cut rate of variable {var} has a finite likelihood"),
+            });
+        };
+        self.k[var] = c;
+        self.src.set_k(var, c);
+        if formed {
+            let old = self.grams[g].replace(best_gram);
+            self.buf_best = old.unwrap_or_else(Mat::new);
+        } else {
+            self.buf_best = best_gram;
         }
         self.cur_ll = Some(ll);
         Ok(())
     }
+}
+
+/// The reusable buffers of [`Generic`].
+#[derive(Clone, Copy)]
+enum Buf {
+    Cand,
+    Best,
+    Base,
 }
 
 /// The joint `(z, k)` Gibbs sampler of ch. 8 §3.4 over any [`GroupGrams`] source: the same
@@ -253,6 +439,12 @@ impl<G: GroupGrams> Generic<'_, G> {
 /// `log NB(k_d)`) and Gumbel-max draws, in the same RNG order, as [`leaf_gibbs`], with the
 /// likelihood `log N(ys | 0, Σ_m G_m / K_g + noise·I)`. `ys` are model-unit observations and
 /// `noise` the model-unit noise variance; `n_labels` is `M`.
+///
+/// Under [`CutCounts::PerLayer`] (the source must be built for it, [`GroupGrams::layers`])
+/// the state holds one `k_{di}` per `(dim, layer)` and each `k_d` step becomes `L` window
+/// steps, one per layer, weighted by the collapsed prior `Π_d Γ(a + |k_d|) / (Π_i k_{di}!
+/// (r + L)^{a+|k_d|})` of §3.3 ([`log_cut_prior_layers`]); `k0` may give one count per dim
+/// (every layer starts there) or one per `(dim, layer)`.
 #[allow(clippy::too_many_arguments)]
 pub fn leaf_gibbs_with<G: GroupGrams>(
     src: &mut G,
@@ -266,13 +458,37 @@ pub fn leaf_gibbs_with<G: GroupGrams>(
     rng: &mut impl Rng,
 ) -> Result<GenericFit> {
     let m_labels = cfg.labels(d);
-    if ys.len() != n || z0.len() != d || k0.len() != d {
+    let lk = match (cfg.cut_counts, src.layers()) {
+        (CutCounts::Shared, None) => 1,
+        (CutCounts::PerLayer, Some(l)) if l >= 1 => l,
+        (mode, layers) => {
+            return Err(EboError::InvalidArgument {
+                what: "leaf_gibbs_with cut counts",
+                reason: format!(
+                    "{mode:?} cut counts need a Gram source {} (it has {layers:?} layers)",
+                    if mode == CutCounts::PerLayer {
+                        "built for per-layer counts"
+                    } else {
+                        "built for one count per dim"
+                    }
+                ),
+            })
+        }
+    };
+    // `k0` has one count per dim, or (per-layer) one per dim shared by its layers or one per
+    // `(dim, layer)`.
+    if ys.len() != n || z0.len() != d || !(k0.len() == d || k0.len() == d * lk) {
         return Err(EboError::DimensionMismatch {
-            what: "leaf_gibbs_with (y: n, z0 and k0: d)",
+            what: "leaf_gibbs_with (y: n, z0: d, k0: d or d · L)",
             expected: n + 2 * d,
             got: ys.len() + z0.len() + k0.len(),
         });
     }
+    let k_init: Vec<u32> = if k0.len() == d * lk {
+        k0.to_vec()
+    } else {
+        (0..d * lk).map(|v| k0[v / lk]).collect()
+    };
     if let Some(&bad) = z0.iter().find(|&&l| l >= m_labels) {
         return Err(EboError::InvalidArgument {
             what: "leaf_gibbs_with z0",
@@ -282,22 +498,32 @@ pub fn leaf_gibbs_with<G: GroupGrams>(
     let mut st = Generic {
         src,
         n,
-        d,
-        ys,
-        noise,
         z: z0.to_vec(),
-        k: k0.to_vec(),
+        k: k_init,
+        lk,
         grams: vec![None; m_labels],
-        work: PackedCholesky::new(n).buffer(),
-        rhs: vec![0.0; n],
-        chol: PackedCholesky::new(n),
+        pool: Vec::new(),
+        buf_cand: Mat::new(),
+        buf_best: Mat::new(),
+        buf_base: Mat::new(),
+        dims: Vec::with_capacity(d),
+        kk: Vec::with_capacity(d),
+        lik: Lik {
+            n,
+            ys,
+            noise,
+            work: PackedCholesky::new(n).buffer(),
+            rhs: vec![0.0; n],
+            chol: PackedCholesky::new(n),
+        },
         cur_ll: None,
     };
-    let k = st.k.clone();
     for l in 0..m_labels {
-        let dims = st.dims_of(l, None);
-        if !dims.is_empty() {
-            st.grams[l] = Some(st.gram_of(&dims, &k));
+        dims_into(&st.z, l, None, &mut st.dims);
+        if !st.dims.is_empty() {
+            let mut g = Mat::<f64>::zeros(n, n);
+            st.src.gram(&st.dims, &st.k, &mut g);
+            st.grams[l] = Some(g);
         }
     }
     let mut order: Vec<usize> = (0..d).collect();
@@ -310,20 +536,56 @@ pub fn leaf_gibbs_with<G: GroupGrams>(
             st.step_k(dim, cfg, rng)?;
         }
     }
-    let sum = st.sum_except(None);
-    let zero = Mat::<f64>::zeros(n, n);
+    let mut sum = st.take_buf(Buf::Base);
+    sum_except_into(&st.grams, None, &mut sum);
     let kg = st.grams.iter().filter(|m| m.is_some()).count();
-    let ll = st.loglik(&sum, None, &zero, kg);
+    let ll = st.lik.loglik(&sum, None, None, kg);
     if !ll.is_finite() {
         return Err(EboError::Numerical {
             what: "leaf GP",
             reason: format!("final Gram of {n} points is not positive definite"),
         });
     }
+    let (k, k_layers) = if lk == 1 {
+        (st.k, None)
+    } else {
+        (layer_count_summary(&st.k, d, lk), Some(st.k))
+    };
     Ok(GenericFit {
         z: st.z,
-        k: st.k,
+        k,
+        k_layers,
         loglik: ll,
-        chol: st.chol.to_mat(&st.work),
+        chol: st.lik.chol.to_mat(&st.lik.work),
     })
 }
+
+/// `ln p(k_{d1}, …, k_{dL}) = ln Γ(a + |k_d|) − ln Γ(a) − Σ_i ln k_{di}! + a ln r
+/// − (a + |k_d|) ln(r + L)`, shape `a = β0`, rate `r = 1/β1`: the collapsed Gamma–Poisson prior
+/// of one dimension's per-layer cut counts (ch. 8 §3.3, `λ_d` integrated out; with `L = 1` it
+/// is [`log_cut_prior`]).
+pub fn log_cut_prior_layers(k: &[u32], shape: f64, scale: f64) -> f64 {
+    let l = k.len() as f64;
+    let rate = 1.0 / scale;
+    let tot: f64 = k.iter().map(|&v| f64::from(v)).sum();
+    let fact: f64 = k.iter().map(|&v| libm::lgamma(f64::from(v) + 1.0)).sum();
+    libm::lgamma(shape + tot) - libm::lgamma(shape) - fact + shape * rate.ln()
+        - (shape + tot) * (rate + l).ln()
+}
+
+/// One count per dim from per-layer counts `k[dim · L + layer]`: the rounded mean over the
+/// layers (what synchronisation, warm starts and the leaf's block structure use).
+pub fn layer_count_summary(k: &[u32], d: usize, layers: usize) -> Vec<u32> {
+    (0..d)
+        .map(|dim| {
+            let s: u64 = k[dim * layers..(dim + 1) * layers]
+                .iter()
+                .map(|&v| u64::from(v))
+                .sum();
+            ((s as f64 / layers as f64).round()) as u32
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests;
