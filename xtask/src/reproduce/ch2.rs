@@ -354,6 +354,8 @@ mod tests {
             seed: 7,
             out: out.clone(),
             quiet: true,
+            methods: None,
+            repeats: None,
         };
         let outcome = run(&args).expect("ch2 smoke run");
         assert!(outcome.all_pass(), "{:?}", outcome.claims);

@@ -51,6 +51,27 @@ pub struct ReproduceArgs {
     /// Hide progress bars (they are also hidden when stderr is not a terminal).
     #[arg(long)]
     pub quiet: bool,
+    /// Run only these method rows (ch6 only): comma-separated table labels as printed in the
+    /// reports, e.g. `UCB,EI,MES-G` (E2-E4) or `EI,MES-G 100` (E1). The other rows are
+    /// reported as left out, and claims that need one of them as not run.
+    #[arg(long)]
+    pub methods: Option<String>,
+    /// Repeats instead of the profile's (ch6 E1 and E2 only), e.g. fewer at `--profile full`
+    /// when its budget does not fit; the report says so.
+    #[arg(long)]
+    pub repeats: Option<usize>,
+}
+
+impl ReproduceArgs {
+    /// The labels of `--methods`, trimmed, empty entries dropped (`None`: every method).
+    pub fn method_filter(&self) -> Option<Vec<String>> {
+        self.methods.as_ref().map(|list| {
+            list.split(',')
+                .map(|s| s.trim().to_string())
+                .filter(|s| !s.is_empty())
+                .collect()
+        })
+    }
 }
 
 /// Runs the chapter(s) named in `args`.
@@ -60,6 +81,18 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
     } else {
         vec![args.chapter.as_str()]
     };
+    if args.methods.is_some() && chapters.iter().any(|c| *c != "ch6") {
+        bail!(
+            "--methods is a ch6 option; it cannot be used with {}",
+            args.chapter
+        );
+    }
+    if args.repeats.is_some() && chapters.iter().any(|c| *c != "ch6") {
+        bail!(
+            "--repeats is a ch6 option; it cannot be used with {}",
+            args.chapter
+        );
+    }
     let mut failed = Vec::new();
     for chapter in chapters {
         let outcome = match chapter {
@@ -164,30 +197,58 @@ pub fn write_report(
     claims: &[Claim],
     seconds: f64,
 ) -> anyhow::Result<()> {
+    let rows: Vec<(Claim, Option<String>)> = claims.iter().map(|c| (c.clone(), None)).collect();
+    write_report_rows(dir, title, args, body, &rows, seconds)
+}
+
+/// [`write_report`] where some claims could not be checked: a row `(claim, Some(why))` is
+/// listed with its `ours` replaced by `why` and the result `NOT RUN` (neither PASS nor FAIL);
+/// `claims.json` holds the checked claims only.
+pub fn write_report_rows(
+    dir: &Path,
+    title: &str,
+    args: &ReproduceArgs,
+    body: &str,
+    claims: &[(Claim, Option<String>)],
+    seconds: f64,
+) -> anyhow::Result<()> {
     let mut md = format!(
         "# {title}\n\nProfile `{:?}`, master seed `{}`, wall time {seconds:.2} s. Build `{}`. \
-         Regenerate with `cargo xtask reproduce {} --profile {} --seed {}`.\n\n{body}\n\n",
+         Regenerate with `cargo xtask reproduce {} --profile {} --seed {}{}`.\n\n{body}\n\n",
         args.profile,
         args.seed,
         doc::build_id(),
         args.chapter,
         format!("{:?}", args.profile).to_lowercase(),
-        args.seed
+        args.seed,
+        args.methods
+            .as_ref()
+            .map(|m| format!(" --methods '{m}'"))
+            .unwrap_or_default()
+            + &args
+                .repeats
+                .map(|r| format!(" --repeats {r}"))
+                .unwrap_or_default()
     );
     md.push_str("| claim | reference | ours | rule | result |\n|---|---|---|---|---|\n");
-    for c in claims {
+    for (c, not_run) in claims {
+        let (ours, result) = match not_run {
+            None => (c.ours.as_str(), if c.pass { "PASS" } else { "FAIL" }),
+            Some(why) => (why.as_str(), "NOT RUN"),
+        };
         md.push_str(&format!(
-            "| {} | {} | {} | {} | {} |\n",
-            c.claim,
-            c.reference,
-            c.ours,
-            c.rule,
-            if c.pass { "PASS" } else { "FAIL" }
+            "| {} | {} | {ours} | {} | {result} |\n",
+            c.claim, c.reference, c.rule,
         ));
     }
     let path = dir.join("report.md");
     std::fs::write(&path, md).with_context(|| format!("writing {}", path.display()))?;
-    let json = serde_json::to_string_pretty(claims)?;
+    let checked: Vec<&Claim> = claims
+        .iter()
+        .filter(|(_, n)| n.is_none())
+        .map(|(c, _)| c)
+        .collect();
+    let json = serde_json::to_string_pretty(&checked)?;
     std::fs::write(dir.join("claims.json"), json)?;
     Ok(())
 }

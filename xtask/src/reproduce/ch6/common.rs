@@ -695,18 +695,43 @@ impl Suite {
     }
 }
 
-/// The "not run" list of a suite, for the report.
+/// Which rows ran, which `--methods` left out, and which did not run for another reason (with
+/// it), for the report.
 pub fn not_run_notes(methods: &[MethodSpec]) -> String {
+    let left_out = super::runner::LEFT_OUT;
+    let ran: Vec<&str> = methods
+        .iter()
+        .filter(|m| matches!(m, MethodSpec::Run { .. }))
+        .map(MethodSpec::label)
+        .collect();
+    let filtered: Vec<&str> = methods
+        .iter()
+        .filter(|m| matches!(m, MethodSpec::NotRun { reason, .. } if reason == left_out))
+        .map(MethodSpec::label)
+        .collect();
     let nr: Vec<String> = methods
         .iter()
         .filter_map(|m| match m {
-            MethodSpec::NotRun { label, reason } => Some(format!("{label} ({reason})")),
+            MethodSpec::NotRun { label, reason } if reason != left_out => {
+                Some(format!("{label} ({reason})"))
+            }
             _ => None,
         })
         .collect();
-    if nr.is_empty() {
-        String::new()
-    } else {
-        format!("**Not run:** {}.\n", nr.join("; "))
+    let mut s = String::new();
+    if !filtered.is_empty() {
+        s.push_str(&format!(
+            "**Methods run:** {}. **Left out by `--methods`:** {}.\n",
+            if ran.is_empty() {
+                "none".to_string()
+            } else {
+                ran.join(", ")
+            },
+            filtered.join(", ")
+        ));
     }
+    if !nr.is_empty() {
+        s.push_str(&format!("**Not run:** {}.\n", nr.join("; ")));
+    }
+    s
 }

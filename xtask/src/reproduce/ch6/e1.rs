@@ -4,7 +4,7 @@
 
 use super::super::{sub_seed, Claim, Profile, ReproduceArgs};
 use super::common::*;
-use super::runner::{self, Experiment, Problem, ReportText};
+use super::runner::{self, needs, ClaimRow, Experiment, Problem, ReportText};
 use bo_acquisition::prelude::*;
 use bo_benchmarks::synthetic::{GpDrawConfig, GpPriorDraw, MaxSearch};
 use std::sync::Arc;
@@ -27,7 +27,8 @@ const THESIS_TIME: &[(&str, f64, f64)] = &[
     ("MES-G 1", 0.09, 0.03),
 ];
 
-fn methods() -> Vec<MethodSpec> {
+/// The rows of Table 6.1, in its order.
+pub(super) fn methods() -> Vec<MethodSpec> {
     let mut m = vec![
         run_spec("UCB", Method::Ucb),
         run_spec("PI", Method::Pi),
@@ -57,8 +58,6 @@ pub struct Settings {
     pub n_features: usize,
     /// Grid points per dimension of the draw's exact-maximum search.
     pub grid: usize,
-    /// Run only these rows (all when `None`).
-    pub only: Option<Vec<&'static str>>,
 }
 
 impl Settings {
@@ -74,22 +73,24 @@ impl Settings {
             budget: Budget::new(iterations, candidates, 1),
             n_features,
             grid,
-            only: None,
         }
     }
 }
 
-pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<Claim>> {
-    run_with(args, Settings::of(args.profile))
+pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<ClaimRow>> {
+    let mut s = Settings::of(args.profile);
+    if let Some(r) = args.repeats {
+        s.repeats = r;
+    }
+    run_with(args, s)
 }
 
-pub fn run_with(args: &ReproduceArgs, s: Settings) -> anyhow::Result<Vec<Claim>> {
+pub fn run_with(args: &ReproduceArgs, s: Settings) -> anyhow::Result<Vec<ClaimRow>> {
     let Settings {
         repeats,
         budget,
         n_features,
         grid,
-        ..
     } = s;
     let mut draw_cfg = GpDrawConfig::thesis_3d()?;
     draw_cfg.n_features = n_features;
@@ -109,10 +110,7 @@ pub fn run_with(args: &ReproduceArgs, s: Settings) -> anyhow::Result<Vec<Claim>>
             })
             .collect::<Result<_, _>>()?
     };
-    let methods: Vec<MethodSpec> = methods()
-        .into_iter()
-        .filter(|m| s.only.as_ref().is_none_or(|o| o.contains(&m.label())))
-        .collect();
+    let methods = methods();
     let config = |_p: usize, _r: usize, m: &Method| {
         bo_config(*m, kernel.clone(), noise_var, HyperRegime::Fixed, &budget)
     };
@@ -230,8 +228,10 @@ pub fn run_with(args: &ReproduceArgs, s: Settings) -> anyhow::Result<Vec<Claim>>
     Ok(claims)
 }
 
-fn claims(suite: &Suite, time_of: &std::collections::HashMap<String, f64>) -> Vec<Claim> {
+fn claims(suite: &Suite, time_of: &std::collections::HashMap<String, f64>) -> Vec<ClaimRow> {
     let mut out = Vec::new();
+    let all: Vec<String> = methods().iter().map(|m| m.label().to_string()).collect();
+    let all: Vec<&str> = all.iter().map(String::as_str).collect();
     let f = |l: &str, inf: bool| suite.final_mean(0, l, inf).unwrap_or(f64::NAN);
     let sd = |l: &str| {
         suite
@@ -247,22 +247,32 @@ fn claims(suite: &Suite, time_of: &std::collections::HashMap<String, f64>) -> Ve
             f(&format!("{fam} 1"), false),
         );
         let ok = (r10 - r100).abs() <= s100 && (r1 - r100).abs() <= s100;
-        out.push(Claim {
-            claim: format!("E1: {fam} with K = 1 or 10 stays near its K = 100 curve"),
-            reference: "thesis Fig. 6-2 (qualitative)".into(),
-            ours: format!("r_T: K=100 {r100:.4} (SD {s100:.4}), K=10 {r10:.4}, K=1 {r1:.4}"),
-            rule: "|r_T(K) − r_T(100)| ≤ 1 SD of K = 100, K ∈ {1, 10} [A]".into(),
-            pass: ok,
-        });
+        let rows = [100, 10, 1].map(|k| format!("{fam} {k}"));
+        let rows = rows.iter().map(String::as_str).collect::<Vec<_>>();
+        out.push(needs(
+            suite,
+            &rows,
+            Claim {
+                claim: format!("E1: {fam} with K = 1 or 10 stays near its K = 100 curve"),
+                reference: "thesis Fig. 6-2 (qualitative)".into(),
+                ours: format!("r_T: K=100 {r100:.4} (SD {s100:.4}), K=10 {r10:.4}, K=1 {r1:.4}"),
+                rule: "|r_T(K) − r_T(100)| ≤ 1 SD of K = 100, K ∈ {1, 10} [A]".into(),
+                pass: ok,
+            },
+        ));
     }
     let (g, r) = (f("MES-G 100", false), f("MES-R 100", false));
-    out.push(Claim {
-        claim: "E1: MES-G is slightly better than MES-R (simple regret)".into(),
-        reference: "thesis Fig. 6-2".into(),
-        ours: format!("r_T MES-G 100 {g:.4}, MES-R 100 {r:.4}"),
-        rule: "mean r_T(MES-G 100) ≤ mean r_T(MES-R 100)".into(),
-        pass: g <= r,
-    });
+    out.push(needs(
+        suite,
+        &["MES-G 100", "MES-R 100"],
+        Claim {
+            claim: "E1: MES-G is slightly better than MES-R (simple regret)".into(),
+            reference: "thesis Fig. 6-2".into(),
+            ours: format!("r_T MES-G 100 {g:.4}, MES-R 100 {r:.4}"),
+            rule: "mean r_T(MES-G 100) ≤ mean r_T(MES-R 100)".into(),
+            pass: g <= r,
+        },
+    ));
     let mes_best = [
         "MES-G 100",
         "MES-G 10",
@@ -288,33 +298,56 @@ fn claims(suite: &Suite, time_of: &std::collections::HashMap<String, f64>) -> Ve
         &["UCB", "PI", "EI", "EST", "ES", "PES 100", "PES 10", "PES 1"],
         false,
     );
-    out.push(Claim {
-        claim: "E1: MES has the best simple regret".into(),
-        reference: "thesis Fig. 6-2".into(),
-        ours: format!("best MES r_T {mes_best:.4}, best of {who} {others:.4}"),
-        rule: "min over MES variants ≤ min over every other method that ran".into(),
-        pass: mes_best <= others,
-    });
+    out.push(needs(
+        suite,
+        &all,
+        Claim {
+            claim: "E1: MES has the best simple regret".into(),
+            reference: "thesis Fig. 6-2".into(),
+            ours: format!("best MES r_T {mes_best:.4}, best of {who} {others:.4}"),
+            rule: "min over MES variants ≤ min over every other row".into(),
+            pass: mes_best <= others,
+        },
+    ));
     let (mg, est) = (f("MES-G 100", true), f("EST", true));
     let (rest, who) = rest_of(
         &["UCB", "PI", "EI", "ES", "PES 100", "PES 10", "PES 1"],
         true,
     );
-    out.push(Claim {
-        claim: "E1: for inference regret MES ≈ EST, both better than all other methods".into(),
-        reference: "thesis Fig. 6-2".into(),
-        ours: format!("R_T MES-G 100 {mg:.4}, EST {est:.4}, best of {who} {rest:.4}"),
-        rule: "max(R_T MES-G 100, R_T EST) < min(R_T of every other method that ran)".into(),
-        pass: mg.max(est) < rest,
-    });
+    let inference_rows = [
+        "MES-G 100",
+        "EST",
+        "UCB",
+        "PI",
+        "EI",
+        "ES",
+        "PES 100",
+        "PES 10",
+        "PES 1",
+    ];
+    out.push(needs(
+        suite,
+        &inference_rows,
+        Claim {
+            claim: "E1: for inference regret MES ≈ EST, both better than all other methods".into(),
+            reference: "thesis Fig. 6-2".into(),
+            ours: format!("R_T MES-G 100 {mg:.4}, EST {est:.4}, best of {who} {rest:.4}"),
+            rule: "max(R_T MES-G 100, R_T EST) < min(R_T of every other row)".into(),
+            pass: mg.max(est) < rest,
+        },
+    ));
     let (p100, p10, p1) = (f("PES 100", false), f("PES 10", false), f("PES 1", false));
-    out.push(Claim {
-        claim: "E1: PES gets worse as K goes 100 → 10 → 1".into(),
-        reference: "thesis Fig. 6-2".into(),
-        ours: format!("r_T: PES 100 {p100:.4}, PES 10 {p10:.4}, PES 1 {p1:.4}"),
-        rule: "mean r_T(PES 100) < r_T(PES 10) < r_T(PES 1) [A]".into(),
-        pass: p100 < p10 && p10 < p1,
-    });
+    out.push(needs(
+        suite,
+        &["PES 100", "PES 10", "PES 1"],
+        Claim {
+            claim: "E1: PES gets worse as K goes 100 → 10 → 1".into(),
+            reference: "thesis Fig. 6-2".into(),
+            ours: format!("r_T: PES 100 {p100:.4}, PES 10 {p10:.4}, PES 1 {p1:.4}"),
+            rule: "mean r_T(PES 100) < r_T(PES 10) < r_T(PES 1) [A]".into(),
+            pass: p100 < p10 && p10 < p1,
+        },
+    ));
     let t = |l: &str| time_of.get(l).copied().unwrap_or(f64::NAN);
     let ratio = |a: &str, b: &str| t(a) / t(b);
     for (claim, a, b, rule, pass) in [
@@ -368,13 +401,17 @@ fn claims(suite: &Suite, time_of: &std::collections::HashMap<String, f64>) -> Ve
                 .map(|x| x.1)
                 .unwrap_or(f64::NAN)
         };
-        out.push(Claim {
-            claim: claim.into(),
-            reference: format!("thesis {:.2}", th(a) / th(b)),
-            ours: format!("{:.2} ({:.4} s / {:.4} s)", ratio(a, b), t(a), t(b)),
-            rule: rule.into(),
-            pass,
-        });
+        out.push(needs(
+            suite,
+            &[a, b],
+            Claim {
+                claim: claim.into(),
+                reference: format!("thesis {:.2}", th(a) / th(b)),
+                ours: format!("{:.2} ({:.4} s / {:.4} s)", ratio(a, b), t(a), t(b)),
+                rule: rule.into(),
+                pass,
+            },
+        ));
     }
     out
 }

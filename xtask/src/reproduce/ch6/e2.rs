@@ -4,7 +4,9 @@
 
 use super::super::{sub_seed, Claim, Profile, ReproduceArgs};
 use super::common::*;
-use super::runner::{self, thesis_cell, thesis_text, Experiment, Problem, ReportText};
+use super::runner::{
+    self, gate_all, thesis_cell, thesis_text, ClaimRow, Experiment, Problem, ReportText,
+};
 use bo_acquisition::prelude::*;
 use bo_benchmarks::synthetic::{Eggholder, Hartmann6, Michalewicz, Shekel};
 use gp_core::fit::{fit_ml2, Ml2Options};
@@ -129,6 +131,12 @@ fn objectives() -> anyhow::Result<Vec<Arc<dyn Objective>>> {
 
 /// H-once (§1.4): ML-II on `n` uniform random noise-free evaluations (unit cube), `restarts`
 /// random restarts; the start is `s² = var(y)`, `ℓ = 0.3`, `σ² = 0.01·var(y)`.
+///
+/// `y` stays raw (§0: not standardised), so the bounds on `s²` and `σ²` are taken relative to
+/// `v = var(y)`: `s² ∈ [1e-4 v, 1e4 v]`, `σ² ∈ [1e-6 v, 10 v]` (gp-core's defaults, which are
+/// absolute, at `v = 1`). Then the fit is scale-equivariant: `c·f` gets `c² s²`, `c² σ²` and
+/// the same `ℓ`. With the absolute defaults Eggholder (`var(y) ≈ 1e5`) ended at `s² = 1e4` and
+/// `σ² = 10`, both upper bounds, and made up for it with `ℓ ≈ 0.01`.
 fn fit_once(
     obj: &dyn Objective,
     n: usize,
@@ -138,9 +146,13 @@ fn fit_once(
     let d = obj.dim();
     let (x, y) = unit_design(obj, n, seed)?;
     let (_, sd) = mean_sd(&y);
-    let var = (sd * sd).max(1e-6);
+    let var = (sd * sd).max(1e-12);
+    let kernel = SeArd::isotropic(var, 0.3, d)?;
+    let mut bounds = kernel.bounds.clone();
+    bounds[0] = ((1e-4 * var).ln(), (1e4 * var).ln());
+    let kernel = kernel.with_bounds(bounds)?;
     let gp = fit_ml2(
-        SeArd::isotropic(var, 0.3, d)?,
+        kernel,
         x.as_ref(),
         &y,
         0.01 * var,
@@ -148,42 +160,50 @@ fn fit_once(
         &Ml2Options {
             restarts,
             seed,
+            noise_bounds: ((1e-6 * var).ln(), (10.0 * var).ln()),
             ..Default::default()
         },
     )?;
     Ok((gp.kernel().clone(), gp.model_noise_var()))
 }
 
-pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<Claim>> {
+pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<ClaimRow>> {
     // (repeats, iterations, candidates, H-once random evaluations (1000 in §8), ML-II restarts)
     let (repeats, iterations, candidates, n_fit, restarts) = match args.profile {
         Profile::Smoke => (1, 4, 300, 60, 1),
         Profile::Quick => (3, 30, 1_000, 300, 3),
         Profile::Full => (10, 200, 10_000, 1_000, 5),
     };
+    let profile_repeats = repeats;
+    let repeats = args.repeats.unwrap_or(repeats);
     let budget = Budget::new(iterations, candidates, 1);
     let objs = objectives()?;
     // H-once per run (§8): a fit on fresh random points for every (function, repeat), shared
-    // by the methods of the repeat (they would draw the same points from the same seed).
+    // by the methods of the repeat (they would draw the same points from the same seed); the
+    // fits run in parallel over (function, repeat).
+    let fit_start = std::time::Instant::now();
     let hypers: Vec<Vec<(SeArd, f64)>> = {
         use rayon::prelude::*;
-        objs.iter()
-            .enumerate()
-            .map(|(p, o)| {
-                (0..repeats)
-                    .into_par_iter()
-                    .map(|r| {
-                        fit_once(
-                            o.as_ref(),
-                            n_fit,
-                            restarts,
-                            sub_seed(args.seed, "ch6/e2/fit", (p * 1000 + r) as u64),
-                        )
-                    })
-                    .collect::<anyhow::Result<_>>()
+        let jobs: Vec<(usize, usize)> = (0..objs.len())
+            .flat_map(|p| (0..repeats).map(move |r| (p, r)))
+            .collect();
+        let mut fits = jobs
+            .par_iter()
+            .map(|&(p, r)| {
+                fit_once(
+                    objs[p].as_ref(),
+                    n_fit,
+                    restarts,
+                    sub_seed(args.seed, "ch6/e2/fit", (p * 1000 + r) as u64),
+                )
             })
-            .collect::<anyhow::Result<_>>()?
+            .collect::<anyhow::Result<Vec<_>>>()?
+            .into_iter();
+        (0..objs.len())
+            .map(|_| fits.by_ref().take(repeats).collect())
+            .collect()
     };
+    let fit_s = fit_start.elapsed().as_secs_f64();
     let optima: Vec<f64> = objs
         .iter()
         .map(|o| o.optimum().unwrap_or(f64::NAN))
@@ -235,13 +255,18 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<Claim>> {
             )
         })
         .collect();
+    let cut = if repeats != profile_repeats {
+        format!(" (`--repeats {repeats}`; the profile has {profile_repeats})")
+    } else {
+        String::new()
+    };
     let setting = format!(
-        "{repeats} repeats, T = {} iterations, {} random candidates, noise-free objectives on \
+        "{repeats} repeats{cut}, T = {} iterations, {} random candidates, noise-free objectives on \
          the unit cube. H-once per run (§1.4, §8): for every (function, repeat) ML-II \
          ({restarts} restarts) on {n_fit} fresh uniform random evaluations, then fixed; the \
          methods of a repeat share that fit (the same points from the same seed). EST uses the \
          known optimum f*; PES samples {PES_K} x*. One uniform random initial point per repeat, \
-         shared by the methods.",
+         shared by the methods. The H-once fits took {fit_s:.0} s of the wall time.",
         budget.iterations, budget.candidates,
     );
     run.write(
@@ -263,10 +288,25 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<Claim>> {
     Ok(claims)
 }
 
+/// The table rows of E2.
+const ROWS: [&str; 8] = ["UCB", "PI", "EI", "EST", "ES", "PES", "MES-R", "MES-G"];
+
+/// The claims of E2, each with the rows it needs (a claim over the cells of the methods that
+/// ran needs one of them; a ranking over all methods needs every row).
 #[allow(clippy::needless_range_loop)]
-fn claims(suite: &Suite) -> Vec<Claim> {
+fn claims(suite: &Suite) -> Vec<ClaimRow> {
     let mut out = Vec::new();
-    let ran = ["UCB", "PI", "EI", "EST", "ES", "PES", "MES-R", "MES-G"];
+    let ran = ROWS;
+    let cells_of: Vec<&str> = ROWS
+        .iter()
+        .copied()
+        .filter(|l| {
+            matches!(
+                suite.method(l).map(|m| &suite.methods[m]),
+                Some(MethodSpec::Run { .. })
+            )
+        })
+        .collect();
     // Criterion 1: within 1 thesis SD of the thesis mean, or inside the thesis ranking band
     // (our rank among the methods that ran is the thesis' rank among them, ± 1).
     let mut ok = 0;
@@ -309,7 +349,8 @@ fn claims(suite: &Suite) -> Vec<Claim> {
         claim: "E2: each mean R_T within 1 thesis SD of the thesis mean, or within the ranking band".into(),
         reference: "Table 6.2".into(),
         ours: format!(
-            "{ok}/{total} cells{}",
+            "{ok}/{total} cells of {}{}",
+            cells_of.join(", "),
             if misses.is_empty() { String::new() } else { format!("; misses: {}", misses.join("; ")) }
         ),
         rule: "every cell: |ours − thesis| ≤ thesis SD (a printed 0.00 counts as 0.005), or rank among the run methods = thesis rank ± 1".into(),
@@ -358,7 +399,23 @@ fn claims(suite: &Suite) -> Vec<Claim> {
         });
     }
     out.extend(thesis_text_claims(suite, &ran));
-    out
+    let group: &[&str] = &["UCB", "PI", "EI", "EST", "MES-G"];
+    // Criterion 1 needs one row that ran (all of them when none did).
+    let cells: &[&str] = if cells_of.is_empty() { &ROWS } else { &[] };
+    gate_all(
+        suite,
+        out,
+        &[
+            cells,
+            &["MES-G", "UCB"],
+            group,
+            group,
+            &ROWS,
+            &["PES", "MES-G", "MES-R", "EST"],
+            &ROWS,
+            &ROWS,
+        ],
+    )
 }
 
 /// Rank (1 = best, ties averaged) of each of `labels` by mean final regret on problem `p`;
@@ -458,4 +515,54 @@ fn thesis_text_claims(suite: &Suite, ran: &[&str]) -> Vec<Claim> {
         pass: pos("MES-G") == 0 && pos("EST") <= 2,
     });
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use bo_benchmarks::synthetic::Branin;
+
+    /// `c·f` for an objective `f` (same box, same optimum scaled).
+    struct Scaled<O>(O, f64);
+
+    impl<O: Objective> Objective for Scaled<O> {
+        fn name(&self) -> &str {
+            "scaled"
+        }
+        fn dim(&self) -> usize {
+            self.0.dim()
+        }
+        fn bounds(&self) -> Vec<(f64, f64)> {
+            self.0.bounds()
+        }
+        fn eval(&self, x: &[f64]) -> Result<f64, EvalError> {
+            Ok(self.1 * self.0.eval(x)?)
+        }
+        fn optimum(&self) -> Option<f64> {
+            self.0.optimum().map(|v| self.1 * v)
+        }
+    }
+
+    /// H-once is scale-equivariant (the ML-II objective in log-parameters only shifts by
+    /// `n log c` when `y → c y`, `s² → c² s²`, `σ² → c² σ²`, and so do the bounds and starts):
+    /// Branin (var(y) ≈ 2.6e3 on 40 points) and 100·Branin (≈ 2.6e7, far above gp-core's
+    /// absolute s² bound 1e4) get the same lengthscales and c²-scaled variances, and the
+    /// scaled fit is not stuck at a bound.
+    #[test]
+    fn h_once_fit_is_scale_equivariant() {
+        let c = 100.0;
+        let (k1, n1) = fit_once(&Branin::new(), 40, 2, 5).expect("fit f");
+        let (k2, n2) = fit_once(&Scaled(Branin::new(), c), 40, 2, 5).expect("fit c f");
+        let rel = |a: f64, b: f64| (a - b).abs() / a.abs().max(b.abs());
+        assert!(
+            rel(k2.signal_var, c * c * k1.signal_var) < 1e-3,
+            "{k1:?} {k2:?}"
+        );
+        assert!(rel(n2, c * c * n1) < 1e-2, "{n1} {n2}");
+        for (a, b) in k1.lengthscales.iter().zip(&k2.lengthscales) {
+            assert!(rel(*a, *b) < 1e-3, "{k1:?} {k2:?}");
+        }
+        let hi = k2.bounds[0].1;
+        assert!(k2.signal_var.ln() < hi - 1.0, "s² at its bound: {k2:?}");
+    }
 }

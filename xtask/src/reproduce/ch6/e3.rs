@@ -6,7 +6,7 @@
 
 use super::super::{sub_seed, Claim, Profile, ReproduceArgs};
 use super::common::*;
-use super::runner::{self, thesis_text, Experiment, Problem, ReportText};
+use super::runner::{self, gate_all, thesis_text, ClaimRow, Experiment, Problem, ReportText};
 use bo_acquisition::prelude::*;
 use bo_benchmarks::nn_tuning::{LmConfig, NnTuning};
 use gp_core::SeArd;
@@ -63,7 +63,7 @@ impl Objective for Cached {
     }
 }
 
-pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<Claim>> {
+pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<ClaimRow>> {
     // (repeats, iterations, candidates, recommendation period, initial points, LM epochs)
     let (repeats, iterations, candidates, rec_every, n_init, max_epochs) = match args.profile {
         Profile::Smoke => (1, 2, 200, 1, 2, 8),
@@ -175,7 +175,7 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<Claim>> {
     Ok(claims)
 }
 
-fn claims(suite: &Suite) -> Vec<Claim> {
+fn claims(suite: &Suite) -> Vec<ClaimRow> {
     let f = |p: usize, l: &str, inf: bool| suite.final_mean(p, l, inf).unwrap_or(f64::NAN);
     let mut out = Vec::new();
     let (mg, u, pi, ei) = (
@@ -233,5 +233,9 @@ fn claims(suite: &Suite) -> Vec<Claim> {
         rule: "MES-G, PES and UCB mean R_T ≤ best mean + 1 SD of the best".into(),
         pass: cg <= best.0 + tol && cu <= best.0 + tol && cp <= best.0 + tol,
     });
-    out
+    gate_all(
+        suite,
+        out,
+        &[&["MES-G", "UCB", "PI", "EI"], &labels, &labels],
+    )
 }

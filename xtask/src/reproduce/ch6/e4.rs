@@ -5,7 +5,9 @@
 
 use super::super::{sub_seed, Claim, Profile, ReproduceArgs};
 use super::common::*;
-use super::runner::{self, no_worse_claim, thesis_text, Experiment, Problem, ReportText};
+use super::runner::{
+    self, gate_all, no_worse_claim, thesis_text, ClaimRow, Experiment, Problem, ReportText,
+};
 use bo_acquisition::prelude::*;
 use bo_benchmarks::{push3_random_goal, push4_random_goal};
 use gp_core::SeArd;
@@ -23,7 +25,7 @@ const THESIS: &[(&str, [(f64, f64); 2])] = &[
     ("MES-G", [(0.61, 1.26), (0.24, 0.25)]),
 ];
 
-pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<Claim>> {
+pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<ClaimRow>> {
     // (repeats = goals, iterations, candidates, recommendation period, 4-D initial points)
     let (repeats, iterations, candidates, rec_every, n_init4) = match args.profile {
         Profile::Smoke => (1, 3, 200, 1, 5),
@@ -145,6 +147,17 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<Claim>> {
         rule: "min(MES-G, MES-R) mean R_t ≤ PI's at t = T/2 [A]".into(),
         pass: mes_half <= at_half("PI"),
     });
+    let claims = gate_all(
+        &run.suite,
+        claims,
+        &[
+            &["MES-G", "UCB", "PI", "EI"],
+            &["PI", "UCB"],
+            &all,
+            &all,
+            &["MES-G", "MES-R", "PI"],
+        ],
+    );
     let setting = format!(
         "kitchen-sim pushing worlds (rapier2d) through bo-benchmarks' adapters; one random goal \
          per repeat ({repeats} goals), noisy execution (the task's velocity noise), f* = 5. \

@@ -9,7 +9,7 @@
 
 use super::super::{sub_seed, Claim, Profile, ReproduceArgs};
 use super::common::*;
-use super::runner::{self, Experiment, Problem, ReportText};
+use super::runner::{self, gate_all, ClaimRow, Experiment, Problem, ReportText};
 use bo_acquisition::prelude::*;
 use bo_acquisition::{AdditiveModel, StructureLearning};
 use bo_benchmarks::synthetic::{AdditiveDrawConfig, AdditiveGpDraw, ComponentKernel};
@@ -61,7 +61,7 @@ pub(super) fn additive_config(
     c
 }
 
-pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<Claim>> {
+pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<ClaimRow>> {
     use rayon::prelude::*;
     let (dims, repeats, iterations, candidates, n_support): (Vec<usize>, _, _, _, _) =
         match args.profile {
@@ -205,6 +205,8 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<Claim>> {
         rule: "lowest mean r_T per d is the thesis' method".into(),
         pass: (0..dims.len()).all(|p| best_at(p) == expect(dims[p])),
     });
+    let labels = METHODS.map(|(l, _)| l);
+    let claims = gate_all(suite, claims, &[&labels, &labels, &labels]);
     let groups: Vec<String> = draws
         .iter()
         .zip(&dims)

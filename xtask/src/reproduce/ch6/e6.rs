@@ -9,7 +9,7 @@
 use super::super::{sub_seed, Claim, Profile, ReproduceArgs};
 use super::common::*;
 use super::e5::{additive_config, METHODS};
-use super::runner::{self, Experiment, Problem, ReportText};
+use super::runner::{self, gate_all, ClaimRow, Experiment, Problem, ReportText};
 use bo_acquisition::prelude::*;
 use gp_core::{learn_structure_random, StructureBounds, StructureHypers};
 use std::sync::Arc;
@@ -51,7 +51,7 @@ fn s_random(
     })
 }
 
-pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<Claim>> {
+pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<ClaimRow>> {
     use rayon::prelude::*;
     // (repeats, iterations, candidates, S-random points, S-random candidates)
     let (repeats, iterations, candidates, n_points, n_structs) = match args.profile {
@@ -108,6 +108,8 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<Claim>> {
             .into(),
         pass: g <= ucb + ucb_sd && r <= ucb + ucb_sd,
     }];
+    let labels = METHODS.map(|(l, _)| l);
+    let claims = gate_all(&run.suite, claims, &[&labels]);
     let structures: String = learnt
         .iter()
         .enumerate()

@@ -50,10 +50,22 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Outcome> {
         None | Some("all") => EXPERIMENTS.iter().map(|(e, _)| e.to_string()).collect(),
         Some(list) => list.split(',').map(|s| s.trim().to_lowercase()).collect(),
     };
+    if let Some(filter) = args.method_filter() {
+        check_filter(&wanted, &filter)?;
+    }
+    if args.repeats == Some(0) {
+        anyhow::bail!("--repeats must be at least 1");
+    }
+    if let Some(other) = wanted
+        .iter()
+        .find(|e| args.repeats.is_some() && !["e1", "e2"].contains(&e.as_str()))
+    {
+        anyhow::bail!("--repeats is honoured by ch6 e1 and e2 only, not {other}");
+    }
     let mut outcome = Outcome::default();
     for exp in &wanted {
-        let claims = match exp.as_str() {
-            "e0" => e0::run(args)?,
+        let rows = match exp.as_str() {
+            "e0" => e0::run(args)?.into_iter().map(|c| (c, None)).collect(),
             "e1" => e1::run(args)?,
             "e2" => e2::run(args)?,
             "e3" => e3::run(args)?,
@@ -69,10 +81,61 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Outcome> {
                     .join(", ")
             ),
         };
+        let claims = runner::checked(&rows);
         super::print_claims(&args.out.join("ch6").join(exp), &claims);
+        for (c, why) in &rows {
+            if let Some(why) = why {
+                println!("  [NOT RUN] {} — {why}", c.claim);
+            }
+        }
         outcome.claims.extend(claims);
     }
     Ok(outcome)
+}
+
+/// The method rows of experiment `exp` (none for E0, which runs no BO).
+fn method_labels(exp: &str) -> Vec<String> {
+    let specs = match exp {
+        "e1" => e1::methods(),
+        "e2" | "e3" => common::table_methods(bo_acquisition::prelude::EstTarget::Estimate),
+        "e4" => common::table_methods(bo_acquisition::prelude::EstTarget::Known(5.0)),
+        "e5" | "e6" => e5::METHODS
+            .iter()
+            .map(|(l, m)| common::run_spec(l, *m))
+            .collect(),
+        _ => Vec::new(),
+    };
+    specs.iter().map(|m| m.label().to_string()).collect()
+}
+
+/// `--methods`: every label must be a row of at least one of the experiments `wanted`, and
+/// the filter must not be empty; the error names the label and lists the valid ones.
+fn check_filter(wanted: &[String], filter: &[String]) -> anyhow::Result<()> {
+    let mut valid: Vec<String> = Vec::new();
+    for exp in wanted {
+        for l in method_labels(exp) {
+            if !valid.contains(&l) {
+                valid.push(l);
+            }
+        }
+    }
+    if filter.is_empty() {
+        anyhow::bail!(
+            "--methods names no method; valid rows of {}: {}",
+            wanted.join(", "),
+            valid.join(", ")
+        );
+    }
+    for l in filter {
+        if !valid.contains(l) {
+            anyhow::bail!(
+                "unknown method {l:?} for --methods (ch6 {}); valid rows: {}",
+                wanted.join(", "),
+                valid.join(", ")
+            );
+        }
+    }
+    Ok(())
 }
 
 /// The ch. 6 profile knobs.
@@ -84,13 +147,16 @@ pub(crate) fn is_smoke(p: Profile) -> bool {
 mod tests {
     use super::*;
 
-    /// A test-sized E1 (one draw, two iterations, 60 candidates, the cheap rows including PES 1
-    /// and ES) through the shared runner: every artefact is written (log with one line per
-    /// run and iteration, tables, figures, report with a verdict per claim), PES/ES ran rather
-    /// than "not run", and the per-selection and per-tell times are recorded.
+    /// A test-sized E1 (one draw, two iterations, 60 candidates) through the shared runner
+    /// with `--methods` naming the cheap rows including PES 1 and ES: every artefact is
+    /// written (log with one line per run and iteration of the named rows only, every table
+    /// row, figures), PES/ES ran rather than "not run", the per-selection and per-tell times
+    /// are recorded, the report lists the rows run and left out, and each claim is checked
+    /// exactly when every row it needs ran (the others say NOT RUN and name a missing row).
     #[test]
     fn tiny_e1_runs_the_runner_and_writes_every_artefact() {
         let out = std::env::temp_dir().join(format!("sp-ch6-tiny-{}", std::process::id()));
+        let only = ["UCB", "EI", "PES 1", "ES", "MES-G 100", "MES-G 1"];
         let args = ReproduceArgs {
             chapter: "ch6".into(),
             profile: Profile::Smoke,
@@ -98,8 +164,9 @@ mod tests {
             seed: 11,
             out: out.clone(),
             quiet: true,
+            methods: Some(only.join(", ")),
+            repeats: None,
         };
-        let only = vec!["UCB", "EI", "PES 1", "ES", "MES-R 1", "MES-G 1"];
         let settings = e1::Settings {
             repeats: 1,
             budget: common::Budget {
@@ -109,23 +176,56 @@ mod tests {
             },
             n_features: 200,
             grid: 9,
-            only: Some(only.clone()),
         };
-        let claims = e1::run_with(&args, settings).expect("tiny E1");
-        assert!(claims.len() >= 10, "{} claims", claims.len());
+        let rows = e1::run_with(&args, settings).expect("tiny E1");
+        assert!(rows.len() >= 10, "{} claims", rows.len());
         let dir = out.join("ch6").join("e1");
         for fig in ["fig6-2.png", "fig6-2-k-sensitivity.png"] {
             let png = std::fs::metadata(dir.join(fig)).expect("figure written");
             assert!(png.len() > 5_000, "{fig}: {} bytes", png.len());
         }
         let report = std::fs::read_to_string(dir.join("report.md")).expect("report");
-        assert!(report.contains("| PASS |") || report.contains("| FAIL |"));
         assert!(report.contains("master seed `11`"));
+        assert!(report.contains("--methods 'UCB, EI, PES 1, ES, MES-G 100, MES-G 1'"));
         let summary = std::fs::read_to_string(dir.join("summary.csv")).expect("summary.csv");
-        // Header + the 6 rows asked for.
-        assert_eq!(summary.lines().count(), 1 + only.len(), "{summary}");
+        // Header + every row of Table 6.1; the rows left out say so.
+        let all = e1::methods();
+        assert_eq!(summary.lines().count(), 1 + all.len(), "{summary}");
+        for m in &all {
+            let line = summary
+                .lines()
+                .find(|l| l.starts_with(&format!("{},", m.label())))
+                .unwrap_or_else(|| panic!("{} missing: {summary}", m.label()));
+            assert_eq!(
+                line.contains("not run"),
+                !only.contains(&m.label()),
+                "{line}"
+            );
+        }
+        let left_out: Vec<&str> = all
+            .iter()
+            .map(|m| m.label())
+            .filter(|l| !only.contains(l))
+            .collect();
+        assert!(
+            report.contains(&format!(
+                "**Methods run:** {}. **Left out by `--methods`:** {}.",
+                all.iter()
+                    .map(|m| m.label())
+                    .filter(|l| only.contains(l))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                left_out.join(", ")
+            )),
+            "{report}"
+        );
         let log = std::fs::read_to_string(dir.join("runs.jsonl")).expect("runs.jsonl");
-        assert_eq!(log.lines().count(), only.len() * 2);
+        let n_ran = if cfg!(feature = "entropy-baselines") {
+            only.len()
+        } else {
+            only.len() - 2
+        };
+        assert_eq!(log.lines().count(), n_ran * 2);
         let mut methods = std::collections::BTreeSet::new();
         for line in log.lines() {
             let v: serde_json::Value = serde_json::from_str(line).expect("JSON line");
@@ -134,14 +234,67 @@ mod tests {
             methods.insert(v["method"].as_str().expect("method").to_string());
         }
         if cfg!(feature = "entropy-baselines") {
-            assert!(
-                methods.contains("PES 1") && methods.contains("ES"),
-                "{methods:?}"
-            );
+            let want: std::collections::BTreeSet<String> =
+                only.iter().map(|s| s.to_string()).collect();
+            assert_eq!(methods, want);
             assert!(!report.contains("**Not run:**"), "PES/ES must have run");
         } else {
             assert!(report.contains("**Not run:**"));
         }
+        // Every claim whose rows all ran has a verdict; the others are NOT RUN in the report
+        // and absent from claims.json. Which rows a claim needs is read off its rule/ours text
+        // independently of the gating code: the ratio claims name their two rows.
+        let line_of = |claim: &str| {
+            report
+                .lines()
+                .find(|l| l.starts_with(&format!("| {claim} |")))
+                .unwrap_or_else(|| panic!("{claim} missing: {report}"))
+                .to_string()
+        };
+        let ran_both = cfg!(feature = "entropy-baselines");
+        for (claim, verdict) in [
+            ("Table 6.1: MES-G(100)/EI", true),
+            ("Table 6.1: MES-G(100)/MES-G(1)", true),
+            ("Table 6.1: ES ≫ MES-G (ES/MES-G(100))", ran_both),
+            (
+                "Table 6.1: MES-R(100)/MES-R(1) (roughly linear in K)",
+                false,
+            ),
+            ("Table 6.1: EST/PI (EST has the extra m̂ integral)", false),
+            ("E1: PES gets worse as K goes 100 → 10 → 1", false),
+            ("E1: MES has the best simple regret", false),
+            (
+                "E1: MES-G with K = 1 or 10 stays near its K = 100 curve",
+                false,
+            ),
+        ] {
+            let line = line_of(claim);
+            if verdict {
+                assert!(
+                    line.ends_with("| PASS |") || line.ends_with("| FAIL |"),
+                    "{line}"
+                );
+            } else {
+                assert!(line.ends_with("| NOT RUN |"), "{line}");
+                assert!(line.contains("not run: needs "), "{line}");
+                if ran_both || !claim.contains("ES ≫") {
+                    assert!(line.contains("left out by `--methods`"), "{line}");
+                }
+            }
+        }
+        let json: Vec<serde_json::Value> =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("claims.json")).unwrap())
+                .expect("claims.json");
+        let n_checked = rows.iter().filter(|(_, n)| n.is_none()).count();
+        assert_eq!(json.len(), n_checked);
+        assert_eq!(
+            n_checked,
+            report
+                .lines()
+                .filter(|l| l.ends_with("| PASS |") || l.ends_with("| FAIL |"))
+                .count()
+        );
+        assert!(n_checked >= 2 && n_checked < rows.len(), "{n_checked}");
         std::fs::remove_dir_all(&out).ok();
     }
 
@@ -157,6 +310,8 @@ mod tests {
             seed: 11,
             out: out.clone(),
             quiet: true,
+            methods: None,
+            repeats: None,
         };
         let outcome = run(&args).expect("ch6 smoke run");
         assert!(!outcome.claims.is_empty());
@@ -194,8 +349,45 @@ mod tests {
             seed: 1,
             out: std::env::temp_dir(),
             quiet: true,
+            methods: None,
+            repeats: None,
         };
         let e = run(&args).unwrap_err().to_string();
         assert!(e.contains("\"e9\""), "{e}");
+    }
+
+    /// An unknown `--methods` label is an error before anything runs, naming the label and
+    /// listing the rows of the experiments asked for (E2's `MES-G`, not E1's `MES-G 100`);
+    /// a label of another experiment is unknown here too, and an empty list is an error.
+    #[test]
+    fn unknown_method_label_is_an_error_listing_the_valid_ones() {
+        let out = std::env::temp_dir().join(format!("sp-ch6-badm-{}", std::process::id()));
+        let args = |exp: &str, methods: &str| ReproduceArgs {
+            chapter: "ch6".into(),
+            profile: Profile::Smoke,
+            exp: Some(exp.into()),
+            seed: 1,
+            out: out.clone(),
+            quiet: true,
+            methods: Some(methods.into()),
+            repeats: None,
+        };
+        let e = run(&args("e2", "UCB, MES-X")).unwrap_err().to_string();
+        assert!(e.contains("\"MES-X\""), "{e}");
+        for l in ["UCB", "PI", "EI", "EST", "ES", "PES", "MES-R", "MES-G"] {
+            assert!(e.contains(l), "{l}: {e}");
+        }
+        assert!(!e.contains("MES-G 100"), "{e}");
+        let e = run(&args("e2", "MES-G 100")).unwrap_err().to_string();
+        assert!(e.contains("\"MES-G 100\""), "{e}");
+        let e = run(&args("e1", "MES-G")).unwrap_err().to_string();
+        assert!(e.contains("\"MES-G\"") && e.contains("MES-G 100"), "{e}");
+        assert!(run(&args("e2", " , ")).is_err());
+        let mut ch2 = args("e2", "UCB");
+        ch2.chapter = "ch2".into();
+        let e = super::super::run(&ch2).unwrap_err().to_string();
+        assert!(e.contains("--methods"), "{e}");
+        // Nothing ran: no results folder was created.
+        assert!(!out.exists());
     }
 }

@@ -4,7 +4,7 @@
 //! the rayon pool, logs `runs.jsonl`, and writes `summary.csv`, `curves.csv`, the regret figure
 //! and `report.md` with the experiment's claims.
 
-use super::super::{experiment_dir, progress, sub_seed, write_report, Claim, ReproduceArgs};
+use super::super::{experiment_dir, progress, sub_seed, write_report_rows, Claim, ReproduceArgs};
 use super::common::*;
 use bo_acquisition::prelude::*;
 use std::path::PathBuf;
@@ -72,8 +72,11 @@ pub struct Finished {
 /// Runs every job of `exp`: initial design of problem `p`, repeat `r` from
 /// `sub_seed(master, "ch6/<exp>/init", 1000 p + r)`, observation noise from `…/noise`, the
 /// run's own random stream from `…/bo` (the same for every method of a repeat).
-pub fn run(args: &ReproduceArgs, exp: Experiment<'_>) -> anyhow::Result<Finished> {
+/// Rows of an experiment left out by `--methods` become [`MethodSpec::NotRun`] with
+/// [`LEFT_OUT`] (the labels were checked against the chapter's rows by `ch6::run`).
+pub fn run(args: &ReproduceArgs, mut exp: Experiment<'_>) -> anyhow::Result<Finished> {
     let start = Instant::now();
+    exp.methods = apply_filter(exp.methods, args.method_filter().as_deref());
     let dir = experiment_dir(args, "ch6", exp.exp)?;
     let key = |p: usize, r: usize| (p * 1000 + r) as u64;
     let tag = |what: &str| format!("ch6/{}/{what}", exp.exp);
@@ -160,7 +163,7 @@ impl Finished {
         &self,
         args: &ReproduceArgs,
         text: ReportText<'_>,
-        claims: &[Claim],
+        claims: &[ClaimRow],
     ) -> anyhow::Result<()> {
         let (header, rows) = &text.table;
         std::fs::write(self.dir.join("summary.csv"), csv_table(header, rows))?;
@@ -182,7 +185,7 @@ impl Finished {
             text.figure.0,
             self.suite.failure_notes()
         );
-        write_report(
+        write_report_rows(
             &self.dir,
             text.title,
             args,
@@ -240,4 +243,85 @@ pub fn no_worse_claim(
         rule: format!("{label} ≤ each of {}", others.join(", ")),
         pass: others.iter().all(|l| mine <= f(l)),
     }
+}
+
+/// Why a row did not run when `--methods` left it out.
+pub const LEFT_OUT: &str = "left out by `--methods`";
+
+/// `methods` with every runnable row whose label is not in `filter` turned into
+/// [`MethodSpec::NotRun`] with [`LEFT_OUT`] (`None`: all rows kept).
+pub fn apply_filter(methods: Vec<MethodSpec>, filter: Option<&[String]>) -> Vec<MethodSpec> {
+    let Some(keep) = filter else {
+        return methods;
+    };
+    methods
+        .into_iter()
+        .map(|m| match m {
+            MethodSpec::Run { ref label, .. } if !keep.iter().any(|k| k == label) => {
+                MethodSpec::NotRun {
+                    label: label.clone(),
+                    reason: LEFT_OUT.into(),
+                }
+            }
+            other => other,
+        })
+        .collect()
+}
+
+/// A claim of a report, with why it was not checked (`Some`) when a method it needs did not
+/// run; see [`super::super::write_report_rows`].
+pub type ClaimRow = (Claim, Option<String>);
+
+/// `claim` as checked when every row of `needs` ran in `suite`; otherwise "not run", naming
+/// the rows that did not run and why (left out by `--methods`, or not in this build), so that
+/// a verdict computed from a missing method's NaN never reads as PASS or FAIL.
+pub fn needs(suite: &Suite, needs: &[&str], claim: Claim) -> ClaimRow {
+    let mut missing = Vec::new();
+    let mut reasons: Vec<&str> = Vec::new();
+    for &l in needs {
+        let reason = match suite.method(l).map(|m| &suite.methods[m]) {
+            Some(MethodSpec::Run { .. }) => continue,
+            Some(MethodSpec::NotRun { reason, .. }) if reason == ENTROPY_NOT_RUN => {
+                "not in this build: feature `entropy-baselines` off"
+            }
+            Some(MethodSpec::NotRun { reason, .. }) => reason.as_str(),
+            None => "not a row of this experiment",
+        };
+        missing.push(l);
+        if !reasons.contains(&reason) {
+            reasons.push(reason);
+        }
+    }
+    if missing.is_empty() {
+        (claim, None)
+    } else {
+        let why = format!(
+            "not run: needs {} ({})",
+            missing.join(", "),
+            reasons.join("; ")
+        );
+        (claim, Some(why))
+    }
+}
+
+/// The checked claims of `rows` (what the chapter's outcome counts).
+pub fn checked(rows: &[ClaimRow]) -> Vec<Claim> {
+    rows.iter()
+        .filter(|(_, n)| n.is_none())
+        .map(|(c, _)| c.clone())
+        .collect()
+}
+
+/// [`needs`] for each claim of `claims` with the rows it needs, in order.
+pub fn gate_all(suite: &Suite, claims: Vec<Claim>, rows: &[&[&str]]) -> Vec<ClaimRow> {
+    assert_eq!(
+        claims.len(),
+        rows.len(),
+        "one list of needed rows per claim"
+    );
+    claims
+        .into_iter()
+        .zip(rows)
+        .map(|(c, r)| needs(suite, r, c))
+        .collect()
 }

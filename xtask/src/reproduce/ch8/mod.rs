@@ -445,6 +445,8 @@ mod tests {
             seed: 13,
             out: out.to_path_buf(),
             quiet: true,
+            methods: None,
+            repeats: None,
         }
     }
 
