@@ -395,21 +395,32 @@ impl<R: Score> Marginalised<'_, R> {
                 upper[c] += w * hi;
             }
         }
-        // The `top` candidates with the largest lower bounds (ties: the lower index), i.e. the
-        // first `top` of a stable sort by decreasing lower bound; found by selection, O(m).
-        let rank = |&a: &usize, &b: &usize| lower[b].total_cmp(&lower[a]).then(a.cmp(&b));
-        let mut by_lower: Vec<usize> = (0..m).collect();
-        by_lower.select_nth_unstable_by(top - 1, rank);
-        let threshold = by_lower[..top]
-            .iter()
-            .map(|&c| exact(c))
-            .fold(f64::INFINITY, f64::min);
-        // Those `top` always get their exact values (a bound rounded below its own exact value
-        // must not hide the candidate that set the threshold).
+        // The `top` candidates with the largest lower bounds and the `top` with the largest
+        // upper bounds (ties: the lower index; found by selection, O(m)) get exact values, and
+        // the threshold is the `top`-th largest of those: an attained value with at least `top`
+        // candidates at or above it, so a candidate whose upper bound is below it cannot be
+        // among the `top` best. The upper-bound picks matter when the posterior is wide and the
+        // largest lower bound belongs to a mediocre candidate (early in a run, where a
+        // lower-bound threshold alone pruned almost nothing).
+        let pick = |bound: &[f64]| -> Vec<usize> {
+            let rank = |&a: &usize, &b: &usize| bound[b].total_cmp(&bound[a]).then(a.cmp(&b));
+            let mut order: Vec<usize> = (0..m).collect();
+            order.select_nth_unstable_by(top - 1, rank);
+            order.truncate(top);
+            order
+        };
         let mut in_top = vec![false; m];
-        for &c in &by_lower[..top] {
-            in_top[c] = true;
+        let mut top_values = Vec::with_capacity(2 * top);
+        for c in pick(&lower).into_iter().chain(pick(&upper)) {
+            if !in_top[c] {
+                in_top[c] = true;
+                top_values.push(exact(c));
+            }
         }
+        top_values.sort_by(|a, b| b.total_cmp(a));
+        // Every candidate in `in_top` keeps its exact value (a bound rounded below its own exact
+        // value must not hide the candidate that set the threshold).
+        let threshold = top_values[top - 1];
         // Second stage: the rules' refined bounds, where every rule has them.
         let refine: Vec<Vec<f64>> = self.rules.iter().map(Score::refine_prep).collect();
         let refined = |c: usize| -> Option<f64> {
