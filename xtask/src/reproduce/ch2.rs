@@ -356,6 +356,7 @@ mod tests {
             quiet: true,
             methods: None,
             repeats: None,
+            latent_variance: false,
         };
         let outcome = run(&args).expect("ch2 smoke run");
         assert!(outcome.all_pass(), "{:?}", outcome.claims);

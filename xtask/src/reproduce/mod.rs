@@ -60,6 +60,12 @@ pub struct ReproduceArgs {
     /// when its budget does not fit; the report says so.
     #[arg(long)]
     pub repeats: Option<usize>,
+    /// Use the latent predictive variance `v_f` in every acquisition instead of the noisy
+    /// `v_f + σ²` of the reference code (ch6 only; an [A] variant, not the thesis protocol:
+    /// with a large fitted noise the noisy variance makes re-querying the incumbent look
+    /// worthwhile). The report says so.
+    #[arg(long)]
+    pub latent_variance: bool,
 }
 
 impl ReproduceArgs {
@@ -84,6 +90,12 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
     if args.methods.is_some() && chapters.iter().any(|c| *c != "ch6") {
         bail!(
             "--methods is a ch6 option; it cannot be used with {}",
+            args.chapter
+        );
+    }
+    if args.latent_variance && chapters.iter().any(|c| *c != "ch6") {
+        bail!(
+            "--latent-variance is a ch6 option; it cannot be used with {}",
             args.chapter
         );
     }
@@ -229,6 +241,11 @@ pub fn write_report_rows(
                 .repeats
                 .map(|r| format!(" --repeats {r}"))
                 .unwrap_or_default()
+            + if args.latent_variance {
+                " --latent-variance"
+            } else {
+                ""
+            }
     );
     md.push_str("| claim | reference | ours | rule | result |\n|---|---|---|---|---|\n");
     for (c, not_run) in claims {

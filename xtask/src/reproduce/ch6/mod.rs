@@ -166,6 +166,7 @@ mod tests {
             quiet: true,
             methods: Some(only.join(", ")),
             repeats: None,
+            latent_variance: false,
         };
         let settings = e1::Settings {
             repeats: 1,
@@ -312,6 +313,7 @@ mod tests {
             quiet: true,
             methods: None,
             repeats: None,
+            latent_variance: false,
         };
         let outcome = run(&args).expect("ch6 smoke run");
         assert!(!outcome.claims.is_empty());
@@ -351,6 +353,7 @@ mod tests {
             quiet: true,
             methods: None,
             repeats: None,
+            latent_variance: false,
         };
         let e = run(&args).unwrap_err().to_string();
         assert!(e.contains("\"e9\""), "{e}");
@@ -371,6 +374,7 @@ mod tests {
             quiet: true,
             methods: Some(methods.into()),
             repeats: None,
+            latent_variance: false,
         };
         let e = run(&args("e2", "UCB, MES-X")).unwrap_err().to_string();
         assert!(e.contains("\"MES-X\""), "{e}");
@@ -389,5 +393,47 @@ mod tests {
         assert!(e.contains("--methods"), "{e}");
         // Nothing ran: no results folder was created.
         assert!(!out.exists());
+    }
+
+    /// `--latent-variance` reaches the report (variant note, regenerate line) and is refused
+    /// outside ch6.
+    #[test]
+    fn latent_variance_is_reported_and_ch6_only() {
+        let out = std::env::temp_dir().join(format!("sp-ch6-latent-{}", std::process::id()));
+        let args = ReproduceArgs {
+            chapter: "ch6".into(),
+            profile: Profile::Smoke,
+            exp: Some("e1".into()),
+            seed: 3,
+            out: out.clone(),
+            quiet: true,
+            methods: Some("EI".into()),
+            repeats: None,
+            latent_variance: true,
+        };
+        let settings = e1::Settings {
+            repeats: 1,
+            budget: common::Budget {
+                iterations: 2,
+                candidates: 40,
+                rec_every: 1,
+            },
+            n_features: 100,
+            grid: 5,
+        };
+        e1::run_with(&args, settings).expect("tiny E1");
+        let report =
+            std::fs::read_to_string(out.join("ch6").join("e1").join("report.md")).expect("report");
+        assert!(report.contains("--latent-variance`"), "regenerate line");
+        assert!(
+            report.contains("**Variant (`--latent-variance`):**"),
+            "variant note"
+        );
+        let _ = std::fs::remove_dir_all(&out);
+        let mut ch8 = args.clone();
+        ch8.chapter = "ch8".into();
+        ch8.methods = None;
+        let e = super::super::run(&ch8).unwrap_err().to_string();
+        assert!(e.contains("--latent-variance"), "{e}");
     }
 }

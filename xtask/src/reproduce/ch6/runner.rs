@@ -113,8 +113,12 @@ pub fn run(args: &ReproduceArgs, mut exp: Experiment<'_>) -> anyhow::Result<Fini
     );
     let bo_tag = tag("bo");
     let noise_tag = tag("noise");
+    let latent = args.latent_variance;
     let config = |p: usize, r: usize, m: &Method| {
         let mut c = (exp.config)(p, r, m);
+        if latent {
+            c.mode = gp_core::VarianceMode::Latent;
+        }
         c.n_init = n_inits[p];
         c.seed = sub_seed(seed, &bo_tag, key(p, r));
         c
@@ -175,8 +179,15 @@ impl Finished {
             .filter(|p| !text.simple_only || p.1.starts_with("simple"))
             .collect();
         plot_panels(&self.dir.join(text.figure.0), &panels, text.figure.1)?;
+        let variance = if args.latent_variance {
+            "\n\n**Variant (`--latent-variance`):** every acquisition uses the latent \
+             predictive variance `v_f` instead of the reference code's noisy `v_f + σ²` (an \
+             [A] variant, not the thesis protocol)."
+        } else {
+            ""
+        };
         let body = format!(
-            "{}\n\n{}\n### {}\n\n{}\n{}\nFigure: `{}` (mean ± 1 SD over repeats).\n\n{}",
+            "{}{variance}\n\n{}\n### {}\n\n{}\n{}\nFigure: `{}` (mean ± 1 SD over repeats).\n\n{}",
             text.setting,
             not_run_notes(&self.suite.methods),
             text.table_title,

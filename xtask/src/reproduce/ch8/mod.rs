@@ -447,6 +447,7 @@ mod tests {
             quiet: true,
             methods: None,
             repeats: None,
+            latent_variance: false,
         }
     }
 
