@@ -4,6 +4,8 @@
 //! `cargo run --release -p bo-acquisition --features entropy-baselines --example profile_entropy [n] [K]`.
 //! Times are CPU (all threads) and wall.
 
+mod support;
+
 use bo_acquisition::acquisition::{mes, Ensemble};
 use bo_acquisition::max_value::{MaxValueSampler, RffMaxSampler, SampleContext};
 use bo_acquisition::optimize::{maximize, AcqOptimizerConfig};
@@ -13,35 +15,16 @@ use gp_core::{ExactGp, FitOptions, SeArd, VarianceMode};
 use rand::{Rng, SeedableRng};
 use std::time::Instant;
 
-/// CPU time of the whole process (all threads) in ns (Linux schedstat; 0 elsewhere).
-fn cpu_ns() -> u64 {
-    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
-        return 0;
-    };
-    tasks
-        .flatten()
-        .filter_map(|t| std::fs::read_to_string(t.path().join("schedstat")).ok())
-        .filter_map(|s| s.split_whitespace().next()?.parse::<u64>().ok())
-        .sum()
-}
-
 /// Runs `f`, printing its wall and CPU milliseconds under `label`.
 fn timed<T>(label: &str, f: impl FnOnce() -> T) -> T {
-    let (w, c) = (Instant::now(), cpu_ns());
+    let (w, c) = (Instant::now(), support::cpu_ns());
     let out = f();
     println!(
         "{label}: {:.1} ms wall, {:.1} ms CPU",
         w.elapsed().as_secs_f64() * 1e3,
-        (cpu_ns() - c) as f64 / 1e6
+        (support::cpu_ns() - c) as f64 / 1e6
     );
     out
-}
-
-fn objective(p: &[f64]) -> f64 {
-    p.iter()
-        .enumerate()
-        .map(|(j, &v)| 2.0 * (9.0 * v + j as f64).sin())
-        .sum()
 }
 
 fn main() {
@@ -81,7 +64,7 @@ fn main() {
         cfg.entropy.pes_features = 1000;
         let mut opt = BoOptimizer::new(spec, cfg).expect("config");
         for p in &pts {
-            opt.tell(p, objective(p)).expect("tell");
+            opt.tell(p, support::e1_objective(p)).expect("tell");
         }
         timed(&format!("{method:?} whole selection (n = {n})"), || {
             std::hint::black_box(opt.clone().ask().expect("ask"))
@@ -90,7 +73,7 @@ fn main() {
 
     // Stages.
     let x = Mat::from_fn(n, d, |i, j| pts[i][j]);
-    let y: Vec<f64> = pts.iter().map(|p| objective(p)).collect();
+    let y: Vec<f64> = pts.iter().map(|p| support::e1_objective(p)).collect();
     let gp = ExactGp::fit(kernel, x.as_ref(), &y, noise_var, FitOptions::default()).expect("fit");
     let y_max = y.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let sampler = RffMaxSampler {
@@ -110,18 +93,18 @@ fn main() {
         use bo_acquisition::Acquisition;
         let cands = bo_acquisition::optimize::uniform_points(&unit, m, &mut rng);
         let reps = 20;
-        let (w, c) = (Instant::now(), cpu_ns());
+        let (w, c) = (Instant::now(), support::cpu_ns());
         for f in fns.iter().take(reps) {
             std::hint::black_box(f.values_many(cands.as_ref()).expect("values"));
         }
-        let per = (cpu_ns() - c) as f64 / (reps * m * 1000) as f64;
+        let per = (support::cpu_ns() - c) as f64 / (reps * m * 1000) as f64;
         let wall = w.elapsed().as_secs_f64() * 1e9 / (reps * m * 1000) as f64;
         println!("RFF sample values_many: {per:.2} ns CPU ({wall:.2} ns wall) per point·feature");
-        let (w, c) = (Instant::now(), cpu_ns());
+        let (w, c) = (Instant::now(), support::cpu_ns());
         for f in fns.iter().take(reps) {
             std::hint::black_box(f.sample.value_many(cands.as_ref()).expect("values"));
         }
-        let per = (cpu_ns() - c) as f64 / (reps * m * 1000) as f64;
+        let per = (support::cpu_ns() - c) as f64 / (reps * m * 1000) as f64;
         let wall = w.elapsed().as_secs_f64() * 1e9 / (reps * m * 1000) as f64;
         println!(
             "gp-core RffSample::value_many: {per:.2} ns CPU ({wall:.2} ns wall) per point·feature"

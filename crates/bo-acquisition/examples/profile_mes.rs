@@ -10,6 +10,8 @@
 //! Every time is the minimum over `reps` repetitions (CPU time of all threads and wall time),
 //! which is what survives a shared machine.
 
+mod support;
+
 use bo_acquisition::acquisition::{ei, mes, Acquisition, Ensemble};
 use bo_acquisition::max_value::MeanFieldCdf;
 use bo_acquisition::optimize::{maximize, maximize_from_candidates, uniform_points};
@@ -19,26 +21,14 @@ use gp_core::{ExactGp, FitOptions, SeArd, Surrogate};
 use rand::{Rng, SeedableRng};
 use std::time::Instant;
 
-/// CPU time of the whole process (all threads) in ns (Linux schedstat; 0 elsewhere).
-fn cpu_ns() -> u64 {
-    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
-        return 0;
-    };
-    tasks
-        .flatten()
-        .filter_map(|t| std::fs::read_to_string(t.path().join("schedstat")).ok())
-        .filter_map(|s| s.split_whitespace().next()?.parse::<u64>().ok())
-        .sum()
-}
-
 /// Minimum (wall ms, CPU ms) of `reps` runs of `f`.
 fn min_time(reps: usize, mut f: impl FnMut()) -> (f64, f64) {
     let (mut wall, mut cpu) = (f64::INFINITY, f64::INFINITY);
     for _ in 0..reps {
-        let (w, c) = (Instant::now(), cpu_ns());
+        let (w, c) = (Instant::now(), support::cpu_ns());
         f();
         wall = wall.min(w.elapsed().as_secs_f64() * 1e3);
-        cpu = cpu.min((cpu_ns() - c) as f64 / 1e6);
+        cpu = cpu.min((support::cpu_ns() - c) as f64 / 1e6);
     }
     (wall, cpu)
 }
@@ -60,13 +50,6 @@ fn bench_objective(x: &[f64]) -> f64 {
         .sum()
 }
 
-fn e1_objective(p: &[f64]) -> f64 {
-    p.iter()
-        .enumerate()
-        .map(|(j, &v)| 2.0 * (9.0 * v + j as f64).sin())
-        .sum()
-}
-
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let which = args.first().map(String::as_str).unwrap_or("bench");
@@ -78,7 +61,7 @@ fn main() {
             m: 1000,
             kernel: SeArd::isotropic(5.0, 0.0625, 3).expect("kernel"),
             noise_var: 1e-4,
-            objective: e1_objective,
+            objective: support::e1_objective,
             seed: 13,
         },
         _ => Size {

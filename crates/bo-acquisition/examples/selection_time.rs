@@ -4,6 +4,8 @@
 //! `cargo run --release -p bo-acquisition --example selection_time [--features entropy-baselines]`.
 //! (The criterion version is `benches/benches/acquisition.rs`.)
 
+mod support;
+
 use bo_acquisition::acquisition::{mes, Ensemble};
 use bo_acquisition::max_value::{GumbelSampler, MeanFieldCdf};
 use bo_acquisition::optimize::{maximize, uniform_points, AcqOptimizerConfig};
@@ -12,19 +14,6 @@ use faer::Mat;
 use gp_core::{ExactGp, FitOptions, SeArd, VarianceMode};
 use rand::{Rng, SeedableRng};
 use std::time::Instant;
-
-/// CPU time of the whole process (all threads) in ns, from `/proc/self/task/*/schedstat`
-/// (Linux; 0 elsewhere): on a loaded machine it tracks the work done, which wall time does not.
-fn cpu_ns() -> u64 {
-    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
-        return 0;
-    };
-    tasks
-        .flatten()
-        .filter_map(|t| std::fs::read_to_string(t.path().join("schedstat")).ok())
-        .filter_map(|s| s.split_whitespace().next()?.parse::<u64>().ok())
-        .sum()
-}
 
 fn objective(p: &[f64]) -> f64 {
     p.iter()
@@ -62,13 +51,13 @@ fn main() {
         }
         let reps = if method.is_entropy_baseline() { 1 } else { 10 };
         let start = Instant::now();
-        let cpu0 = cpu_ns();
+        let cpu0 = support::cpu_ns();
         for _ in 0..reps {
             let mut o = opt.clone();
             std::hint::black_box(o.ask().expect("ask"));
         }
         let ms = start.elapsed().as_secs_f64() * 1e3 / reps as f64;
-        let cpu_ms = (cpu_ns() - cpu0) as f64 / 1e6 / reps as f64;
+        let cpu_ms = (support::cpu_ns() - cpu0) as f64 / 1e6 / reps as f64;
         println!("{method:?}: {ms:.1} ms wall, {cpu_ms:.1} ms CPU per selection");
     }
 
@@ -76,25 +65,25 @@ fn main() {
     let x = Mat::from_fn(50, d, |i, j| pts[i][j]);
     let y: Vec<f64> = pts.iter().map(|p| objective(p)).collect();
     let kernel = SeArd::isotropic(1.0, 0.3, d).expect("kernel");
-    let t = cpu_ns();
+    let t = support::cpu_ns();
     let gp = ExactGp::fit(kernel, x.as_ref(), &y, 1e-3, FitOptions::default()).expect("fit");
-    let t_fit = cpu_ns() - t;
+    let t_fit = support::cpu_ns() - t;
     let unit = vec![(0.0, 1.0); d];
     let cands = uniform_points(&unit, 10_000, &mut rng);
     let y_max = y.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let t = cpu_ns();
+    let t = support::cpu_ns();
     let cdf = MeanFieldCdf::from_model(&gp, VarianceMode::Noisy, cands.as_ref()).expect("cdf");
-    let t_cdf = cpu_ns() - t;
-    let t = cpu_ns();
+    let t_cdf = support::cpu_ns() - t;
+    let t = support::cpu_ns();
     let sampler = GumbelSampler::default();
     let samples = sampler
         .sample_cdf(&cdf, y_max, 100, &mut rng)
         .expect("samples");
-    let t_gumbel = cpu_ns() - t;
+    let t_gumbel = support::cpu_ns() - t;
     let acq = mes(Ensemble::single(&gp, VarianceMode::Noisy), vec![samples]).expect("mes");
-    let t = cpu_ns();
+    let t = support::cpu_ns();
     let best = maximize(&acq, &unit, &[], &AcqOptimizerConfig::default(), &mut rng).expect("max");
-    let t_max = cpu_ns() - t;
+    let t_max = support::cpu_ns() - t;
     std::hint::black_box(best);
     println!(
         "MES-G(100) stages (CPU): GP fit {:.2} ms, mean-field CDF moments {:.2} ms, Gumbel fit \
