@@ -67,6 +67,34 @@ fn fmt_time(s: Option<f64>) -> String {
     }
 }
 
+/// `(GHz, f64 flops per cycle per core, GFLOP/s)` from the first `cpu MHz` and the SIMD flags
+/// of /proc/cpuinfo: two FMA pipes per core, 8 lanes with AVX-512, 4 with AVX2 + FMA, 2
+/// otherwise (so 32, 16 or 8 flops per cycle). `None` where /proc/cpuinfo says nothing.
+/// The clock is the one the kernel reports (no turbo), so this is the sustained peak of a
+/// machine that does not boost, as virtual machines often do not.
+fn hardware_peak_gflops(cores: usize) -> Option<(f64, usize, f64)> {
+    let info = std::fs::read_to_string("/proc/cpuinfo").ok()?;
+    let field = |name: &str| {
+        info.lines()
+            .find(|l| l.starts_with(name))
+            .and_then(|l| l.split(':').nth(1))
+            .map(|v| v.trim().to_string())
+    };
+    let mhz: f64 = field("cpu MHz")?.parse().ok()?;
+    let flags = field("flags").unwrap_or_default();
+    let has = |f: &str| flags.split_whitespace().any(|x| x == f);
+    let lanes = if has("avx512f") {
+        8
+    } else if has("avx2") && has("fma") {
+        4
+    } else {
+        2
+    };
+    let per_cycle = 2 * 2 * lanes;
+    let ghz = mhz / 1e3;
+    Some((ghz, per_cycle, cores as f64 * ghz * per_cycle as f64))
+}
+
 fn render() -> anyhow::Result<String> {
     let host = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
@@ -101,6 +129,16 @@ fn render() -> anyhow::Result<String> {
     md.push_str(&format!(
         "\nThe GEMM rate, {peak:.1} GFLOP/s, is the yardstick below (\"% of GEMM\").\n\n"
     ));
+    let hw_peak = hardware_peak_gflops(cores);
+    if let Some((ghz, per_cycle, hw)) = hw_peak {
+        md.push_str(&format!(
+            "Hardware peak from /proc/cpuinfo: {cores} cores × {ghz:.2} GHz × {per_cycle} f64 \
+             flops per cycle (two FMA pipes of {} lanes) = {hw:.1} GFLOP/s, so the GEMM runs at \
+             {:.0}% of the peak.\n\n",
+            per_cycle / 4,
+            100.0 * peak / hw
+        ));
+    }
 
     // Fit + predict: the issue's headline numbers.
     md.push_str(
@@ -132,6 +170,22 @@ fn render() -> anyhow::Result<String> {
                 .unwrap_or_default(),
             if n == 4000 { "≤ 1.8 s" } else { "" },
         ));
+    }
+    {
+        let nf = 4000f64;
+        let (m, d) = (10_000f64, 10f64);
+        let flop = nf * nf * d + nf.powi(3) / 3.0 + 2.0 * m * nf * d + nf * nf * m + 2.0 * m * nf;
+        let mut line = format!(
+            "\nThe n = 4000 target of 1.8 s needs {:.0} GFLOP/s sustained; at this machine's \
+             GEMM rate the work takes at least {:.2} s",
+            flop / 1.8 / 1e9,
+            flop / peak.max(1e-9) / 1e9
+        );
+        if let Some((_, _, hw)) = hw_peak {
+            line += &format!(" ({:.2} s at the hardware peak)", flop / hw / 1e9);
+        }
+        md.push_str(&line);
+        md.push_str(".\n");
     }
     md.push_str(
         "\n| Cholesky n | time | GFLOP (n³/3) | GFLOP/s | % of GEMM |\n|---|---|---|---|---|\n",

@@ -356,6 +356,7 @@ impl<K: Kernel> ExactGp<K> {
             self.chol(),
             &self.alpha,
             self.noise_var,
+            None,
             w.as_mut(),
             &mut scratch,
             par,
@@ -810,6 +811,9 @@ pub(crate) struct LmlWorkspace {
     /// `K_y⁻¹ ỹ` of the factor in `gram` (set by [`lml_in`]).
     alpha: Vec<f64>,
     w: Mat<f64>,
+    /// A copy of `K(X, X)` (lower triangle) from the last [`lml_in`], kept only for kernels
+    /// whose gradient contraction reads it ([`Kernel::contract_uses_gram`]); 0×0 otherwise.
+    kernel_gram: Mat<f64>,
     scratch: MemBuffer,
     par: Par,
 }
@@ -822,6 +826,7 @@ impl LmlWorkspace {
             gram: Mat::zeros(n, n),
             alpha: vec![0.0; n],
             w: Mat::zeros(n, n),
+            kernel_gram: Mat::zeros(0, 0),
             scratch: MemBuffer::new(inverse_scratch::<f64>(n, par)),
             par,
         }
@@ -858,7 +863,15 @@ pub(crate) fn lml_in<K: Kernel>(
     if ws.gram.nrows() != n {
         *ws = LmlWorkspace::new(n, ws.par);
     }
-    factorize_into(kernel, x, noise_var, policy, ws.gram.as_mut())?;
+    let keep = if kernel.contract_uses_gram() {
+        if ws.kernel_gram.nrows() != n {
+            ws.kernel_gram = Mat::zeros(n, n);
+        }
+        Some(ws.kernel_gram.as_mut())
+    } else {
+        None
+    };
+    factorize_into(kernel, x, noise_var, policy, ws.gram.as_mut(), keep)?;
     let chol = ws.gram.as_ref();
     let (_, alpha) = cho_solve(chol, ys);
     let fit: f64 = ys.iter().zip(&alpha).map(|(y, a)| y * a).sum();
@@ -874,12 +887,14 @@ pub(crate) fn lml_grad_in<K: Kernel>(
     x: MatRef<'_, f64>,
     ws: &mut LmlWorkspace,
 ) -> Vec<f64> {
+    let kernel_gram = (ws.kernel_gram.nrows() == x.nrows()).then(|| ws.kernel_gram.as_ref());
     lml_grad_from_factor(
         kernel,
         x,
         ws.gram.as_ref(),
         &ws.alpha,
         noise_var,
+        kernel_gram,
         ws.w.as_mut(),
         &mut ws.scratch,
         ws.par,
@@ -971,7 +986,7 @@ fn factorize<K: Kernel>(
     let n = x.nrows();
     let mut buf = Mat::zeros(n + spare, n + spare);
     let gram = buf.as_mut().submatrix_mut(0, 0, n, n);
-    let jitter = factorize_into(kernel, x, noise_var, policy, gram)?;
+    let jitter = factorize_into(kernel, x, noise_var, policy, gram, None)?;
     let (beta, alpha) = cho_solve(buf.as_ref().submatrix(0, 0, n, n), ys);
     Ok(Factor {
         chol: buf,
@@ -982,16 +997,26 @@ fn factorize<K: Kernel>(
 }
 
 /// Gram + noise into `gram` (n×n), the duplicate check, and the jittered Cholesky in place;
-/// returns the jitter.
+/// returns the jitter. With `keep`, the lower triangle of the noise-free `K(X, X)` is also
+/// copied there (for [`Kernel::gram_grad_contract_given_gram`]).
 fn factorize_into<K: Kernel>(
     kernel: &K,
     x: MatRef<'_, f64>,
     noise_var: f64,
     policy: &JitterPolicy,
     mut gram: MatMut<'_, f64>,
+    keep: Option<MatMut<'_, f64>>,
 ) -> Result<f64> {
     let n = x.nrows();
     fill_gram_lower(kernel, x, gram.rb_mut());
+    if let Some(mut keep) = keep {
+        for j in 0..n {
+            keep.rb_mut()
+                .col_mut(j)
+                .subrows_mut(j, n - j)
+                .copy_from(gram.rb().col(j).subrows(j, n - j));
+        }
+    }
     let mean_prior_var = (0..n).map(|i| gram[(i, i)]).sum::<f64>() / n as f64;
     if noise_var <= NOISELESS_REL * mean_prior_var {
         if let Some((first, second)) = find_duplicate_rows(x) {
@@ -1066,6 +1091,7 @@ fn lml_grad_from_factor<K: Kernel>(
     chol: MatRef<'_, f64>,
     alpha: &[f64],
     noise_var: f64,
+    kernel_gram: Option<MatRef<'_, f64>>,
     mut w: MatMut<'_, f64>,
     scratch: &mut MemBuffer,
     par: Par,
@@ -1087,8 +1113,11 @@ fn lml_grad_from_factor<K: Kernel>(
         }
         trace += col[0];
     }
-    mirror_lower_to_upper(w.rb_mut());
-    let mut grad = kernel.gram_grad_contract(x, w.rb());
+    let given_gram = kernel_gram.and_then(|g| kernel.gram_grad_contract_given_gram(x, w.rb(), g));
+    let mut grad = given_gram.unwrap_or_else(|| {
+        mirror_lower_to_upper(w.rb_mut());
+        kernel.gram_grad_contract(x, w.rb())
+    });
     for g in &mut grad {
         *g *= 0.5;
     }

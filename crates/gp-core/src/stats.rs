@@ -2,13 +2,13 @@
 //!
 //! MES and EST evaluate `log Ψ(γ)` and the inverse Mills ratio `ψ(γ)/Ψ(γ)` at very negative `γ`
 //! (points far below the sampled maximum). The naive quotient underflows to `0/0` near
-//! `γ ≈ −38`; these versions switch to the asymptotic series there.
+//! `γ ≈ −38`; below `−30` these versions use Laplace's continued fraction for Mills' ratio.
 
 use std::f64::consts::{FRAC_1_SQRT_2, PI};
 
 const LN_SQRT_2PI: f64 = 0.918_938_533_204_672_8;
-/// Below this argument the tail series replaces `erfc` (where `erfc` still has full relative
-/// accuracy, so the switch is seamless).
+/// Below this argument the continued fraction replaces `erfc` (where `erfc` still has full
+/// relative accuracy, so the switch is seamless).
 const TAIL: f64 = -30.0;
 
 /// Standard normal density `ψ(u)`.
@@ -31,17 +31,27 @@ pub fn norm_sf(u: f64) -> f64 {
     0.5 * libm::erfc(u * FRAC_1_SQRT_2)
 }
 
-/// The bracket `1 − 1/u² + 3/u⁴ − 15/u⁶ + 105/u⁸` of the Mills-ratio series, so that
-/// `Ψ(u) ≈ ψ(u)/(−u) · series(u)` for `u ≪ 0` (relative error below 1e-13 for `u < −30`).
-fn tail_series(u: f64) -> f64 {
-    let z = 1.0 / (u * u);
-    1.0 - z * (1.0 - z * (3.0 - z * (15.0 - z * 105.0)))
+/// Terms of the continued fraction in [`tail_cf`]: at `t ≥ 30` the truncation error after
+/// 24 terms is far below one ulp (the tests compare with 400 terms).
+const TAIL_CF_TERMS: usize = 24;
+
+/// `1/R(t)` for `t = −u > 0`, where `R(t) = Q(t)/ψ(t)` is Mills' ratio, by Laplace's continued
+/// fraction `R(t) = 1/(t + 1/(t + 2/(t + 3/(t + …))))` evaluated from the back. For `u ≪ 0`,
+/// `Ψ(u) = Q(−u) = ψ(u) R(−u)`, so this is the inverse Mills ratio `ψ(u)/Ψ(u)` without forming
+/// `ψ` or `Ψ`, which underflow near `u ≈ −38`.
+fn tail_cf(u: f64) -> f64 {
+    let t = -u;
+    let mut f = t;
+    for k in (1..=TAIL_CF_TERMS).rev() {
+        f = t + k as f64 / f;
+    }
+    f
 }
 
 /// `log Ψ(u)`, finite for every finite `u` (no underflow to `−∞` in the lower tail).
 pub fn log_norm_cdf(u: f64) -> f64 {
     if u < TAIL {
-        log_norm_pdf(u) - (-u).ln() + tail_series(u).ln()
+        log_norm_pdf(u) - tail_cf(u).ln()
     } else if u > 5.0 {
         // Ψ is within 3e-7 of 1: use log1p of the small upper tail.
         (-norm_sf(u)).ln_1p()
@@ -53,7 +63,7 @@ pub fn log_norm_cdf(u: f64) -> f64 {
 /// Inverse Mills ratio `ψ(u)/Ψ(u)`, stable for `u ≪ 0` (where it behaves like `−u`).
 pub fn inv_mills(u: f64) -> f64 {
     if u < TAIL {
-        -u / tail_series(u)
+        tail_cf(u)
     } else {
         norm_pdf(u) / norm_cdf(u)
     }
@@ -152,6 +162,39 @@ mod tests {
         let u: f64 = -1e3;
         assert!((log_norm_cdf(u) / -500_007.826_694_812_2 - 1.0).abs() < 1e-14);
         assert!(log_norm_cdf(-1e150).is_finite() || log_norm_cdf(-1e150) == f64::NEG_INFINITY);
+    }
+
+    /// Laplace's continued fraction against mpmath (40 digits) below the switch, and converged:
+    /// 400 terms change nothing. (The asymptotic series with terms to `u⁻⁸` used before was
+    /// off by 1.4e-12 at `u = −30`.)
+    #[test]
+    #[allow(clippy::excessive_precision)] // mpmath reference values, kept verbatim
+    fn tail_continued_fraction_matches_mpmath() {
+        let rel = |a: f64, b: f64| (a / b - 1.0).abs();
+        for (u, mills, log_cdf) in [
+            (-30.5, 30.532_716_770_660_158_05, -469.462_737_322_912_114_4),
+            (-37.0, 37.026_987_686_126_990_10, -689.030_585_576_890_593_6),
+            (-50.0, 50.019_984_031_905_639_81, -1_254.831_361_139_419_901),
+            (
+                -1000.0,
+                1_000.000_999_998_000_01,
+                -500_007.826_694_812_184_3,
+            ),
+        ] {
+            assert!(
+                rel(inv_mills(u), mills) < 4e-16,
+                "λ({u}) = {}",
+                inv_mills(u)
+            );
+            assert!(rel(log_norm_cdf(u), log_cdf) < 4e-16, "log Ψ({u})");
+            let mut long = -u;
+            for k in (1..=400).rev() {
+                long = -u + k as f64 / long;
+            }
+            assert_eq!(tail_cf(u), long, "not converged at {u}");
+        }
+        // Above the switch erfc carries the ratio: within 2e-13 of mpmath at u = −30.
+        assert!(rel(inv_mills(-30.0), 30.033_259_667_433_677_04) < 2e-13);
     }
 
     #[test]

@@ -181,14 +181,33 @@ fn check_contract_shifted<K: Kernel>(k: &K, symmetric: bool, shift: f64, seed: u
             }
         }
     }
-    assert_eq!(got.len(), np);
-    for p in 0..np {
-        assert!(
-            (got[p] - want[p]).abs() <= 1e-10 * (1.0 + scale[p]),
-            "{k:?}: contract[{p}] = {} vs brute force {}",
-            got[p],
-            want[p]
-        );
+    let check = |form: &str, got: &[f64]| {
+        assert_eq!(got.len(), np);
+        for p in 0..np {
+            assert!(
+                (got[p] - want[p]).abs() <= 1e-10 * (1.0 + scale[p]),
+                "{k:?}: {form} contract[{p}] = {} vs brute force {}",
+                got[p],
+                want[p]
+            );
+        }
+    };
+    check("pairwise", &got);
+    // The given-Gram form reads only the lower triangles: garbage above the diagonal of both
+    // matrices must not matter.
+    if symmetric && k.contract_uses_gram() {
+        let mut w_lower = w.clone();
+        let mut gram = k.gram(x.as_ref());
+        for j in 0..n {
+            for i in 0..j {
+                w_lower[(i, j)] = f64::NAN;
+                gram[(i, j)] = f64::NAN;
+            }
+        }
+        let given = k
+            .gram_grad_contract_given_gram(x.as_ref(), w_lower.as_ref(), gram.as_ref())
+            .expect("contract_uses_gram promises the given-Gram form");
+        check("given-Gram", &given);
     }
 }
 
@@ -244,6 +263,8 @@ fn gram_grad_contract_equals_brute_force() {
     // Typed (non-AnyKernel) SE-ARD at the ML-II size of interest (d = 6).
     let se = SeArd::new(2.0, vec![0.2, 0.4, 0.3, 0.9, 0.5, 0.7]).unwrap();
     check_contract(&se, true, 70);
+    // Its given-Gram form on inputs offset by 1e3 (uncentred differences).
+    check_contract_shifted(&se, true, 1e3, 77);
     // d = 20 takes the GEMM matrix form; inputs offset by 1e3 check its centring.
     let ls: Vec<f64> = (0..20).map(|j| 0.8 + 0.1 * j as f64).collect();
     let wide: [AnyKernel; 3] = [
@@ -593,6 +614,12 @@ fn any_kernel_dispatches_like_the_inner_kernel() {
     assert_eq!(
         any.gram_grad_contract(x.as_ref(), w.as_ref()),
         typed.gram_grad_contract(x.as_ref(), w.as_ref())
+    );
+    assert_eq!(any.contract_uses_gram(), typed.contract_uses_gram());
+    let gram = typed.gram(x.as_ref());
+    assert_eq!(
+        any.gram_grad_contract_given_gram(x.as_ref(), w.as_ref(), gram.as_ref()),
+        typed.gram_grad_contract_given_gram(x.as_ref(), w.as_ref(), gram.as_ref())
     );
 }
 

@@ -143,4 +143,17 @@ impl Kernel for AnyKernel {
     fn gram_grad_contract(&self, x: MatRef<'_, f64>, w: MatRef<'_, f64>) -> Vec<f64> {
         dispatch!(self, k => k.gram_grad_contract(x, w))
     }
+
+    fn contract_uses_gram(&self) -> bool {
+        dispatch!(self, k => k.contract_uses_gram())
+    }
+
+    fn gram_grad_contract_given_gram(
+        &self,
+        x: MatRef<'_, f64>,
+        w_lower: MatRef<'_, f64>,
+        gram_lower: MatRef<'_, f64>,
+    ) -> Option<Vec<f64>> {
+        dispatch!(self, k => k.gram_grad_contract_given_gram(x, w_lower, gram_lower))
+    }
 }

@@ -124,6 +124,27 @@ pub trait Kernel: Send + Sync + std::fmt::Debug {
         }
         acc
     }
+
+    /// Whether [`Kernel::gram_grad_contract_given_gram`] has a fast form, i.e. whether a
+    /// caller that will need the contraction should keep a copy of the Gram matrix it
+    /// factorises (default `false`).
+    fn contract_uses_gram(&self) -> bool {
+        false
+    }
+
+    /// [`Kernel::gram_grad_contract`] for a symmetric `w` of which only the lower triangle
+    /// (diagonal included) is read, given the kernel's own Gram matrix `gram = K(X, X)` (lower
+    /// triangle read, no noise or jitter). Kernels whose parameter derivatives are `K` times
+    /// a per-pair factor (SE-ARD) need no exponential this way. `None` (the default) when the
+    /// kernel has no such form; the caller then mirrors `w` and calls `gram_grad_contract`.
+    fn gram_grad_contract_given_gram(
+        &self,
+        _x: MatRef<'_, f64>,
+        _w_lower: MatRef<'_, f64>,
+        _gram_lower: MatRef<'_, f64>,
+    ) -> Option<Vec<f64>> {
+        None
+    }
 }
 
 /// Copies the rows of a faer matrix into one row-major buffer (point `i` at `[i*d..(i+1)*d]`).

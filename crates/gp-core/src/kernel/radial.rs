@@ -394,6 +394,65 @@ fn contract_fused<const L1: bool>(
     out
 }
 
+/// SE-ARD's contraction with `K` at hand (ML-II keeps the Gram matrix it factorised, ch. 6
+/// §1.3): `∂K_ik/∂log s² = K_ik` and `∂K_ik/∂log ℓ_j = K_ik (z_ij − z_kj)²` with
+/// `z_ij = x_ij/ℓ_j`, so per pair `i ≥ k` only the weight `t = m_ik W_ik K_ik` (`m = 1` on the
+/// diagonal, 2 below it, for the mirrored pair) and the `d` squared differences are needed.
+/// Reads the lower triangles of the symmetric `w` and of `gram`, both by contiguous columns
+/// (no exponential, no mirrored copy of `w`, no strided reads).
+pub(crate) fn se_contract_given_gram(
+    x: MatRef<'_, f64>,
+    w: MatRef<'_, f64>,
+    gram: MatRef<'_, f64>,
+    lengthscales: &[f64],
+) -> Vec<f64> {
+    clear_avx_upper_state();
+    let (n, d) = (x.nrows(), x.ncols());
+    let (mut w_storage, mut g_storage) = (None, None);
+    let (wc, gc) = (columns(w, &mut w_storage), columns(gram, &mut g_storage));
+    let dp = d.div_ceil(LANES).max(1) * LANES;
+    let mut z = vec![0.0; n * dp];
+    for (i, zi) in z.chunks_exact_mut(dp).enumerate() {
+        for (j, v) in zi.iter_mut().take(d).enumerate() {
+            *v = x[(i, j)] / lengthscales[j];
+        }
+    }
+    let mut acc_s = 0.0;
+    let mut acc_l = vec![0.0; dp];
+    let mut t_col = vec![0.0; n];
+    for k in 0..n {
+        let zk = &z[k * dp..(k + 1) * dp];
+        let rows = &z[k * dp..];
+        let (wk, gk) = (&wc[k][k..], &gc[k][k..]);
+        let t = &mut t_col[k..];
+        t[0] = wk[0] * gk[0];
+        for ((t, &w_ik), &k_ik) in t[1..].iter_mut().zip(&wk[1..]).zip(&gk[1..]) {
+            *t = 2.0 * (w_ik * k_ik);
+        }
+        acc_s += t.iter().sum::<f64>();
+        // One chunk of dimensions at a time so the accumulator stays in registers:
+        // acc_j += Σ_i t_i (z_ij − z_kj)².
+        for (c, acc_c) in acc_l.chunks_exact_mut(LANES).enumerate() {
+            let zkc = &zk[c * LANES..(c + 1) * LANES];
+            let mut q = [0.0; LANES];
+            for (zi, &t) in rows.chunks_exact(dp).zip(t.iter()) {
+                let zic = &zi[c * LANES..(c + 1) * LANES];
+                for l in 0..LANES {
+                    let diff = zic[l] - zkc[l];
+                    q[l] += t * (diff * diff);
+                }
+            }
+            for l in 0..LANES {
+                acc_c[l] += q[l];
+            }
+        }
+    }
+    let mut out = Vec::with_capacity(d + 1);
+    out.push(acc_s);
+    out.extend_from_slice(&acc_l[..d]);
+    out
+}
+
 /// The matrix form: `R` from `−2ZZᵀ` plus norms (centred), `M` stored in full, `MZ` by GEMM.
 fn contract_gemm(
     x: MatRef<'_, f64>,

@@ -1,6 +1,8 @@
 //! Squared-exponential kernel with automatic relevance determination (thesis ch. 6 §1.1).
 
-use super::radial::{radial_cross, radial_grad_contract, ArdSpec, SeProfile};
+use super::radial::{
+    radial_cross, radial_grad_contract, se_contract_given_gram, ArdSpec, SeProfile,
+};
 use super::Kernel;
 use crate::error::{GpError, Result};
 use faer::{MatMut, MatRef};
@@ -209,6 +211,26 @@ impl Kernel for SeArd {
     /// inputs, with two GEMMs; below that a fused pairwise loop, which is as fast there.
     fn gram_grad_contract(&self, x: MatRef<'_, f64>, w: MatRef<'_, f64>) -> Vec<f64> {
         radial_grad_contract(x, w, &self.lengthscales, self.signal_var, SeProfile)
+    }
+
+    fn contract_uses_gram(&self) -> bool {
+        true
+    }
+
+    /// `∂K/∂log s² = K` and `∂K_ik/∂log ℓ_j = K_ik (x_ij − x_kj)²/ℓ_j²` (ch. 6 §1.3) with `K`
+    /// read from `gram`: one pass over the lower triangles, no exponential.
+    fn gram_grad_contract_given_gram(
+        &self,
+        x: MatRef<'_, f64>,
+        w_lower: MatRef<'_, f64>,
+        gram_lower: MatRef<'_, f64>,
+    ) -> Option<Vec<f64>> {
+        Some(se_contract_given_gram(
+            x,
+            w_lower,
+            gram_lower,
+            &self.lengthscales,
+        ))
     }
 
     /// Matrix-multiply form: `‖a/ℓ − b/ℓ‖² = ‖a/ℓ‖² + ‖b/ℓ‖² − 2 (a/ℓ)(b/ℓ)ᵀ`, so the cost is
