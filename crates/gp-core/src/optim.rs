@@ -19,9 +19,11 @@
 //!    `f(x(α)) ≤ f(x) + c₁ ∇f(x)ᵀ(x(α) − x)` and `|φ'(α)| ≤ c₂ |φ'(0)|`, where `φ'` is the slope
 //!    along the arc (variables already on a bound at `α` do not count). Steps first try
 //!    `α = 1` (a unit-length step while there is no curvature information, and then no
-//!    extrapolation beyond it, as L-BFGS-B does in its first iteration). If the trial budget
-//!    runs out, the lowest sufficient-decrease point found is taken. A trial point where the
-//!    value or the gradient is NaN or infinite counts as `+∞`: the step is shortened, never
+//!    extrapolation beyond it, as L-BFGS-B does in its first iteration). At most 20 trials
+//!    per search (SciPy's `maxls`); once a sufficient-decrease point is in hand the zoom also
+//!    stops when the bracket is within 10 % of the step (`dcsrch`'s `xtol = 0.1`). If the
+//!    trials run out, the lowest sufficient-decrease point found is taken. A trial point where
+//!    the value or the gradient is NaN or infinite counts as `+∞`: the step is shortened, never
 //!    returned. The new curvature pair is stored only if `sᵀy > ε ‖y‖²`.
 //!
 //! Stopping tests (those of L-BFGS-B): the projected gradient `‖P(x − ∇f) − x‖_∞ ≤ pgtol`, or
@@ -85,8 +87,15 @@ pub struct OptResult {
 const WOLFE_C1: f64 = 1e-4;
 /// Curvature constant `c₂` of the strong Wolfe conditions (the usual quasi-Newton choice).
 const WOLFE_C2: f64 = 0.9;
-/// Line-search trials per iteration before giving up on the direction.
-const MAX_LINE_SEARCH: usize = 40;
+/// Line-search trials per iteration before giving up on the direction (L-BFGS-B's `maxls`
+/// default in SciPy).
+const MAX_LINE_SEARCH: usize = 20;
+/// Once a trial with sufficient decrease is in hand, the zoom stops when the bracket is this
+/// narrow relative to the step (L-BFGS-B's line search, Moré–Thuente `dcsrch` with
+/// `xtol = 0.1`, accepts its best step there): at the limit of precision, where the
+/// objective's rounding noise hides the curvature condition, zooming on would only spend
+/// evaluations.
+const ZOOM_XTOL: f64 = 0.1;
 
 /// Checks `bounds` against `n` variables: right length, no NaN, `lo ≤ hi`.
 fn validate_bounds(bounds: &[(f64, f64)], n: usize) -> Result<()> {
@@ -509,7 +518,8 @@ fn wolfe_search(
     };
     // Zoom phase: `lo` and `hi` bracket a strong Wolfe point.
     while let Some(h) = hi {
-        if used >= budget || (h.step - lo.step).abs() <= 1e-12 * h.step.abs().max(lo.step.abs()) {
+        let xtol = if lo.step > 0.0 { ZOOM_XTOL } else { 1e-12 };
+        if used >= budget || (h.step - lo.step).abs() <= xtol * h.step.abs().max(lo.step.abs()) {
             break;
         }
         let lo_f = if lo.step > 0.0 { lo.f } else { f64::INFINITY };

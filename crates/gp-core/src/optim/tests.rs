@@ -603,3 +603,57 @@ fn eager_search_computes_every_gradient() {
     let r = minimize_bounded(&mut rosenbrock, &[-1.2, 1.0], &[FREE; 2], &tight()).unwrap();
     assert_eq!(r.grad_evals, r.evals);
 }
+
+/// A deterministic pseudo-random number in `[−1, 1)` from the bits of `x` (no state, so the
+/// objective below is a function of `x` alone).
+fn rounding_noise(x: &[f64], salt: u64) -> f64 {
+    let mut h = 0x9e37_79b9_7f4a_7c15u64 ^ salt;
+    for v in x {
+        h ^= v.to_bits();
+        h = h.wrapping_mul(0xff51_afd7_ed55_8ccd);
+        h ^= h >> 33;
+    }
+    (h >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+}
+
+/// At the limit of precision (ML-II's log-likelihood with the noise on its lower bound: value
+/// rounding noise ~1e-9 relative, and a gradient whose rounding error no longer shrinks), the
+/// line search can neither meet the curvature condition nor, past some point, find a
+/// decrease: the run must stop, at the floor, within one line-search budget (plus a few
+/// trials) of reaching it (before the xtol rule and SciPy's budget of 20 it took 35). Here: `1000 + Σ aᵢ(xᵢ − 1)²` in 8-D plus value
+/// noise of amplitude 1e-6, with the gradient of the quadratic plus a constant error of 1e-2
+/// per coordinate.
+#[test]
+fn noisy_objective_stops_soon_at_the_noise_floor() {
+    let scales = [1.0, 3.0, 10.0, 0.5, 30.0, 2.0, 100.0, 7.0];
+    let mut values = Vec::new();
+    let mut f = |x: &[f64], g: Option<&mut [f64]>| -> f64 {
+        let smooth: f64 = x
+            .iter()
+            .zip(&scales)
+            .map(|(v, a)| a * (v - 1.0).powi(2))
+            .sum();
+        let value = 1000.0 + smooth + 1e-6 * rounding_noise(x, 1);
+        if let Some(g) = g {
+            for (i, gi) in g.iter_mut().enumerate() {
+                *gi = 2.0 * scales[i] * (x[i] - 1.0) + 1e-2;
+            }
+        }
+        values.push(value);
+        value
+    };
+    let x0 = vec![-2.0; 8];
+    let bounds = vec![(-5.0, 5.0); 8];
+    let r = minimize_bounded_value_first(&mut f, &x0, &bounds, &LbfgsbOptions::default())
+        .expect("finite start");
+    assert!(r.f < 1000.0 + 1e-3, "{r:?}");
+    let first_near = values
+        .iter()
+        .position(|&v| v < 1000.0 + 1e-3)
+        .expect("reaches the noise floor");
+    assert!(
+        values.len() <= first_near + MAX_LINE_SEARCH + 5,
+        "{} evaluations after reaching the noise floor at evaluation {first_near}",
+        values.len() - first_near
+    );
+}
