@@ -9,6 +9,14 @@
 //!
 //! Every time is the minimum over `reps` repetitions (CPU time of all threads and wall time),
 //! which is what survives a shared machine.
+//!
+//! `replay <runs.jsonl> [reps] [method label]` instead replays the observations of one method
+//! of an E1 run (`results/ch6/e1/runs.jsonl`, default label `MES-G 100`): for every repeat and
+//! every step `t`, the E1 configuration (H-fixed, true hyperparameters) told the first `t`
+//! observations, then one selection of EI, MES-G(100) and MES-G(1) on that same state. Prints
+//! the summed minimum selection times (and their ratios) and a line per state with the selected
+//! points to 17 digits, for A/B checks of selections and times on realistic states
+//! (`REPLAY_ONLY=0|1|2` runs EI, MES-G(100) or MES-G(1) alone).
 
 mod support;
 
@@ -50,9 +58,106 @@ fn bench_objective(x: &[f64]) -> f64 {
         .sum()
 }
 
+/// The `replay` mode (see the module docs).
+fn replay(path: &str, reps: usize, label: &str) {
+    let text = std::fs::read_to_string(path).expect("read runs.jsonl");
+    let mut runs: std::collections::BTreeMap<u64, Vec<(u64, Vec<f64>, f64)>> = Default::default();
+    for line in text.lines() {
+        let v: serde_json::Value = serde_json::from_str(line).expect("json line");
+        if v["method"] != label {
+            continue;
+        }
+        let x: Vec<f64> = v["x"]
+            .as_array()
+            .expect("x")
+            .iter()
+            .map(|c| c.as_f64().expect("x coordinate"))
+            .collect();
+        let row = (v["t"].as_u64().expect("t"), x, v["y"].as_f64().expect("y"));
+        runs.entry(v["repeat"].as_u64().expect("repeat"))
+            .or_default()
+            .push(row);
+    }
+    let methods = [
+        Method::Ei,
+        Method::MesGumbel { k: 100 },
+        Method::MesGumbel { k: 1 },
+    ];
+    // REPLAY_ONLY=0|1|2: only EI, MES-G(100) or MES-G(1) (e.g. for a per-method callgrind).
+    let only: Option<usize> = std::env::var("REPLAY_ONLY")
+        .ok()
+        .and_then(|v| v.parse().ok());
+    let mut total = [(0.0f64, 0.0f64); 3];
+    let mut states = 0;
+    for (repeat, mut rows) in runs {
+        rows.sort_by_key(|r| r.0);
+        let mut opts: Vec<BoOptimizer> = methods
+            .iter()
+            .map(|&method| {
+                let mut cfg = BoConfig::new(method, 3);
+                cfg.kernel = SeArd::isotropic(5.0, 0.0625, 3).expect("kernel");
+                cfg.noise_var = 1e-4;
+                cfg.regime = bo_acquisition::HyperRegime::Fixed;
+                cfg.n_init = 1;
+                cfg.n_candidates = 1000;
+                cfg.optimizer.n_random = 1000;
+                let spec = ProblemSpec {
+                    name: "replay".into(),
+                    bounds: vec![(0.0, 1.0); 3],
+                };
+                BoOptimizer::new(spec, cfg).expect("config")
+            })
+            .collect();
+        for (t, x, y) in &rows {
+            for o in &mut opts {
+                o.tell(x, *y).expect("tell");
+            }
+            let mut line = format!("r{repeat} t{t}:");
+            for (i, (slot, o)) in total.iter_mut().zip(&opts).enumerate() {
+                if only.is_some_and(|k| k != i) {
+                    continue;
+                }
+                let (w, c) = min_time(reps, || {
+                    std::hint::black_box(o.clone().ask().expect("ask"));
+                });
+                slot.0 += w;
+                slot.1 += c;
+                let sel = o.clone().ask().expect("ask");
+                line += &format!(" {sel:.17?}");
+            }
+            states += 1;
+            println!("{line}");
+        }
+    }
+    let n = states as f64;
+    println!(
+        "replay of {states} states, mean of min-of-{reps} (wall / CPU ms): EI {:.4} / {:.4}, \
+         MES-G(100) {:.4} / {:.4}, MES-G(1) {:.4} / {:.4}; MES-G(100)/EI {:.2} / {:.2}, \
+         MES-G(100)/MES-G(1) {:.2} / {:.2}",
+        total[0].0 / n,
+        total[0].1 / n,
+        total[1].0 / n,
+        total[1].1 / n,
+        total[2].0 / n,
+        total[2].1 / n,
+        total[1].0 / total[0].0,
+        total[1].1 / total[0].1,
+        total[1].0 / total[2].0,
+        total[1].1 / total[2].1
+    );
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let which = args.first().map(String::as_str).unwrap_or("bench");
+    if which == "replay" {
+        let path = args
+            .get(1)
+            .expect("replay needs the path of an E1 runs.jsonl");
+        let reps = args.get(2).and_then(|a| a.parse().ok()).unwrap_or(5);
+        let label = args.get(3).map(String::as_str).unwrap_or("MES-G 100");
+        return replay(path, reps, label);
+    }
     let reps: usize = args.get(1).and_then(|a| a.parse().ok()).unwrap_or(20);
     let size = match which {
         "e1" => Size {

@@ -34,6 +34,18 @@
 //! dense sweep of `[−45, 45]` and every cell boundary, the difference to the direct forms by
 //! their own rounding, `g'` and `r` against central differences of `g` and `log Ψ`, and the
 //! monotonicity of `g`.
+//!
+//! The sums over many arguments that MES-G spends its time in (the `K`-sample sums of the
+//! MES value and gradient, the MES candidate bounds, the mean-field `log F̂` and slope) are
+//! batched here ([`mes_g_sum`], [`mes_score_sums`], [`fill_g_div`], [`log_cdf_sum`],
+//! [`log_cdf_and_slope_sum`]): with AVX2 (detected at run time) four table evaluations at once,
+//! with exactly the scalar operations (no fused multiply-add, the same Estrin tree, IEEE
+//! divisions), and every sum still accumulated one term at a time in the original order, so
+//! each result is bit for bit the scalar one whatever the CPU path or thread count. The
+//! `K`-sums evaluate the samples in increasing order (neighbours then share a table cell, one
+//! broadcast per coefficient) and add them in sample order. The tables are built from the
+//! references with the continued fractions of all nodes run side by side (bit for bit the
+//! node-by-node build, about five times faster).
 
 use gp_core::stats::{norm_pdf, norm_sf};
 use std::sync::OnceLock;
@@ -107,12 +119,41 @@ fn two_sum(a: f64, b: f64) -> (f64, f64) {
 
 impl PairTable {
     /// Chebyshev interpolation of `f = (f₀, f₁)` at the `W` Chebyshev nodes of every cell,
-    /// converted to monomial coefficients in `t`.
+    /// converted to monomial coefficients in `t` (one call of `f` per node; the reference
+    /// build that [`PairTable::build_batched`] reproduces bit for bit).
+    #[cfg(test)]
     fn build(f: impl Fn(f64) -> (f64, f64)) -> Self {
+        let values: Vec<(f64, f64)> = Self::node_points().into_iter().map(f).collect();
+        Self::from_node_values(&values)
+    }
+
+    /// The same table from a function that evaluates `f` at all [`PairTable::node_points`]
+    /// at once (the continued fractions of the references run side by side, see
+    /// [`reference_many`]).
+    fn build_batched(f: impl Fn(&[f64]) -> Vec<(f64, f64)>) -> Self {
+        Self::from_node_values(&f(&Self::node_points()))
+    }
+
+    /// The interpolation nodes `c + t_j h/2`, cell by cell (`W` per cell, `t_j` the Chebyshev
+    /// nodes of `[−1, 1]`).
+    fn node_points() -> Vec<f64> {
         let pi = std::f64::consts::PI;
         let nodes: Vec<f64> = (0..W)
             .map(|j| (pi * (j as f64 + 0.5) / W as f64).cos())
             .collect();
+        (0..N_CELLS)
+            .flat_map(|i| {
+                let (c, half) = cell(i);
+                nodes.iter().map(move |&t| c + t * half)
+            })
+            .collect()
+    }
+
+    /// The table from `f` at [`PairTable::node_points`] (`values[i · W + j]`: cell `i`, node
+    /// `j`).
+    fn from_node_values(values: &[(f64, f64)]) -> Self {
+        debug_assert_eq!(values.len(), N_CELLS * W);
+        let pi = std::f64::consts::PI;
         // Monomial coefficients of the Chebyshev polynomials T_0..T_DEG (small integers).
         let mut cheb_mono = vec![[0.0f64; W]; W];
         cheb_mono[0][0] = 1.0;
@@ -127,12 +168,15 @@ impl PairTable {
                 cheb_mono[k][m] = up - cheb_mono[k - 2][m];
             }
         }
+        // cos(πk(j + ½)/W), shared by every cell.
+        let cosines: Vec<[f64; W]> = (0..W)
+            .map(|k| std::array::from_fn(|j| (pi * k as f64 * (j as f64 + 0.5) / W as f64).cos()))
+            .collect();
         let mut coefs = vec![[0.0; 2]; N_CELLS * W];
         for i in 0..N_CELLS {
-            let (c, half) = cell(i);
-            let values: Vec<(f64, f64)> = nodes.iter().map(|&t| f(c + t * half)).collect();
+            let cell_values = &values[i * W..(i + 1) * W];
             for comp in 0..2 {
-                let fv: Vec<f64> = values
+                let fv: Vec<f64> = cell_values
                     .iter()
                     .map(|v| if comp == 0 { v.0 } else { v.1 })
                     .collect();
@@ -141,8 +185,7 @@ impl PairTable {
                 let mut cheb = [0.0; W];
                 for (k, ck) in cheb.iter_mut().enumerate() {
                     let (mut s, mut err) = (0.0, 0.0);
-                    for (j, &v) in fv.iter().enumerate() {
-                        let cs = (pi * k as f64 * (j as f64 + 0.5) / W as f64).cos();
+                    for (&v, &cs) in fv.iter().zip(&cosines[k]) {
                         let p = v * cs;
                         let p_err = v.mul_add(cs, -p);
                         let (s2, e2) = two_sum(s, p);
@@ -188,6 +231,262 @@ impl PairTable {
     }
 }
 
+/// Samples per block of the batched MES sums (the length of their stack buffers).
+const BLOCK: usize = 64;
+
+/// `Σ_j fast_mes_g((y_j − μ) · s)` over `ys`, summed left to right from `−0.0` exactly as
+/// `ys.iter().map(..).sum()` (so bit for bit the scalar sum of [`super::MesScore`]'s value,
+/// ch. 6 §2.5), with the table evaluations four samples at a time where the CPU has AVX2.
+pub(crate) fn mes_g_sum(ys: &[f64], mean: f64, inv_sd: f64) -> f64 {
+    let mut total = -0.0;
+    if let Some((&y0, rest)) = ys.split_first() {
+        if rest.iter().all(|y| y.to_bits() == y0.to_bits()) {
+            // All samples equal (the degenerate Gumbel fit of §2.6(c), step 1): one
+            // evaluation, the same additions.
+            let g = super::scores::fast_mes_g((y0 - mean) * inv_sd);
+            for _ in ys {
+                total += g;
+            }
+            return total;
+        }
+    }
+    let sorted = with_sorted(ys, |sorted, rank| {
+        // Evaluated in increasing order of y (so four neighbours mostly share a table cell),
+        // summed in sample order.
+        let mut out = [0.0; MAX_SORTED];
+        let out = &mut out[..sorted.len()];
+        fill_g(sorted, mean, inv_sd, out);
+        let mut total = -0.0;
+        for &r in rank {
+            total += out[r as usize];
+        }
+        total
+    });
+    if let Some(total) = sorted {
+        return total;
+    }
+    let mut buf = [0.0; BLOCK];
+    for chunk in ys.chunks(BLOCK) {
+        let out = &mut buf[..chunk.len()];
+        fill_g(chunk, mean, inv_sd, out);
+        for &g in out.iter() {
+            total += g;
+        }
+    }
+    total
+}
+
+/// The three sums of [`super::MesScore`]'s score (ch. 6 §2.5) before the division by `K`:
+/// with `γ_j = (y_j − μ)/σ` and `(g, g') = fast_mes_g_and_prime(γ_j)`, `Σ g`, `−Σ g'/σ` and
+/// `−Σ g'γ_j/σ`, accumulated left to right from `0` exactly as the scalar loop (bit for bit),
+/// the table evaluations and divisions four samples at a time where the CPU has AVX2.
+pub(crate) fn mes_score_sums(ys: &[f64], mean: f64, sd: f64) -> (f64, f64, f64) {
+    let sorted = with_sorted(ys, |sorted, rank| {
+        let n = sorted.len();
+        let (mut g, mut a, mut b) = ([0.0; MAX_SORTED], [0.0; MAX_SORTED], [0.0; MAX_SORTED]);
+        fill_score(sorted, mean, sd, &mut g[..n], &mut a[..n], &mut b[..n]);
+        let (mut value, mut d_mean, mut d_sd) = (0.0, 0.0, 0.0);
+        for &r in rank {
+            let r = r as usize;
+            value += g[r];
+            d_mean -= a[r];
+            d_sd -= b[r];
+        }
+        (value, d_mean, d_sd)
+    });
+    if let Some(sums) = sorted {
+        return sums;
+    }
+    let (mut value, mut d_mean, mut d_sd) = (0.0, 0.0, 0.0);
+    let mut g = [0.0; BLOCK];
+    let mut a = [0.0; BLOCK];
+    let mut b = [0.0; BLOCK];
+    for chunk in ys.chunks(BLOCK) {
+        let n = chunk.len();
+        fill_score(chunk, mean, sd, &mut g[..n], &mut a[..n], &mut b[..n]);
+        for j in 0..n {
+            value += g[j];
+            d_mean -= a[j];
+            d_sd -= b[j];
+        }
+    }
+    (value, d_mean, d_sd)
+}
+
+/// Most samples that [`with_sorted`] handles (stack buffers); more take the blocked path.
+const MAX_SORTED: usize = 256;
+
+/// The last sample set's sorting permutation, per thread: `(address, length, perm)` with
+/// `perm[i]` the sample index of the `i`-th smallest.
+struct SortCache {
+    key: (usize, usize),
+    perm: Vec<u32>,
+    rank: Vec<u32>,
+}
+
+thread_local! {
+    static SORT_CACHE: std::cell::RefCell<SortCache> = const {
+        std::cell::RefCell::new(SortCache { key: (0, 0), perm: Vec::new(), rank: Vec::new() })
+    };
+}
+
+/// `f(sorted, rank)` with `sorted` the samples in increasing order and `rank[j]` the position
+/// of sample `j` in it (`sorted[rank[j]] = ys[j]`); `None` for more than [`MAX_SORTED`]
+/// samples. The permutation is cached per thread for the last sample set (the same `ys` for
+/// every candidate and L-BFGS step of one selection) and checked on every use (a stale or
+/// wrong one is recomputed; any permutation would give the same result, only slower, since
+/// the caller sums in sample order).
+fn with_sorted<T>(ys: &[f64], f: impl FnOnce(&[f64], &[u32]) -> T) -> Option<T> {
+    let n = ys.len();
+    if n > MAX_SORTED {
+        return None;
+    }
+    SORT_CACHE.with(|cache| {
+        let mut cache = cache.borrow_mut();
+        let key = (ys.as_ptr() as usize, n);
+        let mut sorted = [0.0; MAX_SORTED];
+        let sorted = &mut sorted[..n];
+        let fill = |cache: &SortCache, sorted: &mut [f64]| -> bool {
+            let mut ok = cache.perm.len() == n;
+            if ok {
+                let mut prev = f64::NEG_INFINITY;
+                for (slot, &p) in sorted.iter_mut().zip(&cache.perm) {
+                    let y = ys[p as usize];
+                    ok &= prev <= y;
+                    (prev, *slot) = (y, y);
+                }
+            }
+            ok
+        };
+        if cache.key != key || !fill(&cache, sorted) {
+            let mut perm: Vec<u32> = (0..n as u32).collect();
+            perm.sort_by(|&a, &b| ys[a as usize].total_cmp(&ys[b as usize]));
+            let mut rank = vec![0u32; n];
+            for (i, &p) in perm.iter().enumerate() {
+                rank[p as usize] = i as u32;
+            }
+            *cache = SortCache { key, perm, rank };
+            for (slot, &p) in sorted.iter_mut().zip(&cache.perm) {
+                *slot = ys[p as usize];
+            }
+        }
+        Some(f(sorted, &cache.rank))
+    })
+}
+
+/// `Σ_x log Ψ((z − μ_x)/σ_x)` over the candidates, summed in order from `−0.0` exactly as
+/// `ms.iter().zip(ss).map(..).sum()` with `fast_log_norm_cdf` (bit for bit; the mean-field
+/// `log F̂(z)` of ch. 6 §2.6(a)), four candidates at a time where the CPU has AVX2.
+pub(crate) fn log_cdf_sum(z: f64, ms: &[f64], ss: &[f64]) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 is available (checked above).
+        return unsafe { avx2::log_cdf_sum(mills_table(), z, ms, ss) };
+    }
+    ms.iter()
+        .zip(ss)
+        .map(|(&m, &s)| super::fast_log_norm_cdf((z - m) / s))
+        .sum()
+}
+
+/// `(Σ_x log Ψ(γ_x), Σ_x r(γ_x)/σ_x)` with `γ_x = (z − μ_x)/σ_x`, both summed in order from
+/// `0` exactly as the scalar fold over `fast_mills_and_log_cdf` (bit for bit; `log F̂` and
+/// its slope, ch. 6 §2.6(a)), four candidates at a time where the CPU has AVX2.
+pub(crate) fn log_cdf_and_slope_sum(z: f64, ms: &[f64], ss: &[f64]) -> (f64, f64) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 is available (checked above).
+        return unsafe { avx2::log_cdf_and_slope_sum(mills_table(), z, ms, ss) };
+    }
+    log_cdf_and_slope_sum_scalar(z, ms, ss)
+}
+
+/// [`log_cdf_and_slope_sum`] one candidate at a time (the reference).
+pub(crate) fn log_cdf_and_slope_sum_scalar(z: f64, ms: &[f64], ss: &[f64]) -> (f64, f64) {
+    ms.iter().zip(ss).fold((0.0, 0.0), |(lf, sl), (&m, &s)| {
+        let (r, l) = super::fast_mills_and_log_cdf((z - m) / s);
+        (lf + l, sl + r / s)
+    })
+}
+
+/// `out[c] = fast_mes_g((z − ms[c]) / ss[c])` (the MES bounds of ch. 6 §2.5 at every
+/// candidate; with `DIV = false`, `fast_mes_g((z − ms[c]) · ss[c])`, `ss` then holding
+/// `1/σ`), four candidates at a time where the CPU has AVX2, bit for bit.
+pub(crate) fn fill_g_div<const DIV: bool>(z: f64, ms: &[f64], ss: &[f64], out: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 is available (checked above).
+        unsafe { avx2::fill_g_div::<DIV>(mes_table(), z, ms, ss, out) };
+        return;
+    }
+    fill_g_div_scalar::<DIV>(z, ms, ss, out);
+}
+
+/// [`fill_g_div`] one candidate at a time (the reference).
+pub(crate) fn fill_g_div_scalar<const DIV: bool>(z: f64, ms: &[f64], ss: &[f64], out: &mut [f64]) {
+    for ((o, &m), &s) in out.iter_mut().zip(ms).zip(ss) {
+        *o = super::scores::fast_mes_g(if DIV { (z - m) / s } else { (z - m) * s });
+    }
+}
+
+/// `out[j] = fast_mes_g((ys[j] − μ) · s)`.
+pub(crate) fn fill_g(ys: &[f64], mean: f64, inv_sd: f64, out: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 is available (checked above).
+        unsafe { avx2::fill_g(mes_table(), ys, mean, inv_sd, out) };
+        return;
+    }
+    fill_g_scalar(ys, mean, inv_sd, out);
+}
+
+/// [`fill_g`] one sample at a time (the reference, and the path without AVX2).
+pub(crate) fn fill_g_scalar(ys: &[f64], mean: f64, inv_sd: f64, out: &mut [f64]) {
+    for (o, &y) in out.iter_mut().zip(ys) {
+        *o = super::scores::fast_mes_g((y - mean) * inv_sd);
+    }
+}
+
+/// With `γ = (y − μ)/σ` and `(g, g') = fast_mes_g_and_prime(γ)`: `g`, `g'/σ` and `g'γ/σ`.
+#[inline(always)]
+fn score_terms_scalar(y: f64, mean: f64, sd: f64) -> (f64, f64, f64) {
+    let gamma = (y - mean) / sd;
+    let (g, gp) = super::scores::fast_mes_g_and_prime(gamma);
+    (g, gp / sd, gp * gamma / sd)
+}
+
+/// `(g[j], a[j], b[j]) =` [`score_terms_scalar`]`(ys[j], μ, σ)`.
+fn fill_score(ys: &[f64], mean: f64, sd: f64, g: &mut [f64], a: &mut [f64], b: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 is available (checked above).
+        unsafe { avx2::fill_score(mes_table(), ys, mean, sd, g, a, b) };
+        return;
+    }
+    fill_score_scalar(ys, mean, sd, g, a, b);
+}
+
+/// [`fill_score`] one sample at a time (the reference, and the path without AVX2).
+pub(crate) fn fill_score_scalar(
+    ys: &[f64],
+    mean: f64,
+    sd: f64,
+    g: &mut [f64],
+    a: &mut [f64],
+    b: &mut [f64],
+) {
+    for (j, &y) in ys.iter().enumerate() {
+        (g[j], a[j], b[j]) = score_terms_scalar(y, mean, sd);
+    }
+}
+
+/// The AVX2 kernels: four samples per step with exactly the scalar operations (IEEE
+/// additions, multiplications and divisions, no fused multiply-add, the same Estrin tree), so
+/// every lane equals the scalar result bit for bit; a group with a lane outside `[−30, 8)`
+/// (or NaN) takes the scalar path lane by lane.
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod avx2;
+
 /// Below this `u` the reference values come from the continued fraction ([`mills_cf`]).
 const CF_BELOW: f64 = -2.0;
 /// `½ log 2π`.
@@ -199,7 +498,7 @@ const HALF_LN_2PI: f64 = 0.918_938_533_204_672_8;
 fn mills_cf(t: f64) -> (f64, f64, f64) {
     let mut c = t;
     let (mut c1, mut c2) = (t, t);
-    for k in (0..500).rev() {
+    for k in (0..CF_DEPTH).rev() {
         c = t + (k + 1) as f64 / c;
         if k == 2 {
             c2 = c;
@@ -208,6 +507,68 @@ fn mills_cf(t: f64) -> (f64, f64, f64) {
         }
     }
     (c, c1, c2)
+}
+
+/// Depth of [`mills_cf`]'s backward recursion.
+const CF_DEPTH: usize = 500;
+
+/// [`mills_cf`] at every `t` of `ts`, the same operations lane by lane (bit for bit), run side
+/// by side so that the divisions pipeline (the scalar recursion waits on each division).
+fn mills_cf_many(ts: &[f64]) -> Vec<(f64, f64, f64)> {
+    let mut c = ts.to_vec();
+    let (mut c1, mut c2) = (ts.to_vec(), ts.to_vec());
+    for k in (0..CF_DEPTH).rev() {
+        let kk = (k + 1) as f64;
+        for (ci, &t) in c.iter_mut().zip(ts) {
+            *ci = t + kk / *ci;
+        }
+        if k == 2 {
+            c2.copy_from_slice(&c);
+        } else if k == 1 {
+            c1.copy_from_slice(&c);
+        }
+    }
+    c.into_iter()
+        .zip(c1)
+        .zip(c2)
+        .map(|((a, b), d)| (a, b, d))
+        .collect()
+}
+
+/// `(g, g')` from the continued-fraction tails at `t = −u` (see [`mes_reference`]).
+fn mes_from_cf(t: f64, (c0, c1, c2): (f64, f64, f64)) -> (f64, f64) {
+    (-0.5 * t / c1 + HALF_LN_2PI + c0.ln(), -c0 / (c1 * c2))
+}
+
+/// `(r, log Ψ)` from the continued fraction at `t = −u` (see [`mills_reference`]).
+fn mills_from_cf(t: f64, c0: f64) -> (f64, f64) {
+    (c0, -0.5 * t * t - HALF_LN_2PI - c0.ln())
+}
+
+/// A reference's continued-fraction branch: `(t = −u, (c_0, c_1, c_2)) ↦` its two values.
+type FromCf = fn(f64, (f64, f64, f64)) -> (f64, f64);
+
+/// `reference(u)` at every `u` of `us`, bit for bit, with the continued fractions of the
+/// points in `[−30, −2]` batched ([`mills_cf_many`]); `from_cf(t, tails)` is the reference's
+/// continued-fraction branch.
+fn reference_many(
+    us: &[f64],
+    reference: fn(f64) -> (f64, f64),
+    from_cf: FromCf,
+) -> Vec<(f64, f64)> {
+    let in_cf = |u: f64| (TABLE_LO..=CF_BELOW).contains(&u);
+    let ts: Vec<f64> = us.iter().filter(|&&u| in_cf(u)).map(|&u| -u).collect();
+    let mut tails = mills_cf_many(&ts).into_iter().zip(ts);
+    us.iter()
+        .map(|&u| {
+            if in_cf(u) {
+                let (cf, t) = tails.next().expect("one tail per point in the CF range");
+                from_cf(t, cf)
+            } else {
+                reference(u)
+            }
+        })
+        .collect()
 }
 
 /// `(r(u), log Ψ(u))` for `u ≥ 0` from the upper tail `Q = 1 − Ψ`: `r = ψ/(1 − Q)`,
@@ -228,8 +589,7 @@ fn upper_pair(u: f64) -> (f64, f64) {
 pub(crate) fn mes_reference(u: f64) -> (f64, f64) {
     if (TABLE_LO..=CF_BELOW).contains(&u) {
         let t = -u;
-        let (c0, c1, c2) = mills_cf(t);
-        (-0.5 * t / c1 + HALF_LN_2PI + c0.ln(), -c0 / (c1 * c2))
+        mes_from_cf(t, mills_cf(t))
     } else if (0.0..TABLE_HI).contains(&u) {
         let (r, log_cdf) = upper_pair(u);
         (0.5 * u * r - log_cdf, -0.5 * r * (1.0 + u * u + u * r))
@@ -244,8 +604,7 @@ pub(crate) fn mes_reference(u: f64) -> (f64, f64) {
 pub(crate) fn mills_reference(u: f64) -> (f64, f64) {
     if (TABLE_LO..=CF_BELOW).contains(&u) {
         let t = -u;
-        let c0 = mills_cf(t).0;
-        (c0, -0.5 * t * t - HALF_LN_2PI - c0.ln())
+        mills_from_cf(t, mills_cf(t).0)
     } else if (0.0..TABLE_HI).contains(&u) {
         upper_pair(u)
     } else {
@@ -256,227 +615,21 @@ pub(crate) fn mills_reference(u: f64) -> (f64, f64) {
 /// The `(g, g')` table of the MES entropy term.
 pub(crate) fn mes_table() -> &'static PairTable {
     static T: OnceLock<PairTable> = OnceLock::new();
-    T.get_or_init(|| PairTable::build(mes_reference))
+    T.get_or_init(|| PairTable::build_batched(|us| reference_many(us, mes_reference, mes_from_cf)))
 }
 
 /// The `(r, log Ψ)` table of the mean-field CDF.
 pub(crate) fn mills_table() -> &'static PairTable {
     static T: OnceLock<PairTable> = OnceLock::new();
-    T.get_or_init(|| PairTable::build(mills_reference))
+    T.get_or_init(|| {
+        PairTable::build_batched(|us| {
+            reference_many(us, mills_reference, |t, cf| mills_from_cf(t, cf.0))
+        })
+    })
 }
 
 #[cfg(test)]
-mod tests {
-    use super::super::scores::{
-        fast_log_norm_cdf, fast_mes_g, fast_mes_g_and_prime, fast_mills_and_log_cdf,
-        mills_and_log_cdf,
-    };
-    use super::super::{mes_g, mes_g_and_prime, mes_g_prime};
-    use super::*;
-    use gp_core::stats::{inv_mills, log_norm_cdf, norm_cdf};
+mod tests;
 
-    /// The exact `(r, log Ψ)` of the mean-field CDF, every branch.
-    fn exact_mills(u: f64) -> (f64, f64) {
-        if u < TABLE_LO {
-            (inv_mills(u), log_norm_cdf(u))
-        } else {
-            mills_and_log_cdf(u)
-        }
-    }
-
-    fn rel(a: f64, b: f64) -> f64 {
-        if a == b {
-            0.0
-        } else {
-            (a - b).abs() / b.abs()
-        }
-    }
-
-    /// The left edge of cell `i` (the right end of the table for `i = N_CELLS`).
-    fn cell_boundary(i: usize) -> f64 {
-        TABLE_LO + i as f64 * H
-    }
-
-    /// A sweep of `[lo, hi]` with step `h` plus every cell boundary and its neighbours.
-    fn sweep(lo: f64, hi: f64, h: f64) -> Vec<f64> {
-        let mut us: Vec<f64> = (0..)
-            .map(|i| lo + i as f64 * h)
-            .take_while(|&u| u <= hi)
-            .collect();
-        for i in 0..=N_CELLS {
-            let b = cell_boundary(i);
-            us.extend([b, b.next_down(), b.next_up(), b - 1e-9, b + 1e-9]);
-        }
-        us
-    }
-
-    #[test]
-    fn fast_normal_matches_the_exact_forms() {
-        // Every u in [−45, 45] (the table covers [−30, 8); outside it the exact forms are
-        // returned bit for bit), with an irrational step so cells are hit at all offsets, and
-        // every cell boundary.
-        let mut worst = [0.0f64; 4];
-        let mut worst_direct = 0.0f64;
-        for u in sweep(-45.0, 45.0, 0.000_731) {
-            let (g, gp) = fast_mes_g_and_prime(u);
-            let (ge, gpe) = mes_g_and_prime(u);
-            assert_eq!(g, fast_mes_g(u), "g({u}): pair and single differ");
-            assert!(g.is_finite() && gp.is_finite() && gp <= 0.0, "u = {u}");
-            let (r, l) = fast_mills_and_log_cdf(u);
-            assert_eq!(
-                l,
-                fast_log_norm_cdf(u),
-                "log Ψ({u}): pair and single differ"
-            );
-            if !(TABLE_LO..TABLE_HI).contains(&u) {
-                assert_eq!((g, gp), (ge, gpe), "u = {u} outside the table");
-                assert_eq!((r, l), exact_mills(u), "u = {u} outside the table");
-                continue;
-            }
-            // Against the references (the exact forms for u > −2, their cancellation-free
-            // continued-fraction arrangement below).
-            let (gr, gpr) = mes_reference(u);
-            let (rr, lr) = mills_reference(u);
-            for (slot, (a, b)) in worst.iter_mut().zip([(g, gr), (gp, gpr), (r, rr), (l, lr)]) {
-                // Values below 1e-290 (g for u ≳ 37, outside the table anyway) carry no
-                // relative precision.
-                if b.abs() > 1e-290 {
-                    *slot = slot.max(rel(a, b));
-                } else {
-                    assert!(a.abs() <= 1e-290, "u = {u}: {a} vs {b}");
-                }
-            }
-            // And against the direct forms `½ u r − log Ψ`, `−½ r (1 + u² + u r)` and
-            // `ψ/Ψ`, `log Ψ` as the crate evaluated them before: equal up to their own
-            // rounding, which grows like u⁴ε in g (the u²/2 exponents of ψ and Ψ are rounded
-            // separately) and like u²ε in r.
-            // (Plus 4e-16 absolute: ln Ψ of a Ψ near 1, as the direct log Ψ up to u = 5.)
-            let direct_tol = |b: f64| 1e-13 * (1.0 + u * u) * b.abs() + 4e-16;
-            let (re, le) = exact_mills(u);
-            let mut pairs = vec![(g, ge), (r, re), (l, le)];
-            if u > -5.0 {
-                // (The direct g' cancels catastrophically further left.)
-                pairs.push((gp, gpe));
-            }
-            for (a, b) in pairs {
-                worst_direct = worst_direct.max((a - b).abs() / direct_tol(b));
-            }
-        }
-        for (what, w) in ["g", "g'", "r", "log Ψ"].iter().zip(worst) {
-            assert!(w < 1e-13, "{what}: max relative difference {w:e}");
-        }
-        assert!(
-            worst_direct < 1.0,
-            "direct forms: {worst_direct} of the tolerance"
-        );
-        // Far tails and non-finite input still take the exact forms.
-        for u in [-1e150, -1e6, -40.0, 40.0, 1e6] {
-            assert_eq!(fast_mes_g(u), mes_g(u));
-            assert_eq!(fast_mes_g_and_prime(u).1, mes_g_prime(u));
-        }
-        assert!(fast_mes_g(f64::NAN).is_nan() && fast_log_norm_cdf(f64::NAN).is_nan());
-    }
-
-    #[test]
-    fn continued_fraction_references_match_the_tail_series_and_the_direct_forms() {
-        // At u = −30 the asymptotic branch of mes_g (the Mills series to u⁻⁸) takes over; it
-        // is accurate to its truncation there (about 2e-10 in g and 7e-7 in g' at u = −30,
-        // shrinking like u⁻⁶ and u⁻⁴), and the reference meets it within that.
-        let (g30, gp30) = mes_reference(-30.0);
-        assert!(
-            rel(g30, mes_g(-30.0 - 1e-12)) < 1e-9,
-            "{g30} vs {}",
-            mes_g(-30.0)
-        );
-        assert!(rel(gp30, mes_g_prime(-30.0 - 1e-12)) < 2e-6);
-        // (gp-core's Mills series for r there is truncated after u⁻⁸: ~1.6e-12 relative.)
-        let (r30, l30) = mills_reference(-30.0);
-        assert!(rel(r30, inv_mills(-30.0 - 1e-12)) < 1e-11);
-        assert!(rel(l30, log_norm_cdf(-30.0 - 1e-12)) < 1e-13);
-        // At moderate u (−4 ≤ u ≤ −2, 0 ≤ u ≤ 2) the direct forms are accurate to ~1e-14.
-        let mut u = -4.0;
-        while u <= -2.0 {
-            let (g, gp) = mes_reference(u);
-            assert!(
-                rel(g, mes_g(u)) < 1e-13 && rel(gp, mes_g_prime(u)) < 1e-12,
-                "u = {u}"
-            );
-            let (r, l) = mills_reference(u);
-            assert!(rel(r, inv_mills(u)) < 1e-13 && rel(l, log_norm_cdf(u)) < 1e-13);
-            u += 0.0371;
-        }
-        let mut u = 0.0;
-        while u <= 2.0 {
-            let (g, gp) = mes_reference(u);
-            assert!(
-                rel(g, mes_g(u)) < 1e-13 && rel(gp, mes_g_prime(u)) < 1e-13,
-                "u = {u}"
-            );
-            let (r, l) = mills_reference(u);
-            assert!(rel(r, inv_mills(u)) < 1e-13 && rel(l, log_norm_cdf(u)) < 1e-13);
-            u += 0.0371;
-        }
-    }
-
-    #[test]
-    fn fast_g_prime_is_the_derivative_of_fast_g_and_g_decreases() {
-        // Central differences of the table's own g (step ≪ cell width), on every cell.
-        let mut u = TABLE_LO + 0.01;
-        while u < TABLE_HI - 0.01 {
-            let h = 1e-5;
-            let fd = (fast_mes_g(u + h) - fast_mes_g(u - h)) / (2.0 * h);
-            let gp = fast_mes_g_and_prime(u).1;
-            assert!(
-                (fd - gp).abs() < 1e-8 * (1.0 + gp.abs()) + 1e-6 * gp.abs(),
-                "g'({u}) = {gp} vs FD {fd}"
-            );
-            // r = d log Ψ / du likewise.
-            let fd = (fast_log_norm_cdf(u + h) - fast_log_norm_cdf(u - h)) / (2.0 * h);
-            let r = fast_mills_and_log_cdf(u).0;
-            assert!(
-                (fd - r).abs() < 1e-8 * (1.0 + r.abs()) + 1e-6 * r.abs(),
-                "r({u}) = {r} vs FD {fd}"
-            );
-            u += 0.013;
-        }
-        // g stays finite, positive and decreasing on [−40, 40] (as the exact g), across every
-        // cell boundary included.
-        // (Points 1e-7 either side of each boundary: g changes by far more than the rounding
-        // there, while neighbours one ulp apart may tie or swap at the rounding level.)
-        let mut prev = f64::INFINITY;
-        let mut us: Vec<f64> = (0..=8000).map(|i| -40.0 + i as f64 * 0.01).collect();
-        for i in 0..=N_CELLS {
-            let b = cell_boundary(i);
-            us.extend([b - 1e-7, b + 1e-7]);
-        }
-        us.sort_by(f64::total_cmp);
-        for u in us {
-            let g = fast_mes_g(u);
-            assert!(g.is_finite() && g >= 0.0, "g({u}) = {g}");
-            assert!(
-                g < prev || (g <= prev && g < 1e-300),
-                "g not decreasing at {u}: {g} after {prev}"
-            );
-            prev = g;
-        }
-    }
-
-    #[test]
-    fn fast_g_matches_the_direct_formula() {
-        // The textbook form uψ/(2Ψ) − log Ψ from gp-core's Ψ and ψ, where it has no
-        // cancellation (|u| ≤ 3) — independent of the Mills-ratio arrangement of mes_g.
-        let mut u = -3.0;
-        while u <= 3.0 {
-            let (pdf, cdf) = (norm_pdf(u), norm_cdf(u));
-            let direct = u * pdf / (2.0 * cdf) - cdf.ln();
-            let r = pdf / cdf;
-            let direct_prime = -0.5 * r * (1.0 + u * u + u * r);
-            assert!(rel(fast_mes_g(u), direct) < 1e-13, "g({u})");
-            assert!(
-                (fast_mes_g_and_prime(u).1 - direct_prime).abs() < 1e-13 * direct_prime.abs(),
-                "g'({u})"
-            );
-            u += 0.0173;
-        }
-    }
-}
+#[cfg(test)]
+mod timing;

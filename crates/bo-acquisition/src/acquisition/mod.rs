@@ -14,6 +14,7 @@ mod fast_normal;
 mod scores;
 
 pub use est::{est_equivalent_ucb_lambda, m_hat, MHatOptions};
+pub(crate) use fast_normal::{log_cdf_and_slope_sum, log_cdf_sum};
 pub use scores::{
     ei, est, mes, mes_g, mes_g_and_prime, mes_g_prime, pi, posterior_mean, ucb, ucb_lambda,
     EiScore, MeanScore, MesScore, TargetScore, UcbParams, UcbScore,
@@ -213,12 +214,54 @@ pub trait Score: Send + Sync {
         (0.0, 0.0)
     }
 
+    /// [`Score::bounds`] at every candidate `(means[c], sds[c])`, weighted and accumulated:
+    /// `lower[c] += w · lo_c`, `upper[c] += w · hi_c` (`∓∞` where a rule has none). Rules
+    /// override it to batch the evaluations (MES, ch. 6 §2.5); the result must be the same.
+    fn add_bounds_many(
+        &self,
+        means: &[f64],
+        sds: &[f64],
+        prep: (f64, f64),
+        w: f64,
+        lower: &mut [f64],
+        upper: &mut [f64],
+    ) {
+        for (c, (&m, &s)) in means.iter().zip(sds).enumerate() {
+            let (lo, hi) = self
+                .bounds(m, s, prep)
+                .unwrap_or((f64::NEG_INFINITY, f64::INFINITY));
+            lower[c] += w * lo;
+            upper[c] += w * hi;
+        }
+    }
+
     /// Tighter (and dearer) `(lower, upper)` bounds than [`Score::bounds`], tried on the
     /// candidates those cannot rule out before the exact value; `prep` is
     /// [`Score::refine_prep`]'s value. `None` (the default) skips this stage.
     fn refined_bounds(&self, mean: f64, sd: f64, prep: &[f64]) -> Option<(f64, f64)> {
         let _ = (mean, sd, prep);
         None
+    }
+
+    /// The upper value of [`Score::refined_bounds`] at every candidate, weighted and
+    /// accumulated: `out[c] += w · hi_c`; `false` (and `out` unspecified) where the rule has
+    /// none for some candidate (then every candidate of the call gets its exact value). Rules
+    /// override it to batch the evaluations (MES, ch. 6 §2.5); the result must be the same.
+    fn add_refined_upper_many(
+        &self,
+        means: &[f64],
+        sds: &[f64],
+        prep: &[f64],
+        w: f64,
+        out: &mut [f64],
+    ) -> bool {
+        for (c, (&m, &s)) in means.iter().zip(sds).enumerate() {
+            match self.refined_bounds(m, s, prep) {
+                Some((_, hi)) => out[c] += w * hi,
+                None => return false,
+            }
+        }
+        true
     }
 
     /// Per-rule data for [`Score::refined_bounds`] (e.g. MES's sorted samples in bins).
@@ -387,13 +430,7 @@ impl<R: Score> Marginalised<'_, R> {
         let mut lower = vec![0.0; m];
         let mut upper = vec![0.0; m];
         for ((rule, prep), (ms, ss)) in self.rules.iter().zip(&preps).zip(moments) {
-            for c in 0..m {
-                let (lo, hi) = rule
-                    .bounds(ms[c], ss[c], *prep)
-                    .unwrap_or((f64::NEG_INFINITY, f64::INFINITY));
-                lower[c] += w * lo;
-                upper[c] += w * hi;
-            }
+            rule.add_bounds_many(ms, ss, *prep, w, &mut lower, &mut upper);
         }
         // The `top` candidates with the largest lower bounds and the `top` with the largest
         // upper bounds (ties: the lower index; found by selection, O(m)) get exact values, and
@@ -421,15 +458,35 @@ impl<R: Score> Marginalised<'_, R> {
         // Every candidate in `in_top` keeps its exact value (a bound rounded below its own exact
         // value must not hide the candidate that set the threshold).
         let threshold = top_values[top - 1];
-        // Second stage: the rules' refined bounds, where every rule has them.
+        // Second stage: the rules' refined upper bounds, where every rule has them, for the
+        // candidates the first stage leaves (batched per rule, in chunks; each candidate's
+        // value is independent of the others, so the split changes nothing).
         let refine: Vec<Vec<f64>> = self.rules.iter().map(Score::refine_prep).collect();
-        let refined = |c: usize| -> Option<f64> {
-            let mut hi_total = 0.0;
-            for ((rule, prep), (ms, ss)) in self.rules.iter().zip(&refine).zip(moments) {
-                hi_total += w * rule.refined_bounds(ms[c], ss[c], prep)?.1;
-            }
-            Some(hi_total)
-        };
+        let left: Vec<usize> = (0..m)
+            .filter(|&c| {
+                // (NaN bounds stay, as in the final pass.)
+                !in_top[c] && upper[c].partial_cmp(&threshold) != Some(std::cmp::Ordering::Less)
+            })
+            .collect();
+        let mut refined_hi = vec![0.0; left.len()];
+        let has_refined = refined_hi
+            .par_chunks_mut(VALUE_CHUNK)
+            .zip(left.par_chunks(VALUE_CHUNK))
+            .map(|(hi, cs)| {
+                let mut ok = true;
+                for ((rule, prep), (ms, ss)) in self.rules.iter().zip(&refine).zip(moments) {
+                    let ms: Vec<f64> = cs.iter().map(|&c| ms[c]).collect();
+                    let ss: Vec<f64> = cs.iter().map(|&c| ss[c]).collect();
+                    ok &= rule.add_refined_upper_many(&ms, &ss, prep, w, hi);
+                }
+                ok
+            })
+            .reduce(|| true, |a, b| a && b);
+        let mut slot = vec![usize::MAX; m];
+        for (i, &c) in left.iter().enumerate() {
+            slot[c] = i;
+        }
+        let refined = |c: usize| -> Option<f64> { has_refined.then(|| refined_hi[slot[c]]) };
         let mut out = vec![0.0; m];
         // Each candidate is independent of the others: the parallel split changes nothing.
         out.par_chunks_mut(VALUE_CHUNK)

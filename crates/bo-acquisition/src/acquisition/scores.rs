@@ -1,7 +1,7 @@
 //! The per-member rules of PI, EI, GP-UCB, EST and MES (thesis ch. 6 §2.1–2.5) and their
 //! constructors over an [`Ensemble`].
 
-use super::fast_normal::{mes_table, mills_table};
+use super::fast_normal::{fill_g_div, mes_g_sum, mes_score_sums, mes_table, mills_table};
 use super::{Ensemble, Marginalised, Score};
 use crate::error::{ensure, ensure_finite, Result};
 use gp_core::stats::{inv_mills, log_norm_cdf, norm_cdf, norm_pdf, norm_sf};
@@ -80,34 +80,54 @@ pub struct MesScore {
 }
 
 impl Score for MesScore {
+    /// With `γ = (y* − μ)/σ`: `(1/K) Σ g(γ)`, and by `∂γ/∂μ = −1/σ`, `∂γ/∂σ = −γ/σ` the
+    /// partials `−(1/K) Σ g'(γ)/σ` and `−(1/K) Σ g'(γ)γ/σ` (summed in sample order,
+    /// [`mes_score_sums`]).
     fn score(&self, mean: f64, sd: f64) -> (f64, f64, f64) {
-        let (mut value, mut dgamma_mean, mut dgamma_sd) = (0.0, 0.0, 0.0);
-        for &y_star in &self.samples {
-            let gamma = (y_star - mean) / sd;
-            let (g, gp) = fast_mes_g_and_prime(gamma);
-            value += g;
-            // ∂γ/∂μ = −1/σ, ∂γ/∂σ = −γ/σ.
-            dgamma_mean -= gp / sd;
-            dgamma_sd -= gp * gamma / sd;
-        }
+        let (value, dgamma_mean, dgamma_sd) = mes_score_sums(&self.samples, mean, sd);
         let k = self.samples.len() as f64;
         (value / k, dgamma_mean / k, dgamma_sd / k)
     }
 
+    /// `(1/K) Σ g((y* − μ)/σ)`, with `(y* − μ)·(1/σ)` and the sum in sample order
+    /// ([`mes_g_sum`]).
     fn value(&self, mean: f64, sd: f64) -> f64 {
         let inv_sd = 1.0 / sd;
-        let total: f64 = self
-            .samples
-            .iter()
-            .map(|&y| fast_mes_g((y - mean) * inv_sd))
-            .sum();
-        total / self.samples.len() as f64
+        mes_g_sum(&self.samples, mean, inv_sd) / self.samples.len() as f64
     }
 
     /// `g` is decreasing, so the average lies in `[g((y*_max − μ)/σ), g((y*_min − μ)/σ)]`.
     fn bounds(&self, mean: f64, sd: f64, prep: (f64, f64)) -> Option<(f64, f64)> {
         let (lo, hi) = prep;
         Some((fast_mes_g((hi - mean) / sd), fast_mes_g((lo - mean) / sd)))
+    }
+
+    /// [`Score::bounds`] for every candidate, the evaluations of `g` four at a time
+    /// ([`fill_g_div`]: bit for bit the pointwise bounds).
+    fn add_bounds_many(
+        &self,
+        means: &[f64],
+        sds: &[f64],
+        prep: (f64, f64),
+        w: f64,
+        lower: &mut [f64],
+        upper: &mut [f64],
+    ) {
+        let (lo, hi) = prep;
+        let (mut g_lo, mut g_hi) = ([0.0; 64], [0.0; 64]);
+        let n = means.len().min(sds.len()).min(lower.len()).min(upper.len());
+        let mut start = 0;
+        while start < n {
+            let len = g_lo.len().min(n - start);
+            let (ms, ss) = (&means[start..start + len], &sds[start..start + len]);
+            fill_g_div::<true>(hi, ms, ss, &mut g_lo[..len]);
+            fill_g_div::<true>(lo, ms, ss, &mut g_hi[..len]);
+            for k in 0..len {
+                lower[start + k] += w * g_lo[k];
+                upper[start + k] += w * g_hi[k];
+            }
+            start += len;
+        }
     }
 
     /// `(min, max)` of the samples.
@@ -130,6 +150,8 @@ impl Score for MesScore {
         let b = (prep.len() - 1) / 2;
         let (edges, counts) = prep.split_at(b + 1);
         let inv_sd = 1.0 / sd;
+        // (Scalar: the edges spread over several table cells, where the four-lane kernel
+        // gains nothing.)
         let mut g_prev = fast_mes_g((edges[0] - mean) * inv_sd);
         let (mut lo, mut hi) = (0.0, 0.0);
         for (e, n) in edges[1..].iter().zip(counts) {
@@ -140,6 +162,47 @@ impl Score for MesScore {
         }
         let k = self.samples.len() as f64;
         Some((lo / k, hi / k))
+    }
+
+    /// The upper refined bounds for every candidate, the evaluations of `g` four candidates
+    /// at a time per edge ([`fill_g_div`]: bit for bit [`Score::refined_bounds`]'s).
+    fn add_refined_upper_many(
+        &self,
+        means: &[f64],
+        sds: &[f64],
+        prep: &[f64],
+        w: f64,
+        out: &mut [f64],
+    ) -> bool {
+        const CHUNK: usize = 64;
+        if prep.len() < 3 {
+            return false;
+        }
+        let b = (prep.len() - 1) / 2;
+        let (edges, counts) = prep.split_at(b + 1);
+        let k = self.samples.len() as f64;
+        let (mut inv, mut g, mut hi) = ([0.0; CHUNK], [0.0; CHUNK], [0.0; CHUNK]);
+        let n = means.len().min(sds.len()).min(out.len());
+        let mut start = 0;
+        while start < n {
+            let len = CHUNK.min(n - start);
+            let ms = &means[start..start + len];
+            for (v, &s) in inv.iter_mut().zip(&sds[start..start + len]) {
+                *v = 1.0 / s;
+            }
+            hi[..len].fill(0.0);
+            for (&e, &cnt) in edges[..b].iter().zip(counts) {
+                fill_g_div::<false>(e, ms, &inv[..len], &mut g[..len]);
+                for (h, &gv) in hi[..len].iter_mut().zip(&g[..len]) {
+                    *h += cnt * gv;
+                }
+            }
+            for (o, &h) in out[start..start + len].iter_mut().zip(&hi[..len]) {
+                *o += w * (h / k);
+            }
+            start += len;
+        }
+        true
     }
 
     /// `[e_0, …, e_B, n_0, …, n_{B−1}]` for `B = ⌊K/10⌋` bins, at most [`MES_BINS`] (empty, no

@@ -504,3 +504,104 @@ fn pruned_scoring_with_k_100_keeps_the_argmax_and_only_bounds_the_rest() {
         assert!(pruned > exact.len() / 2, "only {pruned} pruned");
     }
 }
+
+#[test]
+fn pruned_scoring_keeps_the_exhaustive_argmax_among_near_ties() {
+    // E1-like posteriors (SE, ℓ = 0.0625, s² = 5, three observations in 3-D): most of 2000
+    // candidates lie far from the data, where (μ, σ) equal the prior's to ~1e-14 (near-ties
+    // that no max-value bound separates); plus exact duplicates of candidates. K = 100
+    // Gumbel-like samples, floored like MES-G's (many equal samples). The pruned scoring must
+    // keep the argmax of the exhaustive exact values (first index on ties, as the optimiser's
+    // stable sort), with the top values exact and everything else a bound below them.
+    for seed in 0..6u64 {
+        let mut rng = ChaCha8Rng::seed_from_u64(900 + seed);
+        let n = 1 + seed as usize;
+        let x = Mat::from_fn(n, 3, |_, _| rng.random::<f64>());
+        let y: Vec<f64> = (0..n).map(|_| 2.0 * rng.random::<f64>()).collect();
+        let kernel = SeArd::isotropic(5.0, 0.0625, 3).unwrap();
+        let gp = ExactGp::fit(kernel, x.as_ref(), &y, 1e-4, FitOptions::default()).unwrap();
+        let y_max = y.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let samples: Vec<f64> = (0..100)
+            .map(|_| {
+                let r: f64 = rng.random::<f64>().max(1e-300);
+                (4.0 - 0.8 * (-r.ln()).ln()).max(y_max + 0.1)
+            })
+            .collect();
+        let m = 2000;
+        let pts = random_points(910 + seed, m, 3);
+        // Every fifth candidate repeats an earlier one exactly.
+        let xs = Mat::from_fn(m, 3, |i, j| {
+            if i % 5 == 4 {
+                pts[(i / 2, j)]
+            } else {
+                pts[(i, j)]
+            }
+        });
+        let acq = mes(Ensemble::single(&gp, VarianceMode::Noisy), vec![samples]).unwrap();
+        let exact = acq.values_many(xs.as_ref()).unwrap();
+        let fast = acq.values_many_top(xs.as_ref(), 1).unwrap();
+        let best = argmax(&exact);
+        assert_eq!(argmax(&fast), best, "seed {seed}");
+        assert_eq!(fast[best].to_bits(), exact[best].to_bits());
+        for (i, (&f, &e)) in fast.iter().zip(&exact).enumerate() {
+            if f != e {
+                assert!(f >= e - 1e-12 && f < exact[best], "{i}: {f} vs {e}");
+            }
+        }
+    }
+}
+
+#[test]
+fn batched_mes_bounds_equal_the_pointwise_bounds() {
+    // MesScore::add_bounds_many (four candidates at a time) against the trait's default
+    // loop over MesScore::bounds, bit for bit, on moments spread over both table tails.
+    let mut rng = ChaCha8Rng::seed_from_u64(77);
+    let rule = MesScore {
+        samples: (0..37).map(|_| 1.0 + 3.0 * rng.random::<f64>()).collect(),
+    };
+    struct Pointwise<'a>(&'a MesScore);
+    impl Score for Pointwise<'_> {
+        fn score(&self, mean: f64, sd: f64) -> (f64, f64, f64) {
+            self.0.score(mean, sd)
+        }
+        fn bounds(&self, mean: f64, sd: f64, prep: (f64, f64)) -> Option<(f64, f64)> {
+            self.0.bounds(mean, sd, prep)
+        }
+        fn refined_bounds(&self, mean: f64, sd: f64, prep: &[f64]) -> Option<(f64, f64)> {
+            self.0.refined_bounds(mean, sd, prep)
+        }
+    }
+    let wide = MesScore {
+        samples: (0..100).map(|_| 0.5 + 4.0 * rng.random::<f64>()).collect(),
+    };
+    let prep = rule.bound_prep();
+    for m in [1usize, 3, 4, 7, 64, 65, 333] {
+        let means: Vec<f64> = (0..m).map(|_| 8.0 * rng.random::<f64>() - 4.0).collect();
+        let sds: Vec<f64> = (0..m)
+            .map(|_| 10f64.powf(-3.0 + 4.0 * rng.random::<f64>()))
+            .collect();
+        let (mut lo, mut hi) = (vec![0.5; m], vec![0.25; m]);
+        let (mut plo, mut phi) = (lo.clone(), hi.clone());
+        rule.add_bounds_many(&means, &sds, prep, 0.5, &mut lo, &mut hi);
+        Pointwise(&rule).add_bounds_many(&means, &sds, prep, 0.5, &mut plo, &mut phi);
+        for c in 0..m {
+            assert_eq!(lo[c].to_bits(), plo[c].to_bits(), "lower {c}");
+            assert_eq!(hi[c].to_bits(), phi[c].to_bits(), "upper {c}");
+        }
+        // The refined upper bounds likewise (3 bins for K = 37, 10 for K = 100).
+        for rule in [&rule, &wide] {
+            let prep = rule.refine_prep();
+            let (mut a, mut b) = (vec![0.125; m], vec![0.125; m]);
+            assert!(rule.add_refined_upper_many(&means, &sds, &prep, 0.5, &mut a));
+            assert!(Pointwise(rule).add_refined_upper_many(&means, &sds, &prep, 0.5, &mut b));
+            for c in 0..m {
+                assert_eq!(a[c].to_bits(), b[c].to_bits(), "refined upper {c}");
+            }
+        }
+    }
+    // No refined stage below K = 20, batched or not.
+    let small = MesScore {
+        samples: vec![1.0; 19],
+    };
+    assert!(!small.add_refined_upper_many(&[0.0], &[1.0], &small.refine_prep(), 1.0, &mut [0.0]));
+}

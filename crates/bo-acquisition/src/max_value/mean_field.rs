@@ -1,6 +1,6 @@
 //! The mean-field CDF of the maximum over a finite set (thesis ch. 6 §2.6(a)).
 
-use crate::acquisition::{fast_log_norm_cdf, fast_mills_and_log_cdf};
+use crate::acquisition::{log_cdf_and_slope_sum, log_cdf_sum};
 use crate::acquisition::{sd_for, Ensemble};
 use crate::error::{ensure, AcqError, Result};
 use faer::MatRef;
@@ -108,12 +108,9 @@ impl MeanFieldCdf {
     /// `log Ψ` comes from the piecewise-polynomial kernel of `acquisition::fast_normal`
     /// (relative difference to the exact form below 1e-13), the exact form outside `[−30, 8)`.
     pub fn log_cdf(&self, z: f64) -> f64 {
-        let chunk_sum = |ms: &[f64], ss: &[f64]| -> f64 {
-            ms.iter()
-                .zip(ss)
-                .map(|(&m, &s)| fast_log_norm_cdf((z - m) / s))
-                .sum::<f64>()
-        };
+        // (In order within a chunk, four candidates at a time where the CPU allows: bit for
+        // bit the sequential sum.)
+        let chunk_sum = |ms: &[f64], ss: &[f64]| -> f64 { log_cdf_sum(z, ms, ss) };
         if self.means.len() <= CDF_CHUNK {
             // One chunk: the same sum without a round trip through the thread pool.
             return [chunk_sum(&self.means, &self.sds)].iter().sum();
@@ -132,12 +129,7 @@ impl MeanFieldCdf {
     /// independent). `log F̂` is concave in `z`, so Newton's method on it converges from any
     /// start inside a bracket.
     pub fn log_cdf_and_slope(&self, z: f64) -> (f64, f64) {
-        let chunk_sum = |ms: &[f64], ss: &[f64]| -> (f64, f64) {
-            ms.iter().zip(ss).fold((0.0, 0.0), |(lf, sl), (&m, &s)| {
-                let (r, l) = fast_mills_and_log_cdf((z - m) / s);
-                (lf + l, sl + r / s)
-            })
-        };
+        let chunk_sum = |ms: &[f64], ss: &[f64]| -> (f64, f64) { log_cdf_and_slope_sum(z, ms, ss) };
         let add = |(a, b): (f64, f64), &(c, d): &(f64, f64)| (a + c, b + d);
         if self.means.len() <= CDF_CHUNK {
             return [chunk_sum(&self.means, &self.sds)]
