@@ -1,7 +1,9 @@
 //! Time one EBO iteration (evaluations excluded) on `n` uniform points in `d` dims:
 //! `cargo run --release --example iteration_time -p ebo-ensemble -- [n d max_leaves S eps batch
 //! threads kernel layers]` with `kernel` one of `laplace` (default), `tile` (TileCoding) or
-//! `mondrian` (MondrianGrid) and `layers` = `L` of the tile back-ends (default 100).
+//! `mondrian` (MondrianGrid) and `layers` = `L` of the tile back-ends (default 100), and
+//! `iters` (default 1) iterations: each later one tells the batch's values first, so that its
+//! leaves start from the synchronised `(z, k)` (warm start) as in a run.
 //! Prints where the time goes (partition, leaves: Gibbs + acquisition, filter).
 
 use ebo_ensemble::{BatchOptimizer, EboConfig, EboOptimizer, LeafKernel, Local};
@@ -28,19 +30,38 @@ fn main() {
         ..EboConfig::push14()
     };
     let threads = get(6, 2.0) as usize;
+    let iters = get(9, 1.0) as usize;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
     let mut opt = EboOptimizer::new(vec![(0.0, 1.0); d], cfg.clone()).unwrap();
+    let f = |x: &[f64]| {
+        5.0 + x
+            .iter()
+            .enumerate()
+            .map(|(j, v)| (3.0 * v + j as f64).sin())
+            .sum::<f64>()
+            * 0.5
+    };
     for _ in 0..n {
         let x: Vec<f64> = (0..d).map(|_| rng.random()).collect();
-        let y = 5.0
-            + x.iter()
-                .enumerate()
-                .map(|(j, v)| (3.0 * v + j as f64).sin())
-                .sum::<f64>()
-                * 0.5;
-        opt.tell(&x, y).unwrap();
+        opt.tell(&x, f(&x)).unwrap();
     }
     let exec = Local::with_threads(threads).unwrap();
+    for _ in 1..iters {
+        let t0 = Instant::now();
+        let batch = opt.ask_with(cfg.batch_size, &exec).unwrap();
+        let t = opt.state().timings.last().unwrap();
+        println!(
+            "iteration at {} obs: wall {:.2}s (Gibbs cpu {:.2}s, acq cpu {:.2}s, max leaf {:.3}s)",
+            opt.n_obs(),
+            t0.elapsed().as_secs_f64(),
+            t.gibbs_cpu_s,
+            t.acq_cpu_s,
+            t.leaf_task_s.iter().copied().fold(0.0, f64::max)
+        );
+        for x in &batch {
+            opt.tell(x, f(x)).unwrap();
+        }
+    }
     let t0 = Instant::now();
     let batch = opt.ask_with(cfg.batch_size, &exec).unwrap();
     let wall = t0.elapsed().as_secs_f64();

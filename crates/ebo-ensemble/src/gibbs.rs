@@ -17,7 +17,12 @@
 //! Caches (§3.4 "Speed"): in L1 mode `E_d = exp(−k_d |Δ_d|)` per dimension, so a group Gram is
 //! an elementwise product of its `E_d` and a candidate costs O(n² |A_m|) plus one Cholesky.
 //! Changing `k_d` over the window walks `E_d(c+1) = E_d(c) ⊙ exp(−|Δ_d|)`. L2 mode keeps
-//! `Δ_d²` and recomputes a group Gram from them.
+//! `Δ_d²` and recomputes a group Gram from them. Every likelihood a chain computes is kept
+//! under its configuration (`z` relabelled by first appearance, `k`), and a candidate the chain
+//! has scored before reuses it instead of a Cholesky: the conditionals, hence the chain's
+//! target, are unchanged (the reused value is the same evidence, up to the rounding of another
+//! summation order). On large leaves, whose posterior is peaked, the chain often sits still and
+//! its next sweep's candidates repeat.
 
 use crate::config::{CutCounts, EboConfig, GroupNorm, LeafKernel, NewGroupPrior};
 use crate::error::{EboError, Result};
@@ -25,6 +30,7 @@ use crate::laplace::{model_units, AdditiveLaplace, LeafGp, ModelUnits, PackedCho
 use faer::Mat;
 use rand::Rng;
 use rand_distr::{Distribution, Gamma, Poisson};
+use std::collections::HashMap;
 
 /// `log NB(k; β0, β1) = ln Γ(k+β0) − ln Γ(β0) − ln k! + k ln(β1/(1+β1)) − β0 ln(1+β1)`: the
 /// collapsed prior of one cut rate (ch. 8 §3.3, shape `β0`, scale `β1`, §9 items 4 and 6).
@@ -129,7 +135,22 @@ struct State {
     /// the current state (current label in the z step, `k_d` itself in the k step) reuses it
     /// instead of refactorising an unchanged Gram.
     cur_ll: Option<f64>,
+    /// `log p(y)` of every configuration scored so far in this chain, keyed by
+    /// [`State::key_with`]: a Gibbs chain on a peaked posterior revisits the same `(z, k)`
+    /// (every candidate of a step repeats when the state has not moved since the last visit
+    /// of the dimension), and a revisited candidate reuses its likelihood instead of
+    /// refactorising the same Gram.
+    memo: HashMap<ConfigKey, f64>,
+    /// Whether [`State::memo`] is used (tests compare against the chain without it).
+    use_memo: bool,
+    /// Likelihood requests to the memo and how many it answered (read by the tests).
+    #[cfg_attr(not(test), allow(dead_code))]
+    memo_stats: (usize, usize),
 }
+
+/// A configuration `(z, k)` with `z` relabelled by order of first appearance (the Gram does
+/// not depend on the labels' names).
+type ConfigKey = (Vec<u16>, Vec<u32>);
 
 impl State {
     /// The state at `(z0, k0)` on the leaf data `x` (row-major `n × d`) with model-unit
@@ -168,6 +189,9 @@ impl State {
             buf_others: Mat::new(),
             reuse: None,
             cur_ll: None,
+            memo: HashMap::new(),
+            use_memo: true,
+            memo_stats: (0, 0),
         };
         st.cache = (0..d).map(|dd| st.build_cache(dd, st.k[dd])).collect();
         for l in 0..st.grams.len() {
@@ -279,6 +303,53 @@ impl State {
                     crate::laplace::exp_in_place(o);
                 }
             }
+        }
+    }
+
+    /// The memo key of the current state with `z_{dim} = label` (`zo`) and/or
+    /// `k_{dim} = c` (`ko`) substituted.
+    fn key_with(&self, zo: Option<(usize, usize)>, ko: Option<(usize, u32)>) -> ConfigKey {
+        let mut names = vec![u16::MAX; self.grams.len()];
+        let mut next = 0u16;
+        let z = (0..self.d)
+            .map(|dd| {
+                let l = match zo {
+                    Some((o, l)) if o == dd => l,
+                    _ => self.z[dd],
+                };
+                if names[l] == u16::MAX {
+                    names[l] = next;
+                    next += 1;
+                }
+                names[l]
+            })
+            .collect();
+        let k = (0..self.d)
+            .map(|dd| match ko {
+                Some((o, c)) if o == dd => c,
+                _ => self.k[dd],
+            })
+            .collect();
+        (z, k)
+    }
+
+    /// The memoised likelihood of `key` (counted in [`State::memo_stats`]).
+    fn recall(&mut self, key: &ConfigKey) -> Option<f64> {
+        if !self.use_memo {
+            return None;
+        }
+        self.memo_stats.0 += 1;
+        let v = self.memo.get(key).copied();
+        if v.is_some() {
+            self.memo_stats.1 += 1;
+        }
+        v
+    }
+
+    /// Stores the likelihood of `key` in [`State::memo`].
+    fn remember(&mut self, key: ConfigKey, ll: f64) {
+        if self.use_memo {
+            self.memo.insert(key, ll);
         }
     }
 
@@ -526,10 +597,11 @@ impl State {
             } else {
                 taken.as_ref()
             };
+            let key = self.key_with(Some((dim, l)), None);
             let cached = match self.cur_ll {
                 // Moving `dim` back to its own group is the current state.
                 Some(cur) if l == a => Some(cur),
-                _ => None,
+                _ => self.recall(&key),
             };
             let ll = match (self.norm, old) {
                 (GroupNorm::L1, Some(g)) => match cached {
@@ -553,17 +625,19 @@ impl State {
             if l != a {
                 self.grams[l] = taken;
             }
+            self.remember(key, ll);
             let w = ll + (counts[l] as f64 + cfg.alpha).ln();
             if offer(l, w, ll, noise[i]) && self.norm == GroupNorm::L2 {
                 std::mem::swap(&mut cand, &mut best_gram);
             }
         }
         if let Some(empty) = empty {
+            let key = self.key_with(Some((dim, empty)), None);
             let cached = match self.cur_ll {
                 // `dim` alone in its group: a new group is the current state (labels are
                 // exchangeable).
                 Some(cur) if counts[a] == 0 => Some(cur),
-                _ => None,
+                _ => self.recall(&key),
             };
             let ll = match self.norm {
                 // `1 ⊙ E_dim` is `E_dim`: `(base + E_dim)/K_g`.
@@ -583,6 +657,7 @@ impl State {
                     }
                 }
             };
+            self.remember(key, ll);
             let prior = match cfg.new_group_prior {
                 NewGroupPrior::Collapsed => cfg.alpha.ln() + ((m_labels - kg_minus) as f64).ln(),
                 NewGroupPrior::Single => cfg.alpha.ln(),
@@ -703,8 +778,13 @@ impl State {
                             }
                         }
                     }
-                    let ll = match self.cur_ll {
-                        Some(cur) if c == kd => {
+                    let key = self.key_with(None, Some((dim, c)));
+                    let cached = match self.cur_ll {
+                        Some(cur) if c == kd => Some(cur),
+                        _ => self.recall(&key),
+                    };
+                    let ll = match cached {
+                        Some(cur) => {
                             #[cfg(debug_assertions)]
                             check_cached(
                                 cur,
@@ -712,8 +792,9 @@ impl State {
                             );
                             cur
                         }
-                        _ => self.loglik_times(&base, rest_gram.as_ref(), &walk, kg),
+                        None => self.loglik_times(&base, rest_gram.as_ref(), &walk, kg),
                     };
+                    self.remember(key, ll);
                     let w = ll + prior(c);
                     if w.is_finite() {
                         let s = w + noise[i];
@@ -765,7 +846,17 @@ impl State {
                                 Some((dim, &self.cache[dim], c)),
                                 &mut cand,
                             );
-                            (self.loglik_combo(&base, None, &cand, kg), true)
+                            let key = self.key_with(None, Some((dim, c)));
+                            let ll = match self.recall(&key) {
+                                Some(cur) => {
+                                    #[cfg(debug_assertions)]
+                                    check_cached(cur, self.loglik_combo(&base, None, &cand, kg));
+                                    cur
+                                }
+                                None => self.loglik_combo(&base, None, &cand, kg),
+                            };
+                            self.remember(key, ll);
+                            (ll, true)
                         }
                     };
                     let w = ll + prior(c);

@@ -1,5 +1,7 @@
 //! The cached exact-Laplace sampler against a copy of its former k step (before the L2 branch
-//! stopped allocating a Gram per candidate): the same chain, bit for bit, on fixed seeds.
+//! stopped allocating a Gram per candidate): the same chain, bit for bit, on fixed seeds; and
+//! the likelihood memo against the chain without it and against a from-scratch fit of every
+//! configuration it stored.
 
 use super::*;
 use rand::{RngCore, SeedableRng};
@@ -202,6 +204,10 @@ fn allocation_free_k_step_is_the_former_chain_bit_for_bit() {
         let (z0, k0) = ([0usize, 1, 2, 3, 4], [5u32, 8, 3, 10, 6]);
         let mut a = State::new(&x, d, mu.ys.clone(), mu.noise_var, &z0, &k0, &cfg);
         let mut b = State::new(&x, d, mu.ys.clone(), mu.noise_var, &z0, &k0, &cfg);
+        // The reference predates the likelihood memo (whose reused values may differ from a
+        // refactorisation in the last bits): compare the chains without it.
+        a.use_memo = false;
+        b.use_memo = false;
         let mut rng_a = ChaCha8Rng::seed_from_u64(100 + seed);
         let mut rng_b = ChaCha8Rng::seed_from_u64(100 + seed);
         let mut order: Vec<usize> = (0..d).collect();
@@ -226,5 +232,97 @@ fn allocation_free_k_step_is_the_former_chain_bit_for_bit() {
         }
         assert_eq!(rng_a.next_u64(), rng_b.next_u64(), "same random draws");
         assert!(moved.0 && moved.1, "{norm:?}: the chain moved z and k");
+    }
+}
+
+/// `z` relabelled by first appearance (the memo's canonical form).
+fn canonical(z: &[usize]) -> Vec<usize> {
+    let mut names: Vec<(usize, usize)> = Vec::new();
+    z.iter()
+        .map(|&l| match names.iter().find(|(o, _)| *o == l) {
+            Some(&(_, c)) => c,
+            None => {
+                names.push((l, names.len()));
+                names.len() - 1
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn memo_keeps_the_chain_and_stores_the_dense_likelihood_of_every_configuration() {
+    let (n, d) = (40, 5);
+    for (seed, norm) in [
+        (4u64, GroupNorm::L1),
+        (5, GroupNorm::L2),
+        (6, GroupNorm::L1),
+    ] {
+        let x = points(n, d, seed);
+        let y: Vec<f64> = (0..n)
+            .map(|i| (4.0 * x[i * d] * x[i * d + 1]).sin() + 0.5 * x[i * d + 3])
+            .collect();
+        let cfg = EboConfig {
+            noise_sd: 0.1,
+            group_norm: norm,
+            ..EboConfig::push14()
+        };
+        let mu = model_units(&y, cfg.standardize_y, cfg.noise_sd * cfg.noise_sd);
+        let (z0, k0) = ([0usize, 0, 2, 3, 3], [5u32, 8, 3, 10, 6]);
+        let mut a = State::new(&x, d, mu.ys.clone(), mu.noise_var, &z0, &k0, &cfg);
+        let mut b = State::new(&x, d, mu.ys.clone(), mu.noise_var, &z0, &k0, &cfg);
+        b.use_memo = false;
+        let mut rng_a = ChaCha8Rng::seed_from_u64(200 + seed);
+        let mut rng_b = ChaCha8Rng::seed_from_u64(200 + seed);
+        let mut order: Vec<usize> = (0..d).collect();
+        for sweep in 0..8 {
+            for i in (1..d).rev() {
+                let j = rng_a.random_range(0..=i);
+                assert_eq!(j, rng_b.random_range(0..=i));
+                order.swap(i, j);
+            }
+            for &dim in &order {
+                // Repeating a step revisits its candidates (the repeat's window overlaps the
+                // first one's), so the memo answers some of them.
+                for step in ["z", "k", "k", "z"] {
+                    if step == "z" {
+                        a.step_z(dim, &cfg, &mut rng_a).unwrap();
+                        b.step_z(dim, &cfg, &mut rng_b).unwrap();
+                    } else {
+                        a.step_k(dim, &cfg, &mut rng_a).unwrap();
+                        b.step_k(dim, &cfg, &mut rng_b).unwrap();
+                    }
+                    let what = format!("{norm:?} sweep {sweep} {step}_{dim}");
+                    assert_eq!((&a.z, &a.k), (&b.z, &b.k), "{what}");
+                    let (la, lb) = (a.cur_ll.unwrap(), b.cur_ll.unwrap());
+                    assert!(
+                        (la - lb).abs() <= 1e-9 * lb.abs().max(1.0),
+                        "{what}: {la} vs {lb}"
+                    );
+                }
+            }
+        }
+        assert_eq!(rng_a.next_u64(), rng_b.next_u64(), "same random draws");
+        let (requests, hits) = a.memo_stats;
+        assert!(
+            hits > 0 && hits < requests,
+            "{norm:?}: {hits} of {requests} recalled"
+        );
+        assert_eq!(b.memo_stats, (0, 0));
+        // Every stored likelihood is the one of a fresh fit of its configuration, whatever the
+        // labels (the key is relabelled by first appearance).
+        assert!(a.memo.len() > 2 * d);
+        for ((zk, kk), &ll) in &a.memo {
+            let z: Vec<usize> = zk.iter().map(|&l| usize::from(l)).collect();
+            assert_eq!(canonical(&z), z, "canonical key");
+            let direct = leaf_loglik(&x, d, &y, &z, kk, &cfg).unwrap();
+            assert!(
+                (ll - direct).abs() <= 1e-9 * direct.abs().max(1.0),
+                "{norm:?} z={z:?} k={kk:?}: memo {ll} vs direct {direct}"
+            );
+            // A relabelled copy of the configuration has the same dense likelihood.
+            let shifted: Vec<usize> = z.iter().map(|&l| (l + 2) % d).collect();
+            let again = leaf_loglik(&x, d, &y, &shifted, kk, &cfg).unwrap();
+            assert!((again - direct).abs() <= 1e-12 * direct.abs().max(1.0));
+        }
     }
 }

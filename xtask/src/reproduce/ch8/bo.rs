@@ -49,6 +49,9 @@ pub struct SuiteSpec<'a> {
     pub batch: usize,
     /// Observations are noise-free values (the batch value is the observation).
     pub noise_free: bool,
+    /// Print one line per finished iteration to stderr (`[exp] method repeat t/T elapsed`), for
+    /// runs of hours whose progress bar is hidden (stderr not a terminal).
+    pub progress_lines: bool,
 }
 
 /// One run: `None` if the method is not run, the error text if it failed.
@@ -119,6 +122,8 @@ pub fn run_suite(args: &ReproduceArgs, spec: SuiteSpec<'_>, dir: &Path) -> anyho
                             sub_seed(args.seed, &format!("{}-{label}-{p}", spec.exp), r as u64);
                         let noise_seed =
                             sub_seed(args.seed, &format!("{}-noise-{p}", spec.exp), r as u64);
+                        let started = std::time::Instant::now();
+                        let mut done = 0usize;
                         let out = make(obj.bounds(), seed).and_then(|mut opt| {
                             run_batch(
                                 opt.as_mut(),
@@ -134,7 +139,19 @@ pub fn run_suite(args: &ReproduceArgs, spec: SuiteSpec<'_>, dir: &Path) -> anyho
                                     method: label,
                                     repeat: r,
                                 },
-                                || bar.inc(1),
+                                || {
+                                    bar.inc(1);
+                                    done += 1;
+                                    if spec.progress_lines {
+                                        eprintln!(
+                                            "[{}] {label} repeat {r}: iteration {done}/{} after \
+                                             {:.1} s",
+                                            spec.exp,
+                                            spec.iterations,
+                                            started.elapsed().as_secs_f64()
+                                        );
+                                    }
+                                },
                             )
                         });
                         Some(out.map_err(|e| format!("{e:#}")))

@@ -121,6 +121,7 @@ pub fn e5(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
                 iterations: prof.e5_iterations,
                 batch: prof.e5_batch,
                 noise_free: false,
+                progress_lines: false,
             },
             &sub,
         )?;
@@ -216,9 +217,41 @@ pub fn e5(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
 
 /// E6 (push 14-D) or E7 (rover 60-D): median best reward per iteration.
 pub fn e6e7(args: &ReproduceArgs, prof: &Prof, rover: bool) -> anyhow::Result<Vec<Claim>> {
+    e6e7_arms(args, prof, rover, None)
+}
+
+/// `e6ebo`: E6's EBO arm alone, one repeat (repeat 0 of E6: the same initial design and seeds,
+/// written to `ch8/e6ebo/`), with one progress line per iteration: the cost test of the full
+/// protocol (issue #5). The claims that need the other arms or several repeats report FAIL
+/// ("not run"). `zero_overlap`: `ε = 0` instead of the push row's 0.05 (the thesis'
+/// failure-mode text, spec §9 item 3), written to `ch8/e6ebo-eps0/`.
+pub fn e6_ebo_only(
+    args: &ReproduceArgs,
+    prof: &Prof,
+    zero_overlap: bool,
+) -> anyhow::Result<Vec<Claim>> {
+    e6e7_arms(args, prof, false, Some(zero_overlap))
+}
+
+/// E6/E7 with every arm (`ebo_only = None`) or the EBO arm alone for one repeat
+/// (`Some(zero_overlap)`, see [`e6_ebo_only`]).
+fn e6e7_arms(
+    args: &ReproduceArgs,
+    prof: &Prof,
+    rover: bool,
+    ebo_only: Option<bool>,
+) -> anyhow::Result<Vec<Claim>> {
     let t0 = Instant::now();
     let exp = if rover { "e7" } else { "e6" };
-    let dir = experiment_dir(args, "ch8", exp)?;
+    let dir = experiment_dir(
+        args,
+        "ch8",
+        match ebo_only {
+            None => exp,
+            Some(false) => "e6ebo",
+            Some(true) => "e6ebo-eps0",
+        },
+    )?;
     let (obj, mut cfg, n_init, iters, batch, repeats): (Box<dyn Objective>, _, _, _, _, _) =
         if rover {
             (
@@ -240,6 +273,10 @@ pub fn e6e7(args: &ReproduceArgs, prof: &Prof, rover: bool) -> anyhow::Result<Ve
             )
         };
     cfg.batch_size = batch;
+    if ebo_only == Some(true) {
+        cfg.leaf_overlap = 0.0;
+    }
+    let repeats = if ebo_only.is_some() { 1 } else { repeats };
     let cfg = reduce(cfg, prof);
     let mut methods = vec![
         Method::Run {
@@ -266,6 +303,9 @@ pub fn e6e7(args: &ReproduceArgs, prof: &Prof, rover: bool) -> anyhow::Result<Ve
             make: turbo_factory(),
         });
     }
+    if ebo_only.is_some() {
+        methods.truncate(1);
+    }
     let nr = not_run_list(&methods);
     let name = if rover { "rover 60-D" } else { "push 14-D" };
     let suite = run_suite(
@@ -279,6 +319,7 @@ pub fn e6e7(args: &ReproduceArgs, prof: &Prof, rover: bool) -> anyhow::Result<Ve
             iterations: iters,
             batch,
             noise_free: true,
+            progress_lines: ebo_only.is_some(),
         },
         &dir,
     )?;

@@ -51,6 +51,20 @@ pub const EXPERIMENTS: &[(&str, &str)] = &[
     ),
 ];
 
+/// Runs `--exp` accepts besides [`EXPERIMENTS`] (not part of `all` nor of the assembled
+/// document): `e6ebo`, E6's EBO arm alone for one repeat (the full protocol's cost test), and
+/// `e6ebo-eps0`, the same with the leaf overlap `ε = 0` (spec §9 item 3).
+pub const EXTRA_RUNS: &[(&str, &str)] = &[
+    (
+        "e6ebo",
+        "E6's EBO arm only, one repeat (repeat 0 of e6), per-iteration progress on stderr",
+    ),
+    (
+        "e6ebo-eps0",
+        "e6ebo with the leaf overlap ε = 0 (the thesis' failure-mode reading)",
+    ),
+];
+
 /// The thesis' Table 8.1 (D → mean±sd at N = 50, 150, 250, 450).
 pub(crate) const THESIS_T81: &[(usize, [(f64, f64); 4])] = &[
     (5, [(0.81, 0.28), (0.91, 0.19), (1.00, 0.03), (1.00, 0.00)]),
@@ -400,11 +414,12 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Outcome> {
         Some(list) => list.split(',').map(|s| s.trim().to_lowercase()).collect(),
     };
     for exp in &wanted {
-        if !EXPERIMENTS.iter().any(|(e, _)| e == exp) {
+        if !EXPERIMENTS.iter().chain(EXTRA_RUNS).any(|(e, _)| e == exp) {
             anyhow::bail!(
                 "unknown ch8 experiment {exp:?}; known: {}",
                 EXPERIMENTS
                     .iter()
+                    .chain(EXTRA_RUNS)
                     .map(|(e, _)| *e)
                     .collect::<Vec<_>>()
                     .join(", ")
@@ -421,6 +436,8 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Outcome> {
             "e4" => e4::run(args, &prof)?,
             "e5" => e5e6e7::e5(args, &prof)?,
             "e6" => e5e6e7::e6e7(args, &prof, false)?,
+            "e6ebo" => e5e6e7::e6_ebo_only(args, &prof, false)?,
+            "e6ebo-eps0" => e5e6e7::e6_ebo_only(args, &prof, true)?,
             "e7" => e5e6e7::e6e7(args, &prof, true)?,
             "e8" => e8::run(args, &prof)?,
             "e9" => e9e10::e9(args, &prof)?,
@@ -538,6 +555,33 @@ mod tests {
         ] {
             assert!(out.join("ch8").join(f).exists(), "{f}");
         }
+        std::fs::remove_dir_all(&out).ok();
+    }
+
+    /// `e6ebo` runs E6's EBO arm alone, once, into its own directory; `all` leaves it out.
+    #[test]
+    fn e6ebo_runs_the_ebo_arm_once_and_is_not_part_of_all() {
+        let out = std::env::temp_dir().join(format!("sp-ch8-e6ebo-{}", std::process::id()));
+        let outcome = run(&args("e6ebo", &out)).expect("e6ebo run");
+        let dir = out.join("ch8/e6ebo");
+        let log = std::fs::read_to_string(dir.join("runs.jsonl")).unwrap();
+        // One JSON line per iteration of the one run (the EBO arm, one repeat).
+        let iters = Prof::of(Profile::Smoke).e6_iterations;
+        assert_eq!(log.lines().count(), iters, "{log}");
+        assert!(log.contains("\"EBO\""), "{log}");
+        for arm in ["CEM", "BO-SVI", "TuRBO-1"] {
+            assert!(!log.contains(&format!("\"{arm}\"")), "{arm} ran");
+        }
+        let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+        assert!(report.contains("1 repeat(s)"), "{report}");
+        assert!(!out.join("ch8/e6").exists());
+        assert_eq!(outcome.claims.len(), 4);
+        assert!(!EXPERIMENTS.iter().any(|(e, _)| e.starts_with("e6ebo")));
+        assert!(report.contains("\"leaf_overlap\":0.05"), "{report}");
+        // The ε = 0 variant: its own directory and configuration.
+        run(&args("e6ebo-eps0", &out)).expect("e6ebo-eps0 run");
+        let report0 = std::fs::read_to_string(out.join("ch8/e6ebo-eps0/report.md")).unwrap();
+        assert!(report0.contains("\"leaf_overlap\":0.0"), "{report0}");
         std::fs::remove_dir_all(&out).ok();
     }
 
