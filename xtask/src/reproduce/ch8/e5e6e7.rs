@@ -5,7 +5,9 @@
 use super::bo::{run_suite, Factory, Method, SuiteSpec};
 use super::util::{median, BatchTrace};
 use super::Prof;
-use crate::reproduce::{experiment_dir, sub_seed, write_report, Claim, ReproduceArgs};
+use crate::reproduce::{
+    experiment_dir, sub_seed, write_report, write_report_rows, Claim, ReproduceArgs,
+};
 use bo_acquisition::Objective;
 use bo_benchmarks::synthetic::{AdditiveDrawConfig, AdditiveGpDraw};
 use ebo_ensemble::{BatchOptimizer, Cem, CemConfig, EboConfig, EboOptimizer, Turbo, TurboConfig};
@@ -222,8 +224,8 @@ pub fn e6e7(args: &ReproduceArgs, prof: &Prof, rover: bool) -> anyhow::Result<Ve
 
 /// `e6ebo`: E6's EBO arm alone, one repeat (repeat 0 of E6: the same initial design and seeds,
 /// written to `ch8/e6ebo/`), with one progress line per iteration: the cost test of the full
-/// protocol (issue #5). The claims that need the other arms or several repeats report FAIL
-/// ("not run"). `zero_overlap`: `ε = 0` instead of the push row's 0.05 (the thesis'
+/// protocol (issue #5). The claims that need the other arms or several repeats are NOT RUN.
+/// `zero_overlap`: `ε = 0` instead of the push row's 0.05 (the thesis'
 /// failure-mode text, spec §9 item 3), written to `ch8/e6ebo-eps0/`.
 pub fn e6_ebo_only(
     args: &ReproduceArgs,
@@ -441,13 +443,33 @@ fn e6e7_arms(
         },
         config_note(&cfg)
     );
+    let title = format!(
+        "Chapter 8 — {}: {name} with EBO ({})",
+        exp.to_uppercase(),
+        if rover { "Fig. 8-16" } else { "Fig. 8-14" }
+    );
+    if ebo_only.is_some() {
+        // The EBO arm alone, once: the claims that compare arms or repeats are NOT RUN (as
+        // with ch6's `--methods`), not FAIL, and stay out of claims.json and the outcome.
+        let why = "not run: needs the CEM/SVI arms or ≥ 2 repeats (e6ebo runs EBO once)";
+        let rows: Vec<(Claim, Option<String>)> = claims
+            .into_iter()
+            .map(|c| {
+                let alone = c.claim.starts_with("E6 (soft): best EBO");
+                let not_run = (!alone).then(|| why.to_string());
+                (c, not_run)
+            })
+            .collect();
+        write_report_rows(&dir, &title, args, &body, &rows, t0.elapsed().as_secs_f64())?;
+        return Ok(rows
+            .into_iter()
+            .filter(|(_, n)| n.is_none())
+            .map(|(c, _)| c)
+            .collect());
+    }
     write_report(
         &dir,
-        &format!(
-            "Chapter 8 — {}: {name} with EBO ({})",
-            exp.to_uppercase(),
-            if rover { "Fig. 8-16" } else { "Fig. 8-14" }
-        ),
+        &title,
         args,
         &body,
         &claims,

@@ -575,7 +575,12 @@ mod tests {
         let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
         assert!(report.contains("1 repeat(s)"), "{report}");
         assert!(!out.join("ch8/e6").exists());
-        assert_eq!(outcome.claims.len(), 4);
+        // Only the claim about EBO alone is checked; the other three are NOT RUN.
+        assert_eq!(outcome.claims.len(), 1, "{:?}", outcome.claims);
+        assert!(outcome.claims[0].claim.starts_with("E6 (soft): best EBO"));
+        assert_eq!(report.matches("| NOT RUN |").count(), 3, "{report}");
+        let checked = std::fs::read_to_string(dir.join("claims.json")).unwrap();
+        assert!(!checked.contains("within 1.0"), "{checked}");
         assert!(!EXPERIMENTS.iter().any(|(e, _)| e.starts_with("e6ebo")));
         assert!(report.contains("\"leaf_overlap\":0.05"), "{report}");
         // The ε = 0 variant: its own directory and configuration.
