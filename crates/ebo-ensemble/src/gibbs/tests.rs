@@ -1,190 +1,23 @@
-//! The cached exact-Laplace sampler against a copy of its former k step (before the L2 branch
-//! stopped allocating a Gram per candidate): the same chain, bit for bit, on fixed seeds; and
-//! the likelihood memo against the chain without it and against a from-scratch fit of every
-//! configuration it stored.
+//! The cached exact-Laplace sampler against dense likelihoods: the k step's choice against the
+//! Gumbel-max of its from-scratch conditional; and the likelihood memo against the chain
+//! without it and against a from-scratch fit of every configuration it stored.
 
 use super::*;
 use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-
-impl State {
-    /// The k step as it was before the L2 branch became allocation-free (a fresh Gram per
-    /// candidate); the reference of the bit-identity test below.
-    fn step_k_reference(&mut self, dim: usize, cfg: &EboConfig, rng: &mut impl Rng) -> Result<()> {
-        let n = self.n;
-        let g = self.z[dim];
-        let dims = self.dims_of(g, None);
-        // When the z step of `dim` kept its group, the sum of the other groups and the group
-        // without `dim` are the ones it formed (same Grams, same order of summation).
-        let reuse = match self.reuse.take() {
-            Some(r) if r.dim == dim => Some(r.rest),
-            other => {
-                if let Some(r) = other {
-                    self.free(r.rest);
-                }
-                None
-            }
-        };
-        let reuse_base = reuse.is_some();
-        let base = match reuse {
-            Some(_) => State::take_buf(&mut self.buf_others, &mut self.pool, n),
-            None => {
-                let mut b = State::take_buf(&mut self.buf_base, &mut self.pool, n);
-                self.sum_except_into(Some(g), &mut b);
-                b
-            }
-        };
-        let kg = self.n_groups();
-        let rest_dims: Vec<usize> = dims.iter().copied().filter(|&x| x != dim).collect();
-        let rest_gram = match reuse {
-            Some(rest) if self.norm == GroupNorm::L1 => rest,
-            other => {
-                self.free(other.flatten());
-                (!rest_dims.is_empty() && self.norm == GroupNorm::L1).then(|| {
-                    let mut g = self.alloc();
-                    self.group_gram_into(&rest_dims, None, &mut g);
-                    g
-                })
-            }
-        };
-        let kd = self.k[dim];
-        let lo = kd.saturating_sub(cfg.k_window).max(cfg.k_min);
-        let hi = kd.saturating_add(cfg.k_window).min(cfg.k_max);
-        let noise: Vec<f64> = (lo..=hi).map(|_| gumbel(rng)).collect();
-        // (candidate, perturbed score, log-likelihood) of the running Gumbel-max winner.
-        let mut best: Option<(u32, f64, f64)> = None;
-        let prior = |c: u32| log_cut_prior(c, cfg.cut_prior_shape, cfg.cut_prior_scale);
-        let result = match self.norm {
-            GroupNorm::L1 => {
-                let mut step = State::take_buf(&mut self.buf_step, &mut self.pool, n);
-                let mut walk = State::take_buf(&mut self.buf_a, &mut self.pool, n);
-                let mut best_cache = State::take_buf(&mut self.buf_b, &mut self.pool, n);
-                self.fill_cache(dim, 1, &mut step);
-                for (i, c) in (lo..=hi).enumerate() {
-                    if i == 0 {
-                        self.fill_cache(dim, c, &mut walk);
-                    } else {
-                        for cc in 0..n {
-                            let s = &step.col_as_slice(cc)[cc..];
-                            let w = &mut walk.col_as_slice_mut(cc)[cc..];
-                            for r in 0..w.len() {
-                                w[r] *= s[r];
-                            }
-                        }
-                    }
-                    let ll = match self.cur_ll {
-                        Some(cur) if c == kd => {
-                            #[cfg(debug_assertions)]
-                            check_cached(
-                                cur,
-                                self.loglik_times(&base, rest_gram.as_ref(), &walk, kg),
-                            );
-                            cur
-                        }
-                        _ => self.loglik_times(&base, rest_gram.as_ref(), &walk, kg),
-                    };
-                    let w = ll + prior(c);
-                    if w.is_finite() {
-                        let s = w + noise[i];
-                        if best.is_none_or(|(_, b, _)| s > b) {
-                            best = Some((c, s, ll));
-                            copy_lower(&mut best_cache, &walk);
-                        }
-                    }
-                }
-                self.buf_step = step;
-                self.buf_a = walk;
-                best.map(|(c, _, ll)| {
-                    // The winner's group Gram, `rest ⊙ E_dim(c)` (or `E_dim(c)` alone).
-                    let mut gram = self.grams[g]
-                        .take()
-                        .filter(|m| m.nrows() == n)
-                        .unwrap_or_else(|| Mat::zeros(n, n));
-                    match &rest_gram {
-                        Some(r) => self.times_cache_into(r, &best_cache, &mut gram),
-                        None => copy_lower(&mut gram, &best_cache),
-                    }
-                    self.grams[g] = Some(gram);
-                    self.buf_b = std::mem::replace(&mut self.cache[dim], best_cache);
-                    (c, ll)
-                })
-            }
-            GroupNorm::L2 => {
-                let mut best_gram = None;
-                for (i, c) in (lo..=hi).enumerate() {
-                    let gg = self.group_gram(&dims, Some((dim, &self.cache[dim], c)));
-                    let ll = match self.cur_ll {
-                        Some(cur) if c == kd => {
-                            #[cfg(debug_assertions)]
-                            check_cached(cur, self.loglik_combo(&base, None, &gg, kg));
-                            cur
-                        }
-                        _ => self.loglik_combo(&base, None, &gg, kg),
-                    };
-                    let w = ll + prior(c);
-                    if w.is_finite() {
-                        let s = w + noise[i];
-                        if best.is_none_or(|(_, b, _)| s > b) {
-                            best = Some((c, s, ll));
-                            best_gram = Some(gg);
-                        }
-                    }
-                }
-                best.map(|(c, _, ll)| {
-                    self.grams[g] = best_gram;
-                    (c, ll)
-                })
-            }
-        };
-        if reuse_base {
-            self.buf_others = base;
-        } else {
-            self.buf_base = base;
-        }
-        self.free(rest_gram);
-        let (c, ll) = result.ok_or_else(|| EboError::Numerical {
-            what: "leaf Gibbs step k",
-            reason: format!("no cut rate of dimension {dim} has a finite likelihood"),
-        })?;
-        self.k[dim] = c;
-        self.cur_ll = Some(ll);
-        Ok(())
-    }
-}
 
 fn points(n: usize, d: usize, seed: u64) -> Vec<f64> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     (0..n * d).map(|_| rng.random::<f64>()).collect()
 }
 
-fn lower_bits(m: &Mat<f64>) -> Vec<u64> {
-    (0..m.ncols())
-        .flat_map(|c| m.col_as_slice(c)[c..].iter().map(|v| v.to_bits()))
-        .collect()
-}
-
-fn assert_same_state(a: &State, b: &State, what: &str) {
-    assert_eq!(a.z, b.z, "{what}: z");
-    assert_eq!(a.k, b.k, "{what}: k");
-    assert_eq!(
-        a.cur_ll.map(f64::to_bits),
-        b.cur_ll.map(f64::to_bits),
-        "{what}: log-likelihood"
-    );
-    for (l, (ga, gb)) in a.grams.iter().zip(&b.grams).enumerate() {
-        assert_eq!(
-            ga.as_ref().map(lower_bits),
-            gb.as_ref().map(lower_bits),
-            "{what}: Gram of label {l}"
-        );
-    }
-    for (dd, (ca, cb)) in a.cache.iter().zip(&b.cache).enumerate() {
-        assert_eq!(lower_bits(ca), lower_bits(cb), "{what}: cache of dim {dd}");
-    }
-}
-
+/// The k step against the dense conditional it samples (ch. 8 §3.4): before each step, a
+/// clone of the generator redraws the step's Gumbel noise over the window, every candidate
+/// cut rate is scored from scratch (`leaf_loglik` + the negative-binomial prior), and the
+/// Gumbel-max winner must be the rate the cached step chose, with the stored likelihood of
+/// the new state equal to its dense value; the z steps in between keep the state honest too.
 #[test]
-fn allocation_free_k_step_is_the_former_chain_bit_for_bit() {
+fn k_step_draws_the_gumbel_max_of_the_dense_conditional() {
     let (n, d) = (30, 5);
     for (seed, norm) in [
         (1u64, GroupNorm::L2),
@@ -202,36 +35,58 @@ fn allocation_free_k_step_is_the_former_chain_bit_for_bit() {
         };
         let mu = model_units(&y, cfg.standardize_y, cfg.noise_sd * cfg.noise_sd);
         let (z0, k0) = ([0usize, 1, 2, 3, 4], [5u32, 8, 3, 10, 6]);
-        let mut a = State::new(&x, d, mu.ys.clone(), mu.noise_var, &z0, &k0, &cfg);
-        let mut b = State::new(&x, d, mu.ys.clone(), mu.noise_var, &z0, &k0, &cfg);
-        // The reference predates the likelihood memo (whose reused values may differ from a
-        // refactorisation in the last bits): compare the chains without it.
-        a.use_memo = false;
-        b.use_memo = false;
-        let mut rng_a = ChaCha8Rng::seed_from_u64(100 + seed);
-        let mut rng_b = ChaCha8Rng::seed_from_u64(100 + seed);
-        let mut order: Vec<usize> = (0..d).collect();
-        let mut moved = (false, false);
+        let mut st = State::new(&x, d, mu.ys.clone(), mu.noise_var, &z0, &k0, &cfg);
+        // The dense conditional is what the memo-free chain samples.
+        st.use_memo = false;
+        let mut rng = ChaCha8Rng::seed_from_u64(100 + seed);
+        let dense = |z: &[usize], k: &[u32]| leaf_loglik(&x, d, &y, z, k, &cfg).unwrap();
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs().max(1.0);
+        let (mut moved, mut checked) = (false, 0);
         for sweep in 0..3 {
-            for i in (1..d).rev() {
-                let j = rng_a.random_range(0..=i);
-                assert_eq!(j, rng_b.random_range(0..=i));
-                order.swap(i, j);
+            for dim in 0..d {
+                st.step_z(dim, &cfg, &mut rng).unwrap();
+                let ll = st.cur_ll.unwrap();
+                assert!(
+                    close(ll, dense(&st.z, &st.k)),
+                    "{norm:?} sweep {sweep} z_{dim}"
+                );
+                let kd = st.k[dim];
+                let lo = kd.saturating_sub(cfg.k_window).max(cfg.k_min);
+                let hi = kd.saturating_add(cfg.k_window).min(cfg.k_max);
+                let mut replay = rng.clone();
+                let scores: Vec<(u32, f64)> = (lo..=hi)
+                    .map(|c| {
+                        let noise = gumbel(&mut replay);
+                        let mut k = st.k.clone();
+                        k[dim] = c;
+                        let prior = log_cut_prior(c, cfg.cut_prior_shape, cfg.cut_prior_scale);
+                        (c, dense(&st.z, &k) + prior + noise)
+                    })
+                    .collect();
+                st.step_k(dim, &cfg, &mut rng).unwrap();
+                assert_eq!(
+                    rng.next_u64(),
+                    replay.next_u64(),
+                    "the step draws its window's noise"
+                );
+                let mut sorted: Vec<f64> = scores.iter().map(|s| s.1).collect();
+                sorted.sort_by(|a, b| b.total_cmp(a));
+                // A near-tie between the two best scores is decided by rounding: skip it.
+                if sorted.len() < 2 || sorted[0] - sorted[1] > 1e-6 {
+                    let winner = scores.iter().max_by(|a, b| a.1.total_cmp(&b.1)).unwrap().0;
+                    assert_eq!(st.k[dim], winner, "{norm:?} sweep {sweep} k_{dim}");
+                    checked += 1;
+                }
+                let ll = st.cur_ll.unwrap();
+                assert!(
+                    close(ll, dense(&st.z, &st.k)),
+                    "{norm:?} sweep {sweep} k_{dim} ll"
+                );
+                moved |= st.k[dim] != kd;
             }
-            for &dim in &order {
-                a.step_z(dim, &cfg, &mut rng_a).unwrap();
-                b.step_z(dim, &cfg, &mut rng_b).unwrap();
-                assert_same_state(&a, &b, &format!("{norm:?} sweep {sweep} z_{dim}"));
-                let kd = a.k[dim];
-                a.step_k(dim, &cfg, &mut rng_a).unwrap();
-                b.step_k_reference(dim, &cfg, &mut rng_b).unwrap();
-                assert_same_state(&a, &b, &format!("{norm:?} sweep {sweep} k_{dim}"));
-                moved.1 |= a.k[dim] != kd;
-            }
-            moved.0 |= a.z != z0;
         }
-        assert_eq!(rng_a.next_u64(), rng_b.next_u64(), "same random draws");
-        assert!(moved.0 && moved.1, "{norm:?}: the chain moved z and k");
+        assert!(moved, "{norm:?}: the chain moved k");
+        assert!(checked >= 10, "{norm:?}: only {checked} steps checked");
     }
 }
 
