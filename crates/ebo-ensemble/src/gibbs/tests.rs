@@ -11,6 +11,29 @@ fn points(n: usize, d: usize, seed: u64) -> Vec<f64> {
     (0..n * d).map(|_| rng.random::<f64>()).collect()
 }
 
+/// A leaf of `n` uniform points in `d ≥ 4` dimensions with `y = sin(freq·x₀x₁) + w·x₃`, the
+/// push-14 configuration with noise sd 0.1 and the given group norm, and its model units.
+fn leaf_case(
+    n: usize,
+    d: usize,
+    seed: u64,
+    norm: GroupNorm,
+    freq: f64,
+    w: f64,
+) -> (Vec<f64>, Vec<f64>, EboConfig, ModelUnits) {
+    let x = points(n, d, seed);
+    let y: Vec<f64> = (0..n)
+        .map(|i| (freq * x[i * d] * x[i * d + 1]).sin() + w * x[i * d + 3])
+        .collect();
+    let cfg = EboConfig {
+        noise_sd: 0.1,
+        group_norm: norm,
+        ..EboConfig::push14()
+    };
+    let mu = model_units(&y, cfg.standardize_y, cfg.noise_sd * cfg.noise_sd);
+    (x, y, cfg, mu)
+}
+
 /// The k step against the dense conditional it samples (ch. 8 §3.4): before each step, a
 /// clone of the generator redraws the step's Gumbel noise over the window, every candidate
 /// cut rate is scored from scratch (`leaf_loglik` + the negative-binomial prior), and the
@@ -24,16 +47,7 @@ fn k_step_draws_the_gumbel_max_of_the_dense_conditional() {
         (2, GroupNorm::L2),
         (3, GroupNorm::L1),
     ] {
-        let x = points(n, d, seed);
-        let y: Vec<f64> = (0..n)
-            .map(|i| (5.0 * x[i * d] * x[i * d + 1]).sin() + x[i * d + 3])
-            .collect();
-        let cfg = EboConfig {
-            noise_sd: 0.1,
-            group_norm: norm,
-            ..EboConfig::push14()
-        };
-        let mu = model_units(&y, cfg.standardize_y, cfg.noise_sd * cfg.noise_sd);
+        let (x, y, cfg, mu) = leaf_case(n, d, seed, norm, 5.0, 1.0);
         let (z0, k0) = ([0usize, 1, 2, 3, 4], [5u32, 8, 3, 10, 6]);
         let mut st = State::new(&x, d, mu.ys.clone(), mu.noise_var, &z0, &k0, &cfg);
         // The dense conditional is what the memo-free chain samples.
@@ -112,16 +126,7 @@ fn memo_keeps_the_chain_and_stores_the_dense_likelihood_of_every_configuration()
         (5, GroupNorm::L2),
         (6, GroupNorm::L1),
     ] {
-        let x = points(n, d, seed);
-        let y: Vec<f64> = (0..n)
-            .map(|i| (4.0 * x[i * d] * x[i * d + 1]).sin() + 0.5 * x[i * d + 3])
-            .collect();
-        let cfg = EboConfig {
-            noise_sd: 0.1,
-            group_norm: norm,
-            ..EboConfig::push14()
-        };
-        let mu = model_units(&y, cfg.standardize_y, cfg.noise_sd * cfg.noise_sd);
+        let (x, y, cfg, mu) = leaf_case(n, d, seed, norm, 4.0, 0.5);
         let (z0, k0) = ([0usize, 0, 2, 3, 3], [5u32, 8, 3, 10, 6]);
         let mut a = State::new(&x, d, mu.ys.clone(), mu.noise_var, &z0, &k0, &cfg);
         let mut b = State::new(&x, d, mu.ys.clone(), mu.noise_var, &z0, &k0, &cfg);
