@@ -48,9 +48,7 @@ fn main() -> anyhow::Result<()> {
         Cmd::Plan(args) => plan::run(&args),
         Cmd::Pr2Urdf(args) => pr2_urdf::run(&args),
         Cmd::List => {
-            for (chapter, what) in reproduce::CHAPTERS {
-                println!("{chapter:6} {what}");
-            }
+            print!("{}", reproduce::listing());
             Ok(())
         }
     }

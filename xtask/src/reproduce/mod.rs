@@ -16,8 +16,32 @@ pub mod table;
 pub const CHAPTERS: &[(&str, &str)] = &[
     ("ch2", "GP prior and posterior (thesis Fig. 2-1)"),
     ("ch6", "max-value BO: MES, EST, Add-MES (experiments E0-E6)"),
-    ("ch8", "scaling BO: SKL and EBO (experiments E1-E10)"),
+    (
+        "ch8",
+        "scaling BO: SKL and EBO (experiments E1-E10; e6ebo, e6ebo-eps0 on request)",
+    ),
 ];
+
+/// What `cargo xtask list` prints: every chapter, its experiments (the `--exp` values) and the
+/// extra runs that `all` leaves out.
+pub fn listing() -> String {
+    let mut out = String::new();
+    for (chapter, what) in CHAPTERS {
+        out.push_str(&format!("{chapter:6} {what}\n"));
+        let (experiments, extra): (&[(&str, &str)], &[(&str, &str)]) = match *chapter {
+            "ch6" => (ch6::EXPERIMENTS, &[]),
+            "ch8" => (ch8::EXPERIMENTS, ch8::EXTRA_RUNS),
+            _ => (&[], &[]),
+        };
+        for (exp, what) in experiments {
+            out.push_str(&format!("  --exp {exp:11} {what}\n"));
+        }
+        for (exp, what) in extra {
+            out.push_str(&format!("  --exp {exp:11} {what} (not part of `all`)\n"));
+        }
+    }
+    out
+}
 
 /// How much compute a reproduction spends.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
@@ -299,3 +323,28 @@ pub const PALETTE: [plotters::style::RGBColor; 10] = {
         RGBColor(23, 190, 207),
     ]
 };
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `cargo xtask list` names every `--exp` value that `reproduce` accepts.
+    #[test]
+    fn listing_names_every_experiment_and_extra_run() {
+        let text = listing();
+        for (chapter, _) in CHAPTERS {
+            assert!(text.contains(chapter), "{chapter} missing:\n{text}");
+        }
+        for (exp, _) in ch6::EXPERIMENTS
+            .iter()
+            .chain(ch8::EXPERIMENTS)
+            .chain(ch8::EXTRA_RUNS)
+        {
+            assert!(
+                text.contains(&format!("--exp {exp} ")),
+                "{exp} missing:\n{text}"
+            );
+        }
+        assert!(text.contains("(not part of `all`)"));
+    }
+}
