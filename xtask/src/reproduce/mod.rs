@@ -18,7 +18,7 @@ pub const CHAPTERS: &[(&str, &str)] = &[
     ("ch6", "max-value BO: MES, EST, Add-MES (experiments E0-E6)"),
     (
         "ch8",
-        "scaling BO: SKL and EBO (experiments E1-E10; e6ebo, e6ebo-eps0 on request)",
+        "scaling BO: SKL and EBO (experiments E1-E10; e6ebo, e6ebo-table-eps on request)",
     ),
 ];
 

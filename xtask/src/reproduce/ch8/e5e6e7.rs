@@ -218,6 +218,11 @@ pub fn e5(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
 }
 
 /// E6 (push 14-D) or E7 (rover 60-D): median best reward per iteration.
+///
+/// The leaf overlap is `ε = 0`, what the thesis ran ("We used ε = 0 in our experiments", ch. 8
+/// discussion of EBO's failure modes; the authors' public EBO code fixes the overlap at 0 in its
+/// Mondrian node whatever the configuration says), not the §3.10 table's 0.05 (push) / 0.01
+/// (rover): see docs/reproduction/ch8.md, "DECISION: leaf overlap".
 pub fn e6e7(args: &ReproduceArgs, prof: &Prof, rover: bool) -> anyhow::Result<Vec<Claim>> {
     e6e7_arms(args, prof, rover, None)
 }
@@ -225,18 +230,18 @@ pub fn e6e7(args: &ReproduceArgs, prof: &Prof, rover: bool) -> anyhow::Result<Ve
 /// `e6ebo`: E6's EBO arm alone, one repeat (repeat 0 of E6: the same initial design and seeds,
 /// written to `ch8/e6ebo/`), with one progress line per iteration: the cost test of the full
 /// protocol (issue #5). The claims that need the other arms or several repeats are NOT RUN.
-/// `zero_overlap`: `ε = 0` instead of the push row's 0.05 (the thesis'
-/// failure-mode text, spec §9 item 3), written to `ch8/e6ebo-eps0/`.
+/// `table_overlap`: the §3.10 push row's `ε = 0.05` instead of the `ε = 0` the thesis ran,
+/// written to `ch8/e6ebo-table-eps/`.
 pub fn e6_ebo_only(
     args: &ReproduceArgs,
     prof: &Prof,
-    zero_overlap: bool,
+    table_overlap: bool,
 ) -> anyhow::Result<Vec<Claim>> {
-    e6e7_arms(args, prof, false, Some(zero_overlap))
+    e6e7_arms(args, prof, false, Some(table_overlap))
 }
 
 /// E6/E7 with every arm (`ebo_only = None`) or the EBO arm alone for one repeat
-/// (`Some(zero_overlap)`, see [`e6_ebo_only`]).
+/// (`Some(table_overlap)`, see [`e6_ebo_only`]).
 fn e6e7_arms(
     args: &ReproduceArgs,
     prof: &Prof,
@@ -251,7 +256,7 @@ fn e6e7_arms(
         match ebo_only {
             None => exp,
             Some(false) => "e6ebo",
-            Some(true) => "e6ebo-eps0",
+            Some(true) => "e6ebo-table-eps",
         },
     )?;
     let (obj, mut cfg, n_init, iters, batch, repeats): (Box<dyn Objective>, _, _, _, _, _) =
@@ -275,7 +280,7 @@ fn e6e7_arms(
             )
         };
     cfg.batch_size = batch;
-    if ebo_only == Some(true) {
+    if ebo_only != Some(true) {
         cfg.leaf_overlap = 0.0;
     }
     let repeats = if ebo_only.is_some() { 1 } else { repeats };
@@ -435,11 +440,18 @@ fn e6e7_arms(
     let body = format!(
         "{name}: {n_init} shared uniform initial points, B = {batch}, {iters} iterations, \
          {repeats} repeat(s) (thesis: 10⁴ initial points, {} ). Algorithm time excludes \
-         evaluations. {}\n{table}\n",
+         evaluations. Leaf overlap ε = {} ({}). {}\n{table}\n",
         if rover {
             "B = 500, 5 repeats, T unstated"
         } else {
             "B = 100, 200 iterations, 10 repeats"
+        },
+        cfg.leaf_overlap,
+        if ebo_only == Some(true) {
+            "the §3.10 table's value; the thesis ran ε = 0"
+        } else {
+            "what the thesis ran: \"We used ε = 0 in our experiments\"; the §3.10 table's \
+             0.05 / 0.01 is `--exp e6ebo-table-eps`"
         },
         config_note(&cfg)
     );

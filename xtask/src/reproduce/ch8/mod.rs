@@ -53,15 +53,16 @@ pub const EXPERIMENTS: &[(&str, &str)] = &[
 
 /// Runs `--exp` accepts besides [`EXPERIMENTS`] (not part of `all` nor of the assembled
 /// document): `e6ebo`, E6's EBO arm alone for one repeat (the full protocol's cost test), and
-/// `e6ebo-eps0`, the same with the leaf overlap `ε = 0` (spec §9 item 3).
+/// `e6ebo-table-eps`, the same with the §3.10 push row's leaf overlap `ε = 0.05` instead of the
+/// `ε = 0` the thesis ran (spec §9 item 3).
 pub const EXTRA_RUNS: &[(&str, &str)] = &[
     (
         "e6ebo",
         "E6's EBO arm only, one repeat (repeat 0 of e6), per-iteration progress on stderr",
     ),
     (
-        "e6ebo-eps0",
-        "e6ebo with the leaf overlap ε = 0 (the thesis' failure-mode reading)",
+        "e6ebo-table-eps",
+        "e6ebo with the §3.10 table's leaf overlap ε = 0.05 (the thesis ran ε = 0)",
     ),
 ];
 
@@ -437,7 +438,7 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Outcome> {
             "e5" => e5e6e7::e5(args, &prof)?,
             "e6" => e5e6e7::e6e7(args, &prof, false)?,
             "e6ebo" => e5e6e7::e6_ebo_only(args, &prof, false)?,
-            "e6ebo-eps0" => e5e6e7::e6_ebo_only(args, &prof, true)?,
+            "e6ebo-table-eps" => e5e6e7::e6_ebo_only(args, &prof, true)?,
             "e7" => e5e6e7::e6e7(args, &prof, true)?,
             "e8" => e8::run(args, &prof)?,
             "e9" => e9e10::e9(args, &prof)?,
@@ -582,11 +583,11 @@ mod tests {
         let checked = std::fs::read_to_string(dir.join("claims.json")).unwrap();
         assert!(!checked.contains("within 1.0"), "{checked}");
         assert!(!EXPERIMENTS.iter().any(|(e, _)| e.starts_with("e6ebo")));
-        assert!(report.contains("\"leaf_overlap\":0.05"), "{report}");
-        // The ε = 0 variant: its own directory and configuration.
-        run(&args("e6ebo-eps0", &out)).expect("e6ebo-eps0 run");
-        let report0 = std::fs::read_to_string(out.join("ch8/e6ebo-eps0/report.md")).unwrap();
-        assert!(report0.contains("\"leaf_overlap\":0.0"), "{report0}");
+        assert!(report.contains("\"leaf_overlap\":0.0"), "{report}");
+        // The §3.10 table's ε = 0.05 variant: its own directory and configuration.
+        run(&args("e6ebo-table-eps", &out)).expect("e6ebo-table-eps run");
+        let table = std::fs::read_to_string(out.join("ch8/e6ebo-table-eps/report.md")).unwrap();
+        assert!(table.contains("\"leaf_overlap\":0.05"), "{table}");
         std::fs::remove_dir_all(&out).ok();
     }
 
