@@ -80,7 +80,7 @@ pub struct ReproduceArgs {
     /// reported as left out, and claims that need one of them as not run.
     #[arg(long)]
     pub methods: Option<String>,
-    /// Repeats instead of the profile's (ch6 E1 and E2 only), e.g. fewer at `--profile full`
+    /// Repeats instead of the profile's (ch6 E1-E4 only), e.g. fewer at `--profile full`
     /// when its budget does not fit; the report says so.
     #[arg(long)]
     pub repeats: Option<usize>,

@@ -70,6 +70,13 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<ClaimRow>> {
         Profile::Quick => (2, 20, 1_000, 5, 10, 100),
         Profile::Full => (20, 100, 10_000, 1, 10, 1000),
     };
+    let profile_repeats = repeats;
+    let repeats = args.repeats.unwrap_or(repeats);
+    let repeats_note = if repeats != profile_repeats {
+        format!(" (`--repeats {repeats}`; the profile has {profile_repeats})")
+    } else {
+        String::new()
+    };
     let budget = Budget::new(iterations, candidates, rec_every);
     let lm = LmConfig {
         max_epochs,
@@ -150,7 +157,7 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<ClaimRow>> {
          at most {max_epochs} epochs, 10 validation failures), fixed weight-init seed \
          {init_seed}, fixed splits (Boston interleaved 80/10/10; cancer: the original Wisconsin \
          699 × 9 set, seeded random 70/20/10). Inputs: hidden units [1, 100] (floored), μ ∈ \
-         [1e-6, 100], μ_dec ∈ [0.01, 1], μ_inc ∈ [1.01, 20]. {repeats} repeats, {n_init} shared \
+         [1e-6, 100], μ_dec ∈ [0.01, 1], μ_inc ∈ [1.01, 20]. {repeats} repeats{repeats_note}, {n_init} shared \
          random initial points, T = {iterations} iterations, H-slice (every 10, |E| = 10), \
          {candidates} random candidates, PES with {PES_K} x*; the recommendation is scored \
          every {rec_every} iterations (R_t carried forward in between). Boston regret is \

@@ -32,6 +32,13 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<ClaimRow>> {
         Profile::Quick => (3, 30, 1_000, 5, 20),
         Profile::Full => (20, 150, 10_000, 1, 50),
     };
+    let profile_repeats = repeats;
+    let repeats = args.repeats.unwrap_or(repeats);
+    let repeats_note = if repeats != profile_repeats {
+        format!(" (`--repeats {repeats}`; the profile has {profile_repeats})")
+    } else {
+        String::new()
+    };
     let budget = Budget::new(iterations, candidates, rec_every);
     let goals = |tag: &str, make: &dyn Fn(u64) -> Arc<dyn Objective>| -> Vec<Arc<dyn Objective>> {
         (0..repeats)
@@ -160,7 +167,7 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<ClaimRow>> {
     );
     let setting = format!(
         "kitchen-sim pushing worlds (rapier2d) through bo-benchmarks' adapters; one random goal \
-         per repeat ({repeats} goals), noisy execution (the task's velocity noise), f* = 5. \
+         per repeat ({repeats} goals{repeats_note}), noisy execution (the task's velocity noise), f* = 5. \
          H-slice (every 10, |E| = 10), initial design 1 (3-D) / {n_init4} (4-D) shared random \
          points, T = {iterations} iterations, {candidates} random candidates, PES with {PES_K} \
          x*; the recommendation is scored (noise-free) every {rec_every} iterations. Regret = \

@@ -58,9 +58,9 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Outcome> {
     }
     if let Some(other) = wanted
         .iter()
-        .find(|e| args.repeats.is_some() && !["e1", "e2"].contains(&e.as_str()))
+        .find(|e| args.repeats.is_some() && !["e1", "e2", "e3", "e4"].contains(&e.as_str()))
     {
-        anyhow::bail!("--repeats is honoured by ch6 e1 and e2 only, not {other}");
+        anyhow::bail!("--repeats is honoured by ch6 e1-e4 only, not {other}");
     }
     let mut outcome = Outcome::default();
     for exp in &wanted {
@@ -357,6 +357,31 @@ mod tests {
         };
         let e = run(&args).unwrap_err().to_string();
         assert!(e.contains("\"e9\""), "{e}");
+    }
+
+    /// `--repeats` is honoured by E1-E4; asking it of another experiment (or `--repeats 0`)
+    /// is an error before anything runs, naming the experiment.
+    #[test]
+    fn repeats_outside_e1_to_e4_is_an_error_naming_the_experiment() {
+        let out = std::env::temp_dir().join(format!("sp-ch6-badr-{}", std::process::id()));
+        let args = |exp: &str, repeats: usize| ReproduceArgs {
+            chapter: "ch6".into(),
+            profile: Profile::Smoke,
+            exp: Some(exp.into()),
+            seed: 1,
+            out: out.clone(),
+            quiet: true,
+            methods: None,
+            repeats: Some(repeats),
+            latent_variance: false,
+        };
+        for exp in ["e0", "e5", "e6"] {
+            let e = run(&args(exp, 2)).unwrap_err().to_string();
+            assert!(e.contains(exp) && e.contains("e1-e4"), "{e}");
+        }
+        let e = run(&args("e4", 0)).unwrap_err().to_string();
+        assert!(e.contains("at least 1"), "{e}");
+        assert!(!out.exists());
     }
 
     /// An unknown `--methods` label is an error before anything runs, naming the label and
