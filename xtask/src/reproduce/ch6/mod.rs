@@ -147,6 +147,22 @@ pub(crate) fn is_smoke(p: Profile) -> bool {
 mod tests {
     use super::*;
 
+    /// `ReproduceArgs` of a smoke-profile ch6 run of `exp` (`None`: all) with the defaults of
+    /// every other flag; tests override the flags they exercise.
+    fn smoke_args(exp: Option<&str>, seed: u64, out: &std::path::Path) -> ReproduceArgs {
+        ReproduceArgs {
+            chapter: "ch6".into(),
+            profile: Profile::Smoke,
+            exp: exp.map(str::to_string),
+            seed,
+            out: out.to_path_buf(),
+            quiet: true,
+            methods: None,
+            repeats: None,
+            latent_variance: false,
+        }
+    }
+
     /// A test-sized E1 (one draw, two iterations, 60 candidates) through the shared runner
     /// with `--methods` naming the cheap rows including PES 1 and ES: every artefact is
     /// written (log with one line per run and iteration of the named rows only, every table
@@ -158,15 +174,8 @@ mod tests {
         let out = std::env::temp_dir().join(format!("sp-ch6-tiny-{}", std::process::id()));
         let only = ["UCB", "EI", "PES 1", "ES", "MES-G 100", "MES-G 1"];
         let args = ReproduceArgs {
-            chapter: "ch6".into(),
-            profile: Profile::Smoke,
-            exp: Some("e1".into()),
-            seed: 11,
-            out: out.clone(),
-            quiet: true,
             methods: Some(only.join(", ")),
-            repeats: None,
-            latent_variance: false,
+            ..smoke_args(Some("e1"), 11, &out)
         };
         let settings = e1::Settings {
             repeats: 1,
@@ -304,17 +313,7 @@ mod tests {
     #[ignore = "minutes at opt-level 1 on 2 loaded cores; run with --ignored, or `cargo xtask reproduce ch6 --profile smoke`"]
     fn full_smoke_run_writes_every_report() {
         let out = std::env::temp_dir().join(format!("sp-ch6-smoke-{}", std::process::id()));
-        let args = ReproduceArgs {
-            chapter: "ch6".into(),
-            profile: Profile::Smoke,
-            exp: None,
-            seed: 11,
-            out: out.clone(),
-            quiet: true,
-            methods: None,
-            repeats: None,
-            latent_variance: false,
-        };
+        let args = smoke_args(None, 11, &out);
         let outcome = run(&args).expect("ch6 smoke run");
         assert!(!outcome.claims.is_empty());
         for (exp, figure) in [
@@ -344,17 +343,7 @@ mod tests {
 
     #[test]
     fn unknown_experiment_is_an_error_naming_it() {
-        let args = ReproduceArgs {
-            chapter: "ch6".into(),
-            profile: Profile::Smoke,
-            exp: Some("e9".into()),
-            seed: 1,
-            out: std::env::temp_dir(),
-            quiet: true,
-            methods: None,
-            repeats: None,
-            latent_variance: false,
-        };
+        let args = smoke_args(Some("e9"), 1, &std::env::temp_dir());
         let e = run(&args).unwrap_err().to_string();
         assert!(e.contains("\"e9\""), "{e}");
     }
@@ -365,15 +354,8 @@ mod tests {
     fn repeats_outside_e1_to_e4_is_an_error_naming_the_experiment() {
         let out = std::env::temp_dir().join(format!("sp-ch6-badr-{}", std::process::id()));
         let args = |exp: &str, repeats: usize| ReproduceArgs {
-            chapter: "ch6".into(),
-            profile: Profile::Smoke,
-            exp: Some(exp.into()),
-            seed: 1,
-            out: out.clone(),
-            quiet: true,
-            methods: None,
             repeats: Some(repeats),
-            latent_variance: false,
+            ..smoke_args(Some(exp), 1, &out)
         };
         for exp in ["e0", "e5", "e6"] {
             let e = run(&args(exp, 2)).unwrap_err().to_string();
@@ -391,15 +373,8 @@ mod tests {
     fn unknown_method_label_is_an_error_listing_the_valid_ones() {
         let out = std::env::temp_dir().join(format!("sp-ch6-badm-{}", std::process::id()));
         let args = |exp: &str, methods: &str| ReproduceArgs {
-            chapter: "ch6".into(),
-            profile: Profile::Smoke,
-            exp: Some(exp.into()),
-            seed: 1,
-            out: out.clone(),
-            quiet: true,
             methods: Some(methods.into()),
-            repeats: None,
-            latent_variance: false,
+            ..smoke_args(Some(exp), 1, &out)
         };
         let e = run(&args("e2", "UCB, MES-X")).unwrap_err().to_string();
         assert!(e.contains("\"MES-X\""), "{e}");
@@ -426,15 +401,9 @@ mod tests {
     fn latent_variance_is_reported_and_ch6_only() {
         let out = std::env::temp_dir().join(format!("sp-ch6-latent-{}", std::process::id()));
         let args = ReproduceArgs {
-            chapter: "ch6".into(),
-            profile: Profile::Smoke,
-            exp: Some("e1".into()),
-            seed: 3,
-            out: out.clone(),
-            quiet: true,
             methods: Some("EI".into()),
-            repeats: None,
             latent_variance: true,
+            ..smoke_args(Some("e1"), 3, &out)
         };
         let settings = e1::Settings {
             repeats: 1,
