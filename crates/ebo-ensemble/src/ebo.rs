@@ -198,6 +198,20 @@ pub trait BatchOptimizer {
     fn n_obs(&self) -> usize;
     /// Best observation so far.
     fn best(&self) -> Option<(Vec<f64>, f64)>;
+    /// Writes the whole state to `path` so that [`BatchOptimizer::restore`] continues the run
+    /// exactly where it stood. `Ok(false)` (the default): this optimiser has no checkpoint
+    /// format, and a caller that must resume reruns it from the start.
+    fn checkpoint(&self, path: &Path) -> Result<bool> {
+        let _ = path;
+        Ok(false)
+    }
+    /// Replaces the state by the checkpoint at `path`, written by [`BatchOptimizer::checkpoint`]
+    /// of an optimiser with the same configuration and bounds (an error names the first field
+    /// that differs). `Ok(false)` (the default): no checkpoint format, nothing changed.
+    fn restore(&mut self, path: &Path) -> Result<bool> {
+        let _ = path;
+        Ok(false)
+    }
 }
 
 /// Ensemble Bayesian Optimization (ch. 8 §3).
@@ -662,6 +676,17 @@ impl EboOptimizer {
 impl BatchOptimizer for EboOptimizer {
     fn ask(&mut self, n: usize) -> Result<Vec<Vec<f64>>> {
         self.ask_with(n, &Local::new())
+    }
+
+    /// [`EboOptimizer::save`].
+    fn checkpoint(&self, path: &Path) -> Result<bool> {
+        self.save(path).map(|()| true)
+    }
+
+    /// [`EboOptimizer::resume`] with this optimiser's configuration and bounds.
+    fn restore(&mut self, path: &Path) -> Result<bool> {
+        *self = Self::resume(path, &self.state.config, &self.state.bounds)?;
+        Ok(true)
     }
 
     /// Errors (and records nothing) on a point of the wrong size, a non-finite coordinate or a

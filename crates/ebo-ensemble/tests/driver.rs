@@ -2,7 +2,9 @@
 //! optimises.
 
 use bo_acquisition::{check_input, EvalError, Objective};
-use ebo_ensemble::{BatchOptimizer, EboConfig, EboError, EboOptimizer, FStar, Local};
+use ebo_ensemble::{
+    BatchOptimizer, Cem, CemConfig, EboConfig, EboError, EboOptimizer, FStar, Local,
+};
 
 /// `f(x) = −Σ (x_j − c_j)²` on `[−1, 2]^d` (max 0 at c), optionally failing on a region.
 struct Bowl {
@@ -102,16 +104,23 @@ fn batch_is_identical_for_one_and_two_threads() {
     assert_eq!(batches[0], batches[1]);
 }
 
-#[test]
-fn resume_continues_identically_and_keeps_every_observation() {
+/// A 2-D bowl that never fails, a fresh temporary folder named after `tag` and the checkpoint
+/// path inside it.
+fn checkpoint_case(tag: &str) -> (Bowl, std::path::PathBuf, std::path::PathBuf) {
     let obj = Bowl {
         d: 2,
         fail_above: None,
         nan_above: None,
     };
-    let dir = std::env::temp_dir().join(format!("ebo-ckpt-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("{tag}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let ckpt = dir.join("state.json");
+    (obj, dir, ckpt)
+}
+
+#[test]
+fn resume_continues_identically_and_keeps_every_observation() {
+    let (obj, dir, ckpt) = checkpoint_case("ebo-ckpt");
     let cfg = small_cfg(2);
     // Uninterrupted: 4 iterations.
     let mut a = EboOptimizer::for_objective(&obj, cfg.clone()).unwrap();
@@ -158,6 +167,62 @@ fn resume_continues_identically_and_keeps_every_observation() {
     );
     let err = EboOptimizer::resume(&ckpt, &cfg, &[(0.0, 1.0); 2]).unwrap_err();
     assert!(matches!(err, EboError::CheckpointMismatch { .. }));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The same checkpoint through the object-safe [`BatchOptimizer`] interface (what the xtask
+/// runner uses): a fresh EBO restored from an iteration-2 checkpoint finishes with the
+/// uninterrupted run's observations; a differently configured one refuses it; an optimiser
+/// without a checkpoint format (CEM) says so and is left unchanged.
+#[test]
+fn trait_checkpoint_and_restore_continue_the_run() {
+    let (obj, dir, ckpt) = checkpoint_case("ebo-trait-ckpt");
+    let cfg = small_cfg(5);
+    let step = |opt: &mut dyn BatchOptimizer| {
+        for x in opt.ask(6).unwrap() {
+            opt.tell(&x, obj.eval(&x).unwrap()).unwrap();
+        }
+    };
+    let mut a = EboOptimizer::for_objective(&obj, cfg.clone()).unwrap();
+    seeded(&mut a, &obj, 30);
+    for _ in 0..4 {
+        step(&mut a);
+    }
+    let mut b = EboOptimizer::for_objective(&obj, cfg.clone()).unwrap();
+    seeded(&mut b, &obj, 30);
+    step(&mut b);
+    step(&mut b);
+    assert!(BatchOptimizer::checkpoint(&b, &ckpt).unwrap());
+    drop(b);
+    let mut c: Box<dyn BatchOptimizer> =
+        Box::new(EboOptimizer::for_objective(&obj, cfg.clone()).unwrap());
+    assert_eq!(c.n_obs(), 0);
+    assert!(c.restore(&ckpt).unwrap());
+    assert_eq!(c.n_obs(), 30 + 12);
+    step(c.as_mut());
+    step(c.as_mut());
+    assert_eq!(c.n_obs(), a.n_obs());
+    assert_eq!(c.best(), a.best());
+    let other = EboConfig {
+        split_threshold: 13,
+        ..cfg.clone()
+    };
+    let mut d = EboOptimizer::for_objective(&obj, other).unwrap();
+    let err = d.restore(&ckpt).unwrap_err();
+    assert!(
+        matches!(&err, EboError::CheckpointMismatch { field, .. } if field == "config.split_threshold"),
+        "{err}"
+    );
+    assert_eq!(
+        d.n_obs(),
+        0,
+        "a refused checkpoint leaves the optimiser unchanged"
+    );
+    let mut cem = Cem::new(obj.bounds(), CemConfig::default()).unwrap();
+    assert!(!cem.checkpoint(&dir.join("cem.json")).unwrap());
+    assert!(!dir.join("cem.json").exists());
+    assert!(!cem.restore(&ckpt).unwrap());
+    assert_eq!(cem.n_obs(), 0);
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -22,13 +22,16 @@ pub const CHAPTERS: &[(&str, &str)] = &[
     ),
 ];
 
+/// `(--exp value, description)` pairs of a chapter.
+type Listing = &'static [(&'static str, &'static str)];
+
 /// What `cargo xtask list` prints: every chapter, its experiments (the `--exp` values) and the
 /// extra runs that `all` leaves out.
 pub fn listing() -> String {
     let mut out = String::new();
     for (chapter, what) in CHAPTERS {
         out.push_str(&format!("{chapter:6} {what}\n"));
-        let (experiments, extra): (&[(&str, &str)], &[(&str, &str)]) = match *chapter {
+        let (experiments, extra): (Listing, Listing) = match *chapter {
             "ch6" => (ch6::EXPERIMENTS, &[]),
             "ch8" => (ch8::EXPERIMENTS, ch8::EXTRA_RUNS),
             _ => (&[], &[]),

@@ -52,6 +52,24 @@ pub struct SuiteSpec<'a> {
     /// Print one line per finished iteration to stderr (`[exp] method repeat t/T elapsed`), for
     /// runs of hours whose progress bar is hidden (stderr not a terminal).
     pub progress_lines: bool,
+    /// Checkpoint every run after every iteration under `<dir>/checkpoints/` and resume a run
+    /// that finds its checkpoint there (optimisers with a checkpoint format: EBO; see
+    /// [`run_batch`]).
+    pub checkpoint: bool,
+}
+
+/// `label` with every character that is not alphanumeric, `-` or `_` replaced by `_`.
+fn file_safe(label: &str) -> String {
+    label
+        .chars()
+        .map(|c| {
+            if c.is_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
 }
 
 /// One run: `None` if the method is not run, the error text if it failed.
@@ -123,7 +141,13 @@ pub fn run_suite(args: &ReproduceArgs, spec: SuiteSpec<'_>, dir: &Path) -> anyho
                         let noise_seed =
                             sub_seed(args.seed, &format!("{}-noise-{p}", spec.exp), r as u64);
                         let started = std::time::Instant::now();
-                        let mut done = 0usize;
+                        let stem = spec.checkpoint.then(|| {
+                            dir.join("checkpoints")
+                                .join(format!("{}-p{p}-r{r}", file_safe(label)))
+                        });
+                        if stem.is_some() {
+                            std::fs::create_dir_all(dir.join("checkpoints"))?;
+                        }
                         let out = make(obj.bounds(), seed).and_then(|mut opt| {
                             run_batch(
                                 opt.as_mut(),
@@ -139,9 +163,9 @@ pub fn run_suite(args: &ReproduceArgs, spec: SuiteSpec<'_>, dir: &Path) -> anyho
                                     method: label,
                                     repeat: r,
                                 },
-                                || {
+                                stem.as_deref(),
+                                |done| {
                                     bar.inc(1);
-                                    done += 1;
                                     if spec.progress_lines {
                                         eprintln!(
                                             "[{}] {label} repeat {r}: iteration {done}/{} after \

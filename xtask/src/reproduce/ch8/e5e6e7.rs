@@ -124,6 +124,7 @@ pub fn e5(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
                 batch: prof.e5_batch,
                 noise_free: false,
                 progress_lines: false,
+                checkpoint: args.profile == crate::reproduce::Profile::Full,
             },
             &sub,
         )?;
@@ -327,6 +328,7 @@ fn e6e7_arms(
             batch,
             noise_free: true,
             progress_lines: ebo_only.is_some(),
+            checkpoint: ebo_only.is_some() || args.profile == crate::reproduce::Profile::Full,
         },
         &dir,
     )?;

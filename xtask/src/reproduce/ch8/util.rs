@@ -68,7 +68,7 @@ pub fn uniform_points(n: usize, d: usize, rng: &mut impl Rng) -> Vec<Vec<f64>> {
 /// The trace of one batch-BO run: noise-free value of the best observed point after each
 /// iteration (by observation, evaluated noise-free when the objective is noisy), and the
 /// cumulative algorithm time (ask + tell, evaluation excluded).
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 pub struct BatchTrace {
     /// Best observed `y` of the initial design.
     pub best_init: f64,
@@ -84,11 +84,87 @@ pub struct BatchTrace {
     pub failures: usize,
 }
 
+/// What [`run_batch`] keeps beside the optimiser's own checkpoint: the trace and log lines
+/// of the iterations done, so a resumed run reports exactly what an uninterrupted one would
+/// (its timings are those of the processes that ran each iteration).
+#[derive(serde::Serialize, serde::Deserialize)]
+struct RunCheckpoint {
+    trace: BatchTrace,
+    /// Best observation so far (the initial design's before any iteration).
+    best: f64,
+    /// Cumulative algorithm seconds so far.
+    algo_s: f64,
+    /// Observations the optimiser held when the checkpoint was written.
+    n_obs: usize,
+    /// The JSONL lines of the iterations done.
+    log: Vec<serde_json::Value>,
+}
+
+/// Paths of a run's checkpoint: the optimiser's state and the [`RunCheckpoint`].
+fn checkpoint_paths(stem: &Path) -> (std::path::PathBuf, std::path::PathBuf) {
+    let name = stem
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    (
+        stem.with_file_name(format!("{name}.optimizer.json")),
+        stem.with_file_name(format!("{name}.run.json")),
+    )
+}
+
+/// Restores `opt` and the run state from the checkpoint at `stem` if there is one and the
+/// optimiser has a checkpoint format (`Ok(None)`: start from the beginning).
+fn resume_run(opt: &mut dyn BatchOptimizer, stem: &Path) -> anyhow::Result<Option<RunCheckpoint>> {
+    use anyhow::Context;
+    let (opt_path, run_path) = checkpoint_paths(stem);
+    if !opt_path.exists() || !run_path.exists() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&run_path)
+        .with_context(|| format!("reading {}", run_path.display()))?;
+    let saved: RunCheckpoint = serde_json::from_str(&text)
+        .with_context(|| format!("{} is not a run checkpoint", run_path.display()))?;
+    if !opt
+        .restore(&opt_path)
+        .with_context(|| format!("resuming {}", opt_path.display()))?
+    {
+        return Ok(None);
+    }
+    anyhow::ensure!(
+        opt.n_obs() == saved.n_obs,
+        "{} holds {} observations but {} says {} (a write was interrupted between the two \
+         files): delete both to rerun this run from the start",
+        opt_path.display(),
+        opt.n_obs(),
+        run_path.display(),
+        saved.n_obs
+    );
+    Ok(Some(saved))
+}
+
+/// Writes the checkpoint of a run at `stem` (each file through a temporary file and a rename).
+fn save_run(opt: &dyn BatchOptimizer, stem: &Path, saved: &RunCheckpoint) -> anyhow::Result<()> {
+    let (opt_path, run_path) = checkpoint_paths(stem);
+    if !opt.checkpoint(&opt_path)? {
+        return Ok(());
+    }
+    let tmp = run_path.with_extension("tmp");
+    std::fs::write(&tmp, serde_json::to_string(saved)?)?;
+    std::fs::rename(&tmp, &run_path)?;
+    Ok(())
+}
+
 /// Tells the initial design, then runs `iterations` batches of `batch` points: every point is
 /// evaluated with a noise stream keyed by `(noise_seed, t, b)` (so every method sees the same
 /// noise at the same iteration and batch slot), in parallel. `noise_free` gives the
 /// noise-free value used for the batch regret (for a noise-free objective pass `None` and
-/// the observation is used). Writes one JSON line per iteration.
+/// the observation is used). Writes one JSON line per iteration and calls `progress(t)`.
+///
+/// With `checkpoint = Some(stem)` and an optimiser that has a checkpoint format (EBO), the
+/// run is checkpointed after every iteration (`<stem>.optimizer.json`, `<stem>.run.json`) and
+/// a run that finds a checkpoint there continues after its last iteration, re-emitting the
+/// log lines of the iterations it restores: an interrupted run loses at most the iteration
+/// in progress. The files are removed when the run completes.
 #[allow(clippy::too_many_arguments)]
 pub fn run_batch(
     opt: &mut dyn BatchOptimizer,
@@ -100,21 +176,46 @@ pub fn run_batch(
     noise_free: bool,
     log: &JsonlSink,
     tag: &RunTag<'_>,
-    mut progress: impl FnMut(),
+    checkpoint: Option<&Path>,
+    mut progress: impl FnMut(usize),
 ) -> anyhow::Result<BatchTrace> {
     use rayon::prelude::*;
-    let mut tr = BatchTrace {
-        best_init: f64::NEG_INFINITY,
-        ..Default::default()
+    let resumed = match checkpoint {
+        Some(stem) => resume_run(opt, stem)?,
+        None => None,
     };
-    let t0 = Instant::now();
-    for (x, y) in init {
-        opt.tell(x, *y)?;
-        tr.best_init = tr.best_init.max(*y);
-    }
-    let mut algo = t0.elapsed().as_secs_f64();
-    let mut best = tr.best_init;
-    for t in 1..=iterations {
+    let mut saved = match resumed {
+        Some(saved) => {
+            for line in &saved.log {
+                log.write(line)?;
+            }
+            for t in 1..=saved.trace.best.len() {
+                progress(t);
+            }
+            saved
+        }
+        None => {
+            let t0 = Instant::now();
+            let mut best_init = f64::NEG_INFINITY;
+            for (x, y) in init {
+                opt.tell(x, *y)?;
+                best_init = best_init.max(*y);
+            }
+            RunCheckpoint {
+                trace: BatchTrace {
+                    best_init,
+                    ..Default::default()
+                },
+                best: best_init,
+                algo_s: t0.elapsed().as_secs_f64(),
+                n_obs: opt.n_obs(),
+                log: Vec::new(),
+            }
+        }
+    };
+    let done = saved.trace.best.len();
+    for t in done + 1..=iterations {
+        let tr = &mut saved.trace;
         let ta = Instant::now();
         let xs = opt.ask(batch)?;
         let ask_s = ta.elapsed().as_secs_f64();
@@ -140,7 +241,7 @@ pub fn run_batch(
             match y {
                 Ok(v) if v.is_finite() => {
                     opt.tell(x, *v)?;
-                    best = best.max(*v);
+                    saved.best = saved.best.max(*v);
                 }
                 Ok(v) => {
                     tr.failures += 1;
@@ -155,19 +256,31 @@ pub fn run_batch(
                 bf = bf.max(*f);
             }
         }
-        algo += ask_s + tt.elapsed().as_secs_f64();
+        saved.algo_s += ask_s + tt.elapsed().as_secs_f64();
+        let (best, algo) = (saved.best, saved.algo_s);
         tr.best.push(best);
         tr.batch_f.push(bf);
         tr.algo_s.push(algo);
         tr.eval_s.push(eval_s);
-        log.write(&serde_json::json!({
+        let line = serde_json::json!({
             "problem": tag.problem, "method": tag.method, "repeat": tag.repeat, "iteration": t,
             "n_obs": opt.n_obs(), "best": best, "batch_best_f": bf, "algo_s": algo,
             "ask_s": ask_s, "eval_s": eval_s, "failures": tr.failures,
-        }))?;
-        progress();
+        });
+        log.write(&line)?;
+        if let Some(stem) = checkpoint {
+            saved.log.push(line);
+            saved.n_obs = opt.n_obs();
+            save_run(opt, stem, &saved)?;
+        }
+        progress(t);
     }
-    Ok(tr)
+    if let Some(stem) = checkpoint {
+        let (a, b) = checkpoint_paths(stem);
+        std::fs::remove_file(a).ok();
+        std::fs::remove_file(b).ok();
+    }
+    Ok(saved.trace)
 }
 
 /// The noise stream of evaluation `(t, b)`.
@@ -365,4 +478,140 @@ fn plot_range(points: impl Iterator<Item = (f64, f64, f64)>) -> (f64, f64, f64, 
         y1 = y0 + 1.0;
     }
     (x0, x1, y0, y1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use bo_benchmarks::synthetic::Branin;
+    use ebo_ensemble::{EboConfig, EboOptimizer, FStar};
+
+    /// EBO that refuses to ask after `fail_after` batches: a run killed mid-way.
+    struct Killed {
+        inner: EboOptimizer,
+        asks: usize,
+        fail_after: usize,
+    }
+
+    impl BatchOptimizer for Killed {
+        fn ask(&mut self, n: usize) -> ebo_ensemble::Result<Vec<Vec<f64>>> {
+            self.asks += 1;
+            if self.asks > self.fail_after {
+                return Err(ebo_ensemble::EboError::Io {
+                    path: "-".into(),
+                    reason: "killed".into(),
+                });
+            }
+            self.inner.ask(n)
+        }
+        fn tell(&mut self, x: &[f64], y: f64) -> ebo_ensemble::Result<()> {
+            self.inner.tell(x, y)
+        }
+        fn tell_failure(&mut self, x: &[f64], reason: &str) -> ebo_ensemble::Result<()> {
+            self.inner.tell_failure(x, reason)
+        }
+        fn n_obs(&self) -> usize {
+            self.inner.n_obs()
+        }
+        fn best(&self) -> Option<(Vec<f64>, f64)> {
+            self.inner.best()
+        }
+        fn checkpoint(&self, path: &Path) -> ebo_ensemble::Result<bool> {
+            self.inner.checkpoint(path)
+        }
+        fn restore(&mut self, path: &Path) -> ebo_ensemble::Result<bool> {
+            self.inner.restore(path)
+        }
+    }
+
+    fn ebo(fail_after: usize) -> Killed {
+        let cfg = EboConfig {
+            batch_size: 5,
+            max_leaves: 4,
+            split_threshold: 10,
+            noise_sd: 0.05,
+            f_star: FStar::Known(0.0),
+            opt_n: 40,
+            local_max_evals: 10,
+            gibbs_sweeps: 1,
+            min_candidates_per_leaf: 3,
+            seed: 9,
+            ..EboConfig::push14()
+        };
+        Killed {
+            inner: EboOptimizer::for_objective(&Branin::new(), cfg).unwrap(),
+            asks: 0,
+            fail_after,
+        }
+    }
+
+    /// The iteration-dependent fields of a log line (timings differ between processes).
+    fn outcome(line: &str) -> (u64, u64, String, String) {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap();
+        (
+            v["iteration"].as_u64().unwrap(),
+            v["n_obs"].as_u64().unwrap(),
+            v["best"].to_string(),
+            v["batch_best_f"].to_string(),
+        )
+    }
+
+    /// A run killed after 2 of 4 iterations and started again resumes from its checkpoint:
+    /// same trace and log outcomes as the uninterrupted run, every iteration logged once,
+    /// the initial design told once, and the checkpoint removed at the end.
+    #[test]
+    fn killed_run_resumes_from_its_checkpoint() {
+        let dir = std::env::temp_dir().join(format!("sp-ch8-resume-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = Branin::new();
+        let b = f.bounds();
+        let init: Vec<(Vec<f64>, f64)> = (0..12)
+            .map(|i| {
+                let u = [(i as f64 * 0.37) % 1.0, (i as f64 * 0.61) % 1.0];
+                let x = bo_acquisition::from_unit(&b, &u);
+                let y = f.eval(&x).unwrap();
+                (x, y)
+            })
+            .collect();
+        let tag = RunTag {
+            problem: "branin",
+            method: "EBO",
+            repeat: 0,
+        };
+        let run = |opt: &mut Killed, log: &Path, stem: Option<&Path>| {
+            let sink = JsonlSink::create(log).unwrap();
+            let mut seen = Vec::new();
+            let out = run_batch(opt, &f, &init, 4, 5, 3, false, &sink, &tag, stem, |t| {
+                seen.push(t)
+            });
+            (out, seen)
+        };
+        let (whole, seen) = run(&mut ebo(usize::MAX), &dir.join("whole.jsonl"), None);
+        let whole = whole.unwrap();
+        assert_eq!(seen, vec![1, 2, 3, 4]);
+        let stem = dir.join("EBO-p0-r0");
+        let (killed, _) = run(&mut ebo(2), &dir.join("killed.jsonl"), Some(&stem));
+        assert!(killed.is_err());
+        let (opt_file, run_file) = checkpoint_paths(&stem);
+        assert!(opt_file.exists() && run_file.exists());
+        let mut again = ebo(usize::MAX);
+        let (resumed, seen) = run(&mut again, &dir.join("resumed.jsonl"), Some(&stem));
+        let resumed = resumed.unwrap();
+        assert_eq!(seen, vec![1, 2, 3, 4]);
+        assert_eq!(again.asks, 2, "only iterations 3 and 4 asked again");
+        assert_eq!(resumed.best, whole.best);
+        assert_eq!(resumed.batch_f, whole.batch_f);
+        assert_eq!(resumed.best_init, whole.best_init);
+        assert_eq!(again.n_obs(), 12 + 4 * 5);
+        let lines = |f: &str| -> Vec<_> {
+            std::fs::read_to_string(dir.join(f))
+                .unwrap()
+                .lines()
+                .map(outcome)
+                .collect()
+        };
+        assert_eq!(lines("resumed.jsonl"), lines("whole.jsonl"));
+        assert!(!opt_file.exists() && !run_file.exists());
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }
