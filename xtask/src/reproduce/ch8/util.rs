@@ -84,6 +84,21 @@ pub struct BatchTrace {
     pub failures: usize,
 }
 
+/// CPU seconds (user + system, every thread, exited ones included) this process has used,
+/// from `/proc/self/stat` (Linux; `None` elsewhere). Resolution: one clock tick (10 ms).
+/// The ch8 logs record it beside wall time because a run that shares the machine with other
+/// work has an inflated wall time but (nearly) the same CPU time.
+pub fn process_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name (which may contain spaces): state is
+    // field 3, utime and stime are fields 14 and 15 (1-based, proc(5)).
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    // sysconf(_SC_CLK_TCK) is 100 on every Linux target Rust supports.
+    Some(ticks / 100.0)
+}
+
 /// What [`run_batch`] keeps beside the optimiser's own checkpoint: the trace and log lines
 /// of the iterations done, so a resumed run reports exactly what an uninterrupted one would
 /// (its timings are those of the processes that ran each iteration).
@@ -94,6 +109,9 @@ struct RunCheckpoint {
     best: f64,
     /// Cumulative algorithm seconds so far.
     algo_s: f64,
+    /// Cumulative algorithm CPU seconds (all threads) so far; NaN where unavailable.
+    #[serde(default)]
+    algo_cpu_s: f64,
     /// Observations the optimiser held when the checkpoint was written.
     n_obs: usize,
     /// The JSONL lines of the iterations done.
@@ -208,6 +226,7 @@ pub fn run_batch(
                 },
                 best: best_init,
                 algo_s: t0.elapsed().as_secs_f64(),
+                algo_cpu_s: 0.0,
                 n_obs: opt.n_obs(),
                 log: Vec::new(),
             }
@@ -217,8 +236,12 @@ pub fn run_batch(
     for t in done + 1..=iterations {
         let tr = &mut saved.trace;
         let ta = Instant::now();
+        let cpu_ask = process_cpu_seconds();
         let xs = opt.ask(batch)?;
         let ask_s = ta.elapsed().as_secs_f64();
+        let cpu_ask = process_cpu_seconds()
+            .zip(cpu_ask)
+            .map_or(f64::NAN, |(b, a)| b - a);
         let te = Instant::now();
         let ys: Vec<(Result<f64, String>, f64)> = xs
             .par_iter()
@@ -236,6 +259,7 @@ pub fn run_batch(
             .collect();
         let eval_s = te.elapsed().as_secs_f64();
         let tt = Instant::now();
+        let cpu_tell = process_cpu_seconds();
         let mut bf = f64::NEG_INFINITY;
         for (x, (y, f)) in xs.iter().zip(&ys) {
             match y {
@@ -257,6 +281,10 @@ pub fn run_batch(
             }
         }
         saved.algo_s += ask_s + tt.elapsed().as_secs_f64();
+        saved.algo_cpu_s += cpu_ask
+            + process_cpu_seconds()
+                .zip(cpu_tell)
+                .map_or(f64::NAN, |(b, a)| b - a);
         let (best, algo) = (saved.best, saved.algo_s);
         tr.best.push(best);
         tr.batch_f.push(bf);
@@ -266,6 +294,7 @@ pub fn run_batch(
             "problem": tag.problem, "method": tag.method, "repeat": tag.repeat, "iteration": t,
             "n_obs": opt.n_obs(), "best": best, "batch_best_f": bf, "algo_s": algo,
             "ask_s": ask_s, "eval_s": eval_s, "failures": tr.failures,
+            "ask_cpu_s": cpu_ask, "algo_cpu_s": saved.algo_cpu_s,
         });
         log.write(&line)?;
         if let Some(stem) = checkpoint {
@@ -554,6 +583,28 @@ mod tests {
             v["best"].to_string(),
             v["batch_best_f"].to_string(),
         )
+    }
+
+    /// CPU time is read, never decreases, and advances while this process computes (the loop
+    /// runs until it has counted 50 ms, or gives up after 20 s of wall time on a machine too
+    /// busy to give it that).
+    #[test]
+    fn process_cpu_seconds_counts_this_process_work() {
+        let Some(a) = process_cpu_seconds() else {
+            return; // not Linux
+        };
+        let t = Instant::now();
+        let mut x = 0.0f64;
+        let mut b = a;
+        while b - a < 0.05 && t.elapsed().as_secs_f64() < 20.0 {
+            for i in 0..100_000 {
+                x = std::hint::black_box(x + (i as f64).sqrt());
+            }
+            b = process_cpu_seconds().unwrap();
+            assert!(b >= a, "CPU time went back from {a} to {b}");
+        }
+        assert!(b - a >= 0.05, "busy loop counted as {} s", b - a);
+        assert!(x > 0.0);
     }
 
     /// A run killed after 2 of 4 iterations and started again resumes from its checkpoint:
