@@ -357,6 +357,8 @@ mod tests {
             methods: None,
             repeats: None,
             latent_variance: false,
+            split_merge: 0,
+            noise_free_support: false,
         };
         let outcome = run(&args).expect("ch2 smoke run");
         assert!(outcome.all_pass(), "{:?}", outcome.claims);

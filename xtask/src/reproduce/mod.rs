@@ -93,6 +93,17 @@ pub struct ReproduceArgs {
     /// worthwhile). The report says so.
     #[arg(long)]
     pub latent_variance: bool,
+    /// Split-merge Metropolis–Hastings proposals per Gibbs sweep in ch8 E1 (gp-core's opt-in
+    /// move, not in the thesis; default 0 = the thesis' single-site sampler): tests whether
+    /// E1's large-N cells are chains stuck in coarse modes. The report says so.
+    #[arg(long, default_value_t = 0)]
+    pub split_merge: usize,
+    /// ch8 E1 only: draw the §5.1 functions without the extra unit noise `ε'` on the support
+    /// values (`y_s = chol(K_ss)ᵀ ε` instead of the reference code's `chol(K_ss)ᵀ ε + ε'`), so
+    /// the function is a draw of the additive GP the sampler assumes ([A] variant). The report
+    /// says so.
+    #[arg(long)]
+    pub noise_free_support: bool,
 }
 
 impl ReproduceArgs {
@@ -124,6 +135,16 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
         bail!(
             "--latent-variance is a ch6 option; it cannot be used with {}",
             args.chapter
+        );
+    }
+    if (args.split_merge > 0 || args.noise_free_support)
+        && (chapters.iter().any(|c| *c != "ch8") || args.exp.as_deref().is_some_and(|e| e != "e1"))
+    {
+        bail!(
+            "--split-merge and --noise-free-support are ch8 E1 options (`reproduce ch8 --exp e1`); \
+             they cannot be used with {} {}",
+            args.chapter,
+            args.exp.as_deref().unwrap_or("(all experiments)")
         );
     }
     if args.repeats.is_some() && chapters.iter().any(|c| *c != "ch6") {
@@ -270,6 +291,16 @@ pub fn write_report_rows(
                 .unwrap_or_default()
             + if args.latent_variance {
                 " --latent-variance"
+            } else {
+                ""
+            }
+            + &if args.split_merge > 0 {
+                format!(" --split-merge {}", args.split_merge)
+            } else {
+                String::new()
+            }
+            + if args.noise_free_support {
+                " --noise-free-support"
             } else {
                 ""
             }

@@ -160,6 +160,8 @@ mod tests {
             methods: None,
             repeats: None,
             latent_variance: false,
+            split_merge: 0,
+            noise_free_support: false,
         }
     }
 

@@ -51,6 +51,9 @@ fn draw_function(fc: &AdditiveDrawConfig, fseed: u64) -> anyhow::Result<Additive
 }
 
 /// Per-chain statistics: mean over post-burn-in samples of (together, apart, rand).
+/// `split_merge` split-merge proposals per sweep (0: the thesis' sampler); `noise_free_support`:
+/// the §5.1 functions without the extra unit noise on their support values.
+#[allow(clippy::too_many_arguments)]
 fn chain_stats(
     d: usize,
     n: usize,
@@ -58,12 +61,17 @@ fn chain_stats(
     repeat: usize,
     prof: &Prof,
     seed: u64,
+    split_merge: usize,
+    noise_free_support: bool,
 ) -> anyhow::Result<(f64, f64, f64)> {
     let fseed = sub_seed(seed, "e1-fn", (d * 100_000 + n * 10 + repeat) as u64);
     // E1 needs the function values only, not its maximum: skip the per-group max search.
     let mut fc = AdditiveDrawConfig::ch8_skl(d);
     fc.grid_points = [2, 2, 2, 2];
     fc.n_refine = 1;
+    if noise_free_support {
+        fc.value_noise_std = 0.0;
+    }
     let f = draw_function(&fc, fseed)?;
     let truth = labels_of(f.groups(), d);
     let mut rng = ChaCha8Rng::seed_from_u64(sub_seed(seed, "e1-x", fseed));
@@ -77,6 +85,7 @@ fn chain_stats(
         max_group_size: None,
         size_cap_from_sweep: 0,
         max_points: None,
+        split_merge,
         seed: sub_seed(seed, "e1-chain", fseed ^ alpha.to_bits()),
         ..GibbsOptions::default()
     };
@@ -121,7 +130,16 @@ pub fn run(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
     let results: Vec<_> = jobs
         .par_iter()
         .map(|&(tab, d, n, alpha, r)| {
-            let out = chain_stats(d, n, alpha, r, prof, args.seed);
+            let out = chain_stats(
+                d,
+                n,
+                alpha,
+                r,
+                prof,
+                args.seed,
+                args.split_merge,
+                args.noise_free_support,
+            );
             bar.inc(1);
             (tab, d, n, alpha, r, out)
         })
@@ -160,6 +178,21 @@ pub fn run(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
          least two groups, thesis §8.5.1).\n\n",
         prof.e1_sweeps, prof.e1_burn_in, prof.e1_repeats
     );
+    if args.split_merge > 0 {
+        body.push_str(&format!(
+            "**Variant (not the thesis' sampler): `--split-merge {}`**, that many split-merge \
+             Metropolis–Hastings proposals after every sweep (gp-core's opt-in move; same \
+             posterior).\n\n",
+            args.split_merge
+        ));
+    }
+    if args.noise_free_support {
+        body.push_str(
+            "**Variant [A]: `--noise-free-support`**, the §5.1 functions without the extra unit \
+             noise ε' on their support values (y_s = chol(K_ss)ᵀ ε), so each function is a \
+             draw of the additive GP the sampler assumes.\n\n",
+        );
+    }
     let mut all_within = (0usize, 0usize);
     let mut worst = (0.0f64, String::new());
     for (which, name, thesis, file) in [
@@ -379,5 +412,32 @@ mod tests {
         let mut fc = AdditiveDrawConfig::ch8_skl(1);
         fc.n_support = 10;
         assert!(draw_function(&fc, 1).is_err());
+    }
+
+    /// The two E1 variants run: split-merge proposals after each sweep and support values
+    /// without the extra unit noise give valid pair fractions, and the noise-free support
+    /// changes the function the chain sees (a different draw from the same seed).
+    #[test]
+    fn e1_variants_run_and_change_what_they_say() {
+        let mut prof = Prof::of(crate::reproduce::Profile::Smoke);
+        prof.e1_sweeps = 3;
+        prof.e1_burn_in = 1;
+        for (split_merge, noise_free) in [(0, false), (2, false), (0, true)] {
+            let (t, a, r) = chain_stats(5, 25, 1.0, 0, &prof, 3, split_merge, noise_free).unwrap();
+            for v in [a, r] {
+                assert!((0.0..=1.0).contains(&v), "{split_merge} {noise_free}: {v}");
+            }
+            assert!(t.is_nan() || (0.0..=1.0).contains(&t));
+        }
+        let mut fc = AdditiveDrawConfig::ch8_skl(5);
+        fc.n_support = 40;
+        fc.grid_points = [2, 2, 2, 2];
+        fc.n_refine = 1;
+        let noisy = draw_function(&fc, 11).unwrap();
+        fc.value_noise_std = 0.0;
+        let clean = draw_function(&fc, 11).unwrap();
+        assert_eq!(noisy.groups(), clean.groups());
+        let x = [0.3; 5];
+        assert_ne!(noisy.eval(&x).unwrap(), clean.eval(&x).unwrap());
     }
 }

@@ -466,6 +466,8 @@ mod tests {
             methods: None,
             repeats: None,
             latent_variance: false,
+            split_merge: 0,
+            noise_free_support: false,
         }
     }
 
@@ -589,6 +591,28 @@ mod tests {
         let table = std::fs::read_to_string(out.join("ch8/e6ebo-table-eps/report.md")).unwrap();
         assert!(table.contains("\"leaf_overlap\":0.05"), "{table}");
         std::fs::remove_dir_all(&out).ok();
+    }
+
+    /// `--split-merge` and `--noise-free-support` belong to ch8 E1: anywhere else they are an
+    /// error before anything runs.
+    #[test]
+    fn e1_variant_flags_are_refused_elsewhere() {
+        let out = std::env::temp_dir().join(format!("sp-ch8-flags-{}", std::process::id()));
+        for exp in ["e5", "e9"] {
+            let a = ReproduceArgs {
+                split_merge: 3,
+                ..args(exp, &out)
+            };
+            let e = super::super::run(&a).unwrap_err().to_string();
+            assert!(e.contains("--split-merge") && e.contains(exp), "{e}");
+        }
+        let a = ReproduceArgs {
+            chapter: "ch6".into(),
+            noise_free_support: true,
+            ..args("e1", &out)
+        };
+        assert!(super::super::run(&a).is_err());
+        assert!(!out.exists());
     }
 
     #[test]
