@@ -58,6 +58,20 @@ fn quoted_after<'a>(text: &'a str, start: &str) -> Option<&'a str> {
     Some(&rest[..end])
 }
 
+/// The options of a "Regenerate with" command beyond chapter, profile and seed (`--methods
+/// '…' --repeats 5`, …), so the header table says when a run was not the plain profile.
+fn run_options(command: &str) -> String {
+    let Some(i) = command.find(" --seed ") else {
+        return String::new();
+    };
+    let after_seed = &command[i + " --seed ".len()..];
+    after_seed
+        .split_once(' ')
+        .map_or("", |(_, rest)| rest)
+        .trim()
+        .to_string()
+}
+
 /// Parses one `report.md` (the [`super::write_report`] layout).
 pub fn parse_report(exp: &str, text: &str) -> anyhow::Result<ReportSummary> {
     let title_line = text
@@ -65,7 +79,17 @@ pub fn parse_report(exp: &str, text: &str) -> anyhow::Result<ReportSummary> {
         .find(|l| l.starts_with("# "))
         .with_context(|| format!("{exp}: report has no `# ` title line"))?;
     let title = title_line[2..].trim().to_string();
-    let profile = quoted_after(text, "Profile `").unwrap_or("?").to_string();
+    let profile = quoted_after(text, "Profile `")
+        .unwrap_or("?")
+        .to_lowercase();
+    let options = quoted_after(text, "Regenerate with `")
+        .map(run_options)
+        .unwrap_or_default();
+    let profile = if options.is_empty() {
+        profile
+    } else {
+        format!("{profile} ({options})")
+    };
     let build = quoted_after(text, "Build `").unwrap_or("–").to_string();
     let wall_s = text.find("wall time ").and_then(|i| {
         let rest = &text[i + "wall time ".len()..];
@@ -116,11 +140,7 @@ fn summary_row(s: &ReportSummary) -> String {
     let wall = s.wall_s.map_or("–".to_string(), |w| format!("{w:.0} s"));
     format!(
         "| {} ({what}) | {} | {} | {wall} | {}/{} |",
-        s.exp,
-        s.profile.to_lowercase(),
-        s.build,
-        s.passed,
-        s.total
+        s.exp, s.profile, s.build, s.passed, s.total
     )
 }
 
@@ -408,6 +428,22 @@ mod tests {
         })
         .is_err());
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// The header's profile cell names the options a run was regenerated with.
+    #[test]
+    fn profile_cell_names_the_run_options() {
+        let plain = fake_report("E1", "t", 1.0, &[true], true);
+        assert_eq!(parse_report("E1", &plain).unwrap().profile, "quick");
+        let with = plain.replace(
+            "reproduce ch8`",
+            "reproduce ch6 --profile full --seed 20200 --methods 'UCB,MES-G 1' --repeats 20`",
+        );
+        let s = parse_report("E1", &with).unwrap();
+        assert_eq!(s.profile, "quick (--methods 'UCB,MES-G 1' --repeats 20)");
+        assert!(summary_row(&s).contains("| quick (--methods 'UCB,MES-G 1' --repeats 20) |"));
+        let seed_only = plain.replace("reproduce ch8`", "reproduce ch6 --profile full --seed 7`");
+        assert_eq!(parse_report("E1", &seed_only).unwrap().profile, "quick");
     }
 
     #[test]
