@@ -11,7 +11,10 @@
 //!   Michalewicz) and seeded GP / additive-GP prior draws with exact maxima;
 //! * [`datasets`]: the Boston housing and breast-cancer CSVs of the ch. 6 E3 NN-tuning tasks;
 //! * [`nn_tuning`]: those tasks as objectives (a `tanh` network trained by Levenberg–Marquardt
-//!   with candle, scored on validation data).
+//!   with candle, scored on validation data);
+//! * [`walker`]: the ch. 6 §7 planar biped walker, 25-D (the three-link walker of Westervelt
+//!   et al. 2007 under a feedback-linearising controller, RK45 with event location; score:
+//!   walking speed).
 
 pub mod datasets;
 pub mod nn_tuning;
@@ -19,10 +22,12 @@ pub mod push;
 pub mod rover;
 pub mod rover_obstacles;
 pub mod synthetic;
+pub mod walker;
 
 pub use nn_tuning::{NnTask, NnTuning};
 pub use push::{push14, push3, push3_random_goal, push4, push4_random_goal, PushObjective};
 pub use rover::{EndpointMode, Rover60};
+pub use walker::{Gait, Walker25};
 
 /// The names most users need: `use bo_benchmarks::prelude::*;`.
 pub mod prelude {
@@ -32,5 +37,6 @@ pub mod prelude {
     };
     pub use crate::rover::{EndpointMode, Rover60};
     pub use crate::synthetic::prelude::*;
+    pub use crate::walker::{Gait, Walker25};
     pub use bo_acquisition::objective::{EvalError, Objective};
 }

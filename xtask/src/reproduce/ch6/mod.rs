@@ -8,8 +8,8 @@
 //! * `e3`: Fig. 6-4a,b / Table 6.3, NN tuning (Boston, breast cancer);
 //! * `e5`: Fig. 6-5, synthetic additive GPs, `d = 10 … 100`;
 //! * `e4`: Fig. 6-4c,d / Table 6.3, robot pushing 3-D/4-D (kitchen-sim);
-//! * `e6`: Fig. 6-6, 14-D two-robot pushing with S-random structure learning (the 25-D walker
-//!   is reported as not run, see [`e6::WALKER_NOT_RUN`]).
+//! * `e6`: Fig. 6-6, 14-D two-robot pushing and the 25-D planar biped walker with S-random
+//!   structure learning.
 //!
 //! E1–E6 share one runner (`runner`): an experiment file states its functions, methods,
 //! budgets and pass criteria. PES and ES (§2.7) run when xtask is built with its feature
@@ -40,7 +40,7 @@ pub const EXPERIMENTS: &[(&str, &str)] = &[
     ("e5", "Fig. 6-5: additive GPs, d = 10 … 100"),
     (
         "e6",
-        "Fig. 6-6: 14-D pushing (S-random Add-GP); 25-D walker not run",
+        "Fig. 6-6: 14-D pushing and 25-D walker (S-random Add-GP)",
     ),
 ];
 
@@ -339,7 +339,7 @@ mod tests {
             );
         }
         let e6 = std::fs::read_to_string(out.join("ch6/e6/report.md")).unwrap();
-        assert!(e6.contains("Walker (25-D): not run"));
+        assert!(e6.contains("| Walker 25-D (ours) |") && !e6.contains("not run"));
         std::fs::remove_dir_all(&out).ok();
     }
 
