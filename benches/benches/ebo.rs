@@ -1,5 +1,6 @@
 //! ebo-ensemble benchmarks: one leaf Gibbs sweep (ch. 8 §3.4, the joint (z, k) sampler on one
-//! leaf of S = 150 points in 14-D), one whole EBO iteration at a medium size (3000
+//! leaf of S = 150 points in 14-D; exact Laplace and, at S = 150, the TileCoding TileGP with
+//! L = 100), one whole EBO iteration at a medium size (3000
 //! observations in 14-D, push-14 configuration with N_p = 200, B = 100: partition, leaves,
 //! sync and filter), and issue #5's large iteration: 30 000 observations in 14-D with
 //! N_p = 1000, S = 150, ε = 0, B = 100 (target: under 30 s on the 2-core machine; 10 flat
@@ -8,7 +9,7 @@
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, SamplingMode};
 use ebo_ensemble::gibbs::{leaf_gibbs, prior_draw};
 use ebo_ensemble::rng::{stream, Purpose};
-use ebo_ensemble::{BatchOptimizer, EboConfig, EboOptimizer, Local};
+use ebo_ensemble::{BatchOptimizer, EboConfig, EboOptimizer, LeafKernel, Local};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
@@ -45,6 +46,25 @@ fn bench_gibbs_sweep(c: &mut Criterion) {
                 black_box(leaf_gibbs(&flat, D, &y, &z0, &k0, &cfg, &mut rng).unwrap())
             })
         });
+        if n == 150 {
+            // The same sweep on the TileCoding TileGP back-end (§3.3, L = 100 layers, one k_d
+            // shared by the layers), same leaf, same start.
+            let tile = EboConfig {
+                leaf_kernel: LeafKernel::TileCoding,
+                n_layers: 100,
+                ..cfg.clone()
+            };
+            g.bench_with_input(
+                BenchmarkId::new("one_sweep_14d_tile_coding", n),
+                &n,
+                |b, _| {
+                    b.iter(|| {
+                        let mut rng = stream(1, 1, 0, Purpose::Leaf);
+                        black_box(leaf_gibbs(&flat, D, &y, &z0, &k0, &tile, &mut rng).unwrap())
+                    })
+                },
+            );
+        }
     }
     g.finish();
 }

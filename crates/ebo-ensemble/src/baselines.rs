@@ -421,7 +421,8 @@ pub fn latin_hypercube(n: usize, d: usize, rng: &mut impl Rng) -> Vec<Vec<f64>> 
 }
 
 /// TuRBO-1 candidates (Eriksson et al. 2019, §2 and the reference implementation): `n_cand`
-/// points of a scrambled Sobol' sequence ([`crate::sobol`]) mapped into `[lo, hi]`; each
+/// points of an Owen-scrambled Sobol' sequence ([`crate::sobol::Sobol::owen`], as BoTorch's
+/// `SobolEngine(scramble=True)`) mapped into `[lo, hi]`; each
 /// coordinate of a candidate takes the Sobol' value with probability `min(1, 20/D)` and keeps
 /// the centre's value otherwise (at least one coordinate always changes).
 pub fn turbo_candidates(
@@ -432,7 +433,7 @@ pub fn turbo_candidates(
     rng: &mut impl Rng,
 ) -> Result<Vec<Vec<f64>>> {
     let d = center.len();
-    let mut sobol = Sobol::scrambled(d, rng)?;
+    let mut sobol = Sobol::owen(d, rng)?;
     let p_perturb = (20.0 / d as f64).min(1.0);
     (0..n_cand)
         .map(|_| {
@@ -456,7 +457,7 @@ pub fn turbo_candidates(
 
 /// TuRBO-1 (Eriksson et al. 2019): one trust region centred at the best point of the current
 /// restart, side lengths `L · w_i` with `w = ℓ / (Π ℓ)^{1/D}` from an ARD Matérn-5/2 GP
-/// (standardised `y`, type-II ML), Thompson sampling over [`turbo_candidates`] (scrambled
+/// (standardised `y`, type-II ML), Thompson sampling over [`turbo_candidates`] (Owen-scrambled
 /// Sobol' points; each batch point is the argmax of one joint posterior draw, without
 /// repeats), the success/failure counters of [`TrustRegion`] (`τ_succ = 3`,
 /// `τ_fail = ceil(max(4/B, D/B))`, `L_init = 0.8`, `L_min = 2⁻⁷`, `L_max = 1.6`) and a restart

@@ -19,7 +19,8 @@
 //!
 //! Everything works on the unit cube; asked and told points are in the objective's units.
 //!
-//! Not implemented yet: per-layer cut counts (one `k_d` is shared by all layers, §9 item 5).
+//! Cut counts: one `k_d` shared by all layers by default ([C]); per-layer counts `k_{di}` (the
+//! thesis' model, tile back-ends only) are [`CutCounts::PerLayer`] (§9 item 5).
 
 #![warn(missing_docs)]
 

@@ -1,6 +1,7 @@
 //! Sobol' low-discrepancy sequence (Sobol' 1967; Bratley & Fox 1988; Joe & Kuo 2008) with
-//! linear matrix scrambling and a random digital shift (Matoušek 1998), for the Thompson
-//! candidates of TuRBO-1 (Eriksson et al. 2019, ch. 8 §7).
+//! nested uniform (Owen 1995) scrambling, for the Thompson candidates of TuRBO-1 (Eriksson et
+//! al. 2019, ch. 8 §7; BoTorch's `SobolEngine(scramble=True)`), or linear matrix scrambling
+//! with a random digital shift (Matoušek 1998).
 //!
 //! Construction: coordinate `j` has 32 direction numbers `v_{j,k} = m_{j,k} / 2^k`
 //! (`k = 1..32`, kept as 32-bit integers `m_{j,k} << (32 − k)`). Coordinate 1 uses
@@ -11,11 +12,25 @@
 //! order (Antonov & Saleev 1979): `x_0 = 0` and `x_n = x_{n−1} ⊕ v_{c(n−1)}`, `c(i)` the
 //! position of the lowest zero bit of `i`.
 //!
-//! Scrambling (optional): each coordinate's generator matrix `C_j` is replaced by `L_j C_j`
-//! with a random lower-triangular GF(2) matrix `L_j` of unit diagonal, and the points are
-//! XOR-ed with a random 32-bit shift `e_j`. Both keep the (t, m, s)-net structure (every 1-D
-//! projection of the first `2^k` points has one point per cell of width `2^{−k}`) and make the
-//! points uniformly distributed marginally. All randomness comes from the caller's rng.
+//! Owen scrambling ([`Sobol::owen`], what TuRBO uses): digit `k` (`k = 1..32`, most
+//! significant first) of coordinate `j` is flipped iff `π_j(k, a_1 … a_{k−1}) = 1`, a random
+//! bit per node of the binary tree of digit prefixes (the base-2 nested uniform scramble:
+//! every node's permutation of `{0, 1}` is the identity or the swap with probability 1/2,
+//! independently). The node bits are a keyed hash (SplitMix64 finaliser, one 64-bit key per
+//! coordinate drawn from the caller's rng) of the node's depth and prefix, i.e. the hash-based
+//! form of the scramble (Laine & Karras 2011, Burley 2020) but with one hash per digit instead
+//! of their one-permutation-per-word approximation, so the node bits are as independent as
+//! the hash. The scramble maps every dyadic interval `[i 2^{−k}, (i+1) 2^{−k})` onto another
+//! one, so the first `2^m` points keep the (t, m, s)-net property with the unscrambled `t`,
+//! while each point is marginally uniform on `[0, 1)^s`; unlike the linear scramble it is not
+//! linear over GF(2) (tested).
+//!
+//! Linear matrix scrambling ([`Sobol::scrambled`]): each coordinate's generator matrix `C_j` is
+//! replaced by `L_j C_j` with a random lower-triangular GF(2) matrix `L_j` of unit diagonal,
+//! and the points are XOR-ed with a random 32-bit shift `e_j`. It also keeps the nets and the
+//! marginal uniformity, but only reaches the linear subset of Owen's permutations (the XOR of
+//! any points whose unscrambled XOR is zero stays zero). All randomness comes from the
+//! caller's rng.
 //!
 //! Limits: at most [`MAX_DIM`] coordinates and `2^32` points; beyond either the generator
 //! returns an error (no silent fallback to another sequence).
@@ -140,15 +155,44 @@ pub fn joe_kuo_row(j: usize) -> Option<(u32, u32, &'static [u32])> {
     (1..MAX_DIM).contains(&j).then(|| JOE_KUO[j - 1])
 }
 
+/// SplitMix64 finaliser of `node` under `key` (the node bits of the Owen scramble).
+fn mix(key: u64, node: u64) -> u64 {
+    let mut z = key ^ node.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The base-2 nested uniform (Owen) scramble of the 32-digit fraction `x · 2^{−32}` under the
+/// coordinate key `key` (module docs): digit `k` (bit `32 − k`) is flipped iff the top bit of
+/// the hash of the node `(k, first k − 1 digits of x)` is set. A bijection of `u32` that maps
+/// every dyadic interval of every level onto one of the same level.
+pub fn owen_scramble(x: u32, key: u64) -> u32 {
+    let mut flips = 0u32;
+    for depth in 0..BITS {
+        let prefix = if depth == 0 {
+            0
+        } else {
+            u64::from(x >> (BITS - depth))
+        };
+        // `1 << depth | prefix` numbers the nodes of the prefix tree uniquely.
+        let node = (1u64 << depth) | prefix;
+        flips |= ((mix(key, node) >> 63) as u32) << (BITS - 1 - depth);
+    }
+    x ^ flips
+}
+
 /// A Sobol' sequence generator in `dim` dimensions (Gray-code order, optionally scrambled).
 #[derive(Debug, Clone)]
 pub struct Sobol {
-    /// Direction numbers per coordinate (scrambled if asked).
+    /// Direction numbers per coordinate (linearly scrambled if asked).
     v: Vec<[u32; BITS]>,
-    /// Current point as integers (`x · 2^32`).
+    /// Current point as integers (`x · 2^32`), before any Owen scramble.
     state: Vec<u32>,
     /// Index of the next point.
     index: u64,
+    /// Owen-scramble keys per coordinate (empty: no Owen scramble).
+    owen: Vec<u64>,
 }
 
 impl Sobol {
@@ -161,10 +205,20 @@ impl Sobol {
             v: (0..dim).map(direction_numbers_unchecked).collect(),
             state: vec![0; dim],
             index: 0,
+            owen: Vec::new(),
         })
     }
 
-    /// The sequence with linear matrix scrambling and a digital shift drawn from `rng`.
+    /// The sequence with the nested uniform (Owen) scramble of the module docs, one 64-bit key
+    /// per coordinate drawn from `rng` (what TuRBO-1 uses).
+    pub fn owen(dim: usize, rng: &mut impl Rng) -> Result<Self> {
+        let mut s = Self::new(dim)?;
+        s.owen = (0..dim).map(|_| rng.random::<u64>()).collect();
+        Ok(s)
+    }
+
+    /// The sequence with linear matrix scrambling and a digital shift drawn from `rng`
+    /// (Matoušek 1998; module docs).
     pub fn scrambled(dim: usize, rng: &mut impl Rng) -> Result<Self> {
         let mut s = Self::new(dim)?;
         for (v, x) in s.v.iter_mut().zip(s.state.iter_mut()) {
@@ -212,7 +266,16 @@ impl Sobol {
         }
         self.index += 1;
         let scale = 1.0 / (1u64 << BITS) as f64;
-        Ok(self.state.iter().map(|&x| f64::from(x) * scale).collect())
+        if self.owen.is_empty() {
+            Ok(self.state.iter().map(|&x| f64::from(x) * scale).collect())
+        } else {
+            Ok(self
+                .state
+                .iter()
+                .zip(&self.owen)
+                .map(|(&x, &key)| f64::from(owen_scramble(x, key)) * scale)
+                .collect())
+        }
     }
 
     /// The next `n` points.

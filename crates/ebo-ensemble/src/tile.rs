@@ -25,7 +25,9 @@
 //!
 //! Fixed-`k` limits (§4, tested): tile coding gives the hat kernel `Π_d max(0, 1 − k_d|Δ_d|)`
 //! per group; a Mondrian grid with `k_d` cuts gives `Π_d (1 − |Δ_d|)^{k_d}`, and with
-//! `Poisson(λ_d)` cuts per layer the Laplace kernel `exp(−Σ λ_d|Δ_d|)` (the Lemma).
+//! `Poisson(λ_d)` cuts per layer the Laplace kernel `exp(−Σ λ_d|Δ_d|)` (the Lemma). The joint
+//! Mondrian-process partition of §8.4.7 ([`mondrian_process_cells`], not a back-end) gives the
+//! Laplace kernel `exp(−λ Σ_d |Δ_d|)` as well.
 
 use crate::config::{CutCounts, EboConfig, LeafKernel};
 use crate::error::{EboError, Result};
@@ -66,6 +68,117 @@ impl AxisGrid {
             AxisGrid::Cuts(c) => c.partition_point(|&v| v < x) as i64,
         }
     }
+}
+
+/// One Mondrian-process tree `MP(λ, [lo, hi])` (Roy & Teh 2009), restricted to the cells
+/// that hold the given points: the "Mondrian feature" of thesis §8.4.7 (Fig. 8-7, the fourth
+/// kind of random feature next to tile coding, Mondrian grids and random binning; Lakshminarayanan
+/// et al. 2014, Balog et al. 2016). It partitions all dimensions jointly, so it is not a back-end
+/// of the per-dimension grids above; it is here for the §4 kernel facts.
+///
+/// Generative process: a cell `B` born at time `τ` waits `E ~ Exp(LD(B))`, `LD(B) = Σ_d (hi_d −
+/// lo_d)` its linear dimension; if `τ + E > λ` it is a leaf, otherwise it is cut along dimension
+/// `d` with probability `(hi_d − lo_d)/LD(B)` at `u ~ U[lo_d, hi_d]`, and both children are born
+/// at `τ + E`. Only cells holding at least two of the points are simulated (the sub-trees of
+/// empty or single-point cells do not change which points share a leaf).
+///
+/// `x` holds `n × d` row-major points inside the box; the result labels each point with its
+/// leaf (equal labels iff same leaf). The Mondrian kernel (Balog et al. 2016):
+/// `P(x, x' share a leaf) = exp(−λ Σ_d |x_d − x'_d|)`, whatever box holds both (tested).
+/// Errors on `d = 0`, a length of `x` not a multiple of `d`, a box that is not `d`-dimensional
+/// with `lo < hi` finite, a point outside the box, or a lifetime that is negative or not finite.
+pub fn mondrian_process_cells(
+    x: &[f64],
+    d: usize,
+    lo: &[f64],
+    hi: &[f64],
+    lifetime: f64,
+    rng: &mut impl Rng,
+) -> Result<Vec<usize>> {
+    let what = "mondrian_process_cells";
+    let bad = |reason: String| Err(EboError::InvalidArgument { what, reason });
+    if d == 0 || x.len() % d != 0 {
+        return bad(format!(
+            "need d ≥ 1 dividing |x|, got d = {d}, |x| = {}",
+            x.len()
+        ));
+    }
+    if lo.len() != d || hi.len() != d {
+        return bad(format!(
+            "box of {} × {} bounds for d = {d}",
+            lo.len(),
+            hi.len()
+        ));
+    }
+    if !lo
+        .iter()
+        .zip(hi)
+        .all(|(l, h)| l.is_finite() && h.is_finite() && l < h)
+    {
+        return bad(format!("need finite lo < hi, got {lo:?}, {hi:?}"));
+    }
+    if !(lifetime.is_finite() && lifetime >= 0.0) {
+        return bad(format!("lifetime {lifetime}: need a finite λ ≥ 0"));
+    }
+    let n = x.len() / d;
+    if let Some(i) =
+        (0..n).find(|&i| (0..d).any(|j| !(x[i * d + j] >= lo[j] && x[i * d + j] <= hi[j])))
+    {
+        return bad(format!(
+            "point {i} = {:?} is outside the box",
+            &x[i * d..(i + 1) * d]
+        ));
+    }
+    let mut labels = vec![0usize; n];
+    let mut next = 0usize;
+    // (lo, hi, birth time, points) of the cells still to simulate.
+    let mut stack = vec![(
+        lo.to_vec(),
+        hi.to_vec(),
+        0.0f64,
+        (0..n).collect::<Vec<usize>>(),
+    )];
+    while let Some((mut clo, mut chi, mut birth, mut pts)) = stack.pop() {
+        while pts.len() > 1 {
+            let ld: f64 = clo.iter().zip(&chi).map(|(l, h)| h - l).sum();
+            birth += -(1.0 - rng.random::<f64>()).ln() / ld;
+            if birth > lifetime {
+                break;
+            }
+            let mut pick = rng.random::<f64>() * ld;
+            let mut dim = d - 1;
+            for j in 0..d {
+                let side = chi[j] - clo[j];
+                if pick < side {
+                    dim = j;
+                    break;
+                }
+                pick -= side;
+            }
+            let cut = clo[dim] + rng.random::<f64>() * (chi[dim] - clo[dim]);
+            let (left, right): (Vec<usize>, Vec<usize>) =
+                pts.iter().partition(|&&i| x[i * d + dim] < cut);
+            if left.is_empty() || right.is_empty() {
+                // Keep following the side with the points; the other cell is empty.
+                if left.is_empty() {
+                    clo[dim] = cut;
+                } else {
+                    chi[dim] = cut;
+                }
+                continue;
+            }
+            let mut rlo = clo.clone();
+            rlo[dim] = cut;
+            stack.push((rlo, chi.clone(), birth, right));
+            chi[dim] = cut;
+            pts = left;
+        }
+        for &i in &pts {
+            labels[i] = next;
+        }
+        next += 1;
+    }
+    Ok(labels)
 }
 
 /// The first `k` cuts of the Mondrian cut stream `seed` (iid `U[0, 1)`), sorted, into `out`.
@@ -598,6 +711,64 @@ impl crate::gibbs::GroupGrams for TileGramSource<'_> {
 
     fn layers(&self) -> Option<usize> {
         self.per_layer.then_some(self.grids.layers)
+    }
+
+    /// The Gram after a change of the one per-layer count `var = dim · L + layer`: the
+    /// current Gram's exact integer counts `round(L · G)` (`G` holds `count / L`, so the
+    /// rounding recovers them), minus the pairs sharing a cell of `layer` at the current bins,
+    /// plus those sharing one at the new bins of `dim`, times `1/L`: the same values as
+    /// [`Self::gram`] (tested) in `O(n² |A_m|)` instead of `O(L n² |A_m|)`. Falls back to
+    /// `gram` unless the source is per-layer, `dim` is in `dims` and `k` equals the current
+    /// counts elsewhere.
+    fn gram_one_var_changed(
+        &mut self,
+        dims: &[usize],
+        k: &[u32],
+        var: usize,
+        cur: &Mat<f64>,
+        out: &mut Mat<f64>,
+    ) {
+        let (n, d, layers) = (self.n, self.grids.d, self.grids.layers);
+        let (dim, layer) = (var / layers, var % layers);
+        let only_var = self.per_layer
+            && var < d * layers
+            && dims.contains(&dim)
+            && (0..d * layers)
+                .all(|v| v == var || layer_k(k, d, layers, v / layers, v % layers) == self.k[v]);
+        if !only_var {
+            return self.gram(dims, k, out);
+        }
+        let mut new_bins = std::mem::take(&mut self.tmp);
+        new_bins.resize(n, 0);
+        self.grids.layer_bins_into(
+            self.x,
+            dim,
+            layer,
+            layer_k(k, d, layers, dim, layer),
+            &self.x_order[dim],
+            &mut new_bins,
+            &mut self.cuts,
+        );
+        let rows = layer * n..(layer + 1) * n;
+        let old = &self.bins[dim][rows.clone()];
+        let others: Vec<&[u32]> = dims
+            .iter()
+            .filter(|&&dd| dd != dim)
+            .map(|&dd| &self.bins[dd][rows.clone()])
+            .collect();
+        let (lf, inv) = (layers as f64, 1.0 / layers as f64);
+        for c in 0..n {
+            let g = &cur.col_as_slice(c)[c..];
+            let o = &mut out.col_as_slice_mut(c)[c..];
+            for (i, (o, &g)) in o.iter_mut().zip(g).enumerate() {
+                let r = c + i;
+                let rest = others.iter().all(|b| b[r] == b[c]);
+                let was = f64::from(u8::from(rest && old[r] == old[c]));
+                let now = f64::from(u8::from(rest && new_bins[r] == new_bins[c]));
+                *o = ((g * lf).round() - was + now) * inv;
+            }
+        }
+        self.tmp = new_bins;
     }
 }
 

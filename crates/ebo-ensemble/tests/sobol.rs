@@ -1,9 +1,10 @@
 //! The Sobol' generator (ch. 8 §7, TuRBO candidates): published first points, the Joe–Kuo
 //! data (primitive polynomials, odd initial numbers), Gray-code order against the
 //! generator-matrix definition, stratification of 1-D and 2-D projections (also scrambled),
-//! and lower L2-star discrepancy than uniform random points.
+//! Owen scrambling (nets with Sobol's t-value bound, uniformity, non-linearity), and lower
+//! L2-star discrepancy than uniform random points.
 
-use ebo_ensemble::sobol::{direction_numbers, joe_kuo_row, Sobol, MAX_DIM};
+use ebo_ensemble::sobol::{direction_numbers, joe_kuo_row, owen_scramble, Sobol, MAX_DIM};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -266,4 +267,137 @@ fn sobol_has_lower_discrepancy_than_uniform_random_points() {
         plain < 0.5 * uni / reps as f64,
         "unscrambled {plain} vs uniform {uni}"
     );
+}
+
+/// Sobol's bound `t ≤ Σ_{j ≤ s} (e_j − 1)` (`e_j` the degree of coordinate `j`'s primitive
+/// polynomial; `x` for the first coordinate) for the first `s` coordinates.
+fn sobol_t_bound(s: usize) -> u32 {
+    (1..s).map(|j| joe_kuo_row(j).unwrap().0 - 1).sum()
+}
+
+/// Calls `f` with every composition `a` of `total` into `parts.len()` non-negative parts.
+fn compositions(total: usize, parts: &mut Vec<usize>, at: usize, f: &mut dyn FnMut(&[usize])) {
+    if at + 1 == parts.len() {
+        parts[at] = total;
+        f(parts);
+        return;
+    }
+    for a in 0..=total {
+        parts[at] = a;
+        compositions(total - a, parts, at + 1, f);
+    }
+}
+
+/// Whether every elementary interval `Π_j [c_j 2^{−a_j}, (c_j+1) 2^{−a_j})` with
+/// `Σ a_j = m − t` holds exactly `2^t` of the `2^m` points (the (t, m, s)-net definition),
+/// counted over all intervals.
+fn is_net(pts: &[Vec<f64>], s: usize, m: usize, t: usize) -> bool {
+    let mut ok = true;
+    let mut parts = vec![0usize; s];
+    compositions(m - t, &mut parts, 0, &mut |a| {
+        let mut count = std::collections::HashMap::new();
+        for p in pts {
+            let cell: Vec<u64> = (0..s)
+                .map(|j| (p[j] * (1u64 << a[j]) as f64).floor() as u64)
+                .collect();
+            *count.entry(cell).or_insert(0usize) += 1;
+        }
+        ok &= count.len() == 1 << (m - t) && count.values().all(|&c| c == 1 << t);
+    });
+    ok
+}
+
+#[test]
+fn owen_scrambled_points_are_nets_with_the_unscrambled_t_value() {
+    assert_eq!(
+        (1..=5).map(sobol_t_bound).collect::<Vec<_>>(),
+        [0, 0, 1, 3, 5]
+    );
+    for s in 1..=5 {
+        let t = sobol_t_bound(s) as usize;
+        for seed in 0..3 {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let pts = Sobol::owen(s, &mut rng).unwrap().points(1 << 12).unwrap();
+            let plain = Sobol::new(s).unwrap().points(1 << 12).unwrap();
+            for m in t..=12 {
+                let n = 1 << m;
+                assert!(is_net(&pts[..n], s, m, t), "s {s} m {m} t {t} seed {seed}");
+                assert!(is_net(&plain[..n], s, m, t), "unscrambled s {s} m {m}");
+            }
+        }
+    }
+    // The count can fail: 64 iid uniform points are not a (0, 6, 2)-net.
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let iid: Vec<Vec<f64>> = (0..64)
+        .map(|_| vec![rng.random::<f64>(), rng.random::<f64>()])
+        .collect();
+    assert!(!is_net(&iid, 2, 6, 0));
+}
+
+#[test]
+fn owen_scrambling_is_seeded_uniform_and_in_the_unit_cube() {
+    let make = |seed| {
+        Sobol::owen(8, &mut ChaCha8Rng::seed_from_u64(seed))
+            .unwrap()
+            .points(4096)
+            .unwrap()
+    };
+    let (a, b, c) = (make(1), make(1), make(2));
+    let plain = Sobol::new(8).unwrap().points(4096).unwrap();
+    assert_eq!(a, b, "same seed, same points");
+    assert!(a.iter().zip(&c).all(|(p, q)| p != q), "different seeds");
+    assert_ne!(a, plain);
+    assert!(a.iter().chain(&c).flatten().all(|v| (0.0..1.0).contains(v)));
+    for j in 0..8 {
+        for pts in [&a, &c] {
+            let mean: f64 = pts.iter().map(|p| p[j]).sum::<f64>() / 4096.0;
+            assert!((mean - 0.5).abs() < 2e-3, "coordinate {j}: mean {mean}");
+        }
+    }
+    // Each point is marginally U[0, 1): the scrambled origin (the first point) over 4096
+    // seeds, 16 bins, counts within 5 sd of 256.
+    let mut bins = [0usize; 16];
+    for seed in 0..4096 {
+        let p = Sobol::owen(2, &mut ChaCha8Rng::seed_from_u64(10_000 + seed))
+            .unwrap()
+            .next_point()
+            .unwrap();
+        bins[(p[1] * 16.0) as usize] += 1;
+    }
+    let sd = (4096.0f64 / 16.0 * 15.0 / 16.0).sqrt();
+    assert!(
+        bins.iter().all(|&c| (c as f64 - 256.0).abs() < 5.0 * sd),
+        "{bins:?}"
+    );
+}
+
+#[test]
+fn owen_scrambling_is_a_nested_bijection_and_not_linear() {
+    // Bijection of the 2^12 12-digit values that keeps every dyadic interval together.
+    let key = 0x1234_5678_9abc_def0;
+    let mut seen = std::collections::HashSet::new();
+    for i in 0u32..1 << 12 {
+        let x = i << 20;
+        let y = owen_scramble(x, key);
+        assert!(seen.insert(y >> 20), "two values share a 12-digit cell");
+        // x and x + 1 (last digit) share their first 31 digits, so their images do too.
+        assert_eq!(owen_scramble(x | 1, key) >> 1, y >> 1);
+    }
+    // The first four van der Corput points 0, 1/2, 3/4, 1/4 XOR to zero; the linear scramble
+    // keeps that (L(a ⊕ b) = La ⊕ Lb, the shifts cancel), Owen's does not (its deeper digits are
+    // independent flips per prefix).
+    let xor4 = |pts: Vec<Vec<f64>>| {
+        pts.iter()
+            .map(|p| (p[0] * 4_294_967_296.0) as u32)
+            .fold(0u32, |a, b| a ^ b)
+    };
+    let mut nonzero = 0;
+    for seed in 0..100 {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let lin = Sobol::scrambled(1, &mut rng).unwrap().points(4).unwrap();
+        assert_eq!(xor4(lin), 0);
+        let owen = Sobol::owen(1, &mut rng).unwrap().points(4).unwrap();
+        nonzero += usize::from(xor4(owen) != 0);
+    }
+    assert!(nonzero >= 99, "{nonzero}/100");
 }

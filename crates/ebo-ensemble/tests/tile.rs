@@ -6,7 +6,7 @@
 use ebo_ensemble::gibbs::{leaf_gibbs, leaf_gibbs_with, LaplaceGrams};
 use ebo_ensemble::laplace::LeafGp;
 use ebo_ensemble::leaf::{leaf_worker, LeafTask};
-use ebo_ensemble::tile::{AxisGrid, TileGrids, TileKernel, TileScheme};
+use ebo_ensemble::tile::{mondrian_process_cells, AxisGrid, TileGrids, TileKernel, TileScheme};
 use ebo_ensemble::{EboConfig, GroupNorm, LeafKernel};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -145,6 +145,117 @@ fn random_binning_gives_the_laplace_kernel() {
     for (h, &(a, b)) in hits.iter().zip(&ab) {
         let p = (-lambda * f64::abs(a - b)).exp();
         assert_mc(*h as f64 / layers as f64, p, layers, "random binning");
+    }
+}
+
+#[test]
+fn mondrian_process_features_give_the_laplace_kernel_in_any_enclosing_box() {
+    // One Mondrian tree per layer, joint over all dims (§8.4.7): P(x, x' share a leaf) =
+    // exp(−λ ‖x − x'‖₁) (Balog et al. 2016), in the unit box and in a larger box alike.
+    let layers = 100_000;
+    let cases: [(f64, Vec<f64>, Vec<f64>); 5] = [
+        (3.0, vec![0.2, 0.7], vec![0.3, 0.6]),
+        (3.0, vec![0.05, 0.5], vec![0.4, 0.45]),
+        (5.0, vec![0.9, 0.1], vec![0.88, 0.13]),
+        (4.0, vec![0.2, 0.5, 0.9], vec![0.25, 0.45, 0.7]),
+        (4.0, vec![0.6, 0.1, 0.3], vec![0.7, 0.2, 0.35]),
+    ];
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    for (lambda, a, b) in &cases {
+        let d = a.len();
+        let x: Vec<f64> = a.iter().chain(b).copied().collect();
+        let p = (-lambda * a.iter().zip(b).map(|(u, v)| (u - v).abs()).sum::<f64>()).exp();
+        for (lo, hi) in [(0.0, 1.0), (-0.5, 2.0)] {
+            let mut hits = 0usize;
+            for _ in 0..layers {
+                let c =
+                    mondrian_process_cells(&x, d, &vec![lo; d], &vec![hi; d], *lambda, &mut rng)
+                        .unwrap();
+                hits += usize::from(c[0] == c[1]);
+            }
+            let est = hits as f64 / layers as f64;
+            assert_mc(est, p, layers, "Mondrian process pair");
+            assert!(
+                (est - p).abs() <= 1e-2,
+                "{a:?} {b:?} box [{lo}, {hi}]: {est} vs {p}"
+            );
+        }
+    }
+}
+
+#[test]
+fn mondrian_process_keeps_a_point_set_together_with_the_bounding_box_probability() {
+    // No cut of the tree hits the bounding box B of the points before λ (the restriction of
+    // MP(λ, box) to B is MP(λ, B)): P(all in one leaf) = exp(−λ LD(B)); a pair inside it is
+    // together at least as often.
+    let layers = 100_000;
+    let lambda = 2.0;
+    let x = [0.1, 0.2, 0.3, 0.25, 0.15, 0.4, 0.2, 0.3, 0.35];
+    let (d, n) = (3, 3);
+    let ld: f64 = (0..d)
+        .map(|j| {
+            let col = (0..n).map(|i| x[i * d + j]);
+            col.clone().fold(f64::MIN, f64::max) - col.fold(f64::MAX, f64::min)
+        })
+        .sum();
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let (mut all, mut pair) = (0usize, 0usize);
+    for _ in 0..layers {
+        let c = mondrian_process_cells(&x, d, &[0.0; 3], &[1.0; 3], lambda, &mut rng).unwrap();
+        all += usize::from(c[0] == c[1] && c[1] == c[2]);
+        pair += usize::from(c[0] == c[1]);
+        assert_eq!(c[0] == c[1] && c[1] == c[2], c.iter().all(|&v| v == c[0]));
+    }
+    let p_all = (-lambda * ld).exp();
+    let p_pair = (-lambda * (0..d).map(|j| (x[j] - x[d + j]).abs()).sum::<f64>()).exp();
+    assert_mc(
+        all as f64 / layers as f64,
+        p_all,
+        layers,
+        "three points together",
+    );
+    assert_mc(
+        pair as f64 / layers as f64,
+        p_pair,
+        layers,
+        "pair of the three",
+    );
+}
+
+#[test]
+fn mondrian_process_edge_cases_and_bad_input() {
+    let mut rng = ChaCha8Rng::seed_from_u64(13);
+    let x = points(20, 2, 14);
+    // λ = 0: one cell; a huge lifetime separates every distinct point.
+    let c = mondrian_process_cells(&x, 2, &[0.0; 2], &[1.0; 2], 0.0, &mut rng).unwrap();
+    assert!(c.iter().all(|&v| v == c[0]));
+    let c = mondrian_process_cells(&x, 2, &[0.0; 2], &[1.0; 2], 1e6, &mut rng).unwrap();
+    let mut sorted = c.clone();
+    sorted.sort_unstable();
+    sorted.dedup();
+    assert_eq!(sorted.len(), 20);
+    assert!(
+        mondrian_process_cells(&[], 2, &[0.0; 2], &[1.0; 2], 1.0, &mut rng)
+            .unwrap()
+            .is_empty()
+    );
+    // Same seed, same tree.
+    let t = |s| {
+        let mut r = ChaCha8Rng::seed_from_u64(s);
+        mondrian_process_cells(&x, 2, &[0.0; 2], &[1.0; 2], 5.0, &mut r).unwrap()
+    };
+    assert_eq!(t(1), t(1));
+    for (x, d, lo, hi, l) in [
+        (vec![0.5; 3], 2, vec![0.0; 2], vec![1.0; 2], 1.0),
+        (vec![0.5; 2], 0, vec![], vec![], 1.0),
+        (vec![0.5; 2], 2, vec![0.0; 1], vec![1.0; 2], 1.0),
+        (vec![0.5; 2], 2, vec![0.0, 1.0], vec![1.0; 2], 1.0),
+        (vec![0.5, 1.5], 2, vec![0.0; 2], vec![1.0; 2], 1.0),
+        (vec![0.5, f64::NAN], 2, vec![0.0; 2], vec![1.0; 2], 1.0),
+        (vec![0.5; 2], 2, vec![0.0; 2], vec![1.0; 2], -1.0),
+        (vec![0.5; 2], 2, vec![0.0; 2], vec![1.0; 2], f64::INFINITY),
+    ] {
+        assert!(mondrian_process_cells(&x, d, &lo, &hi, l, &mut rng).is_err());
     }
 }
 

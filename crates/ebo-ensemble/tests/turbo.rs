@@ -181,3 +181,40 @@ fn turbo_restarts_with_fresh_data_after_collapsing() {
     drive(&mut t, 1);
     assert_eq!(t.length(), 0.4);
 }
+
+#[test]
+fn turbo_batches_are_a_function_of_the_seed_alone_not_of_the_thread_count() {
+    // Owen-scrambled Sobol' candidates and the GP fit (parallel ML-II starts) under 1 and 2
+    // rayon threads, and twice under the same count: identical batches; another seed differs.
+    let run = |seed: u64, threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut t = Turbo::new(
+                vec![(-1.0, 2.0); 4],
+                TurboConfig {
+                    seed,
+                    n_candidates: Some(200),
+                    ..TurboConfig::default()
+                },
+            )
+            .unwrap();
+            let mut all = Vec::new();
+            for _ in 0..5 {
+                let xs = t.ask(4).unwrap();
+                for x in &xs {
+                    let y = -x.iter().map(|v| (v - 0.3).powi(2)).sum::<f64>();
+                    t.tell(x, y).unwrap();
+                }
+                all.extend(xs);
+            }
+            (all, t.length())
+        })
+    };
+    let one = run(7, 1);
+    assert_eq!(one, run(7, 2), "1 vs 2 threads");
+    assert_eq!(one, run(7, 1), "same seed");
+    assert_ne!(one.0, run(8, 1).0, "another seed");
+}

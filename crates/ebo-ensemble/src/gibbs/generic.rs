@@ -26,6 +26,22 @@ pub trait GroupGrams {
     fn layers(&self) -> Option<usize> {
         None
     }
+    /// With per-layer counts: [`GroupGrams::gram`] of `dims` at `k` when `k` differs from the
+    /// current counts at most in the one variable `var` (`dim · L + layer`), given `cur`, the
+    /// Gram of `dims` at the current counts (lower triangle). It must write exactly what
+    /// `gram` writes; a source may update only the changed layer's contribution (the tile
+    /// back-ends do, §3.4 "Speed"). The default calls `gram`.
+    fn gram_one_var_changed(
+        &mut self,
+        dims: &[usize],
+        k: &[u32],
+        var: usize,
+        cur: &Mat<f64>,
+        out: &mut Mat<f64>,
+    ) {
+        let _ = (var, cur);
+        self.gram(dims, k, out);
+    }
 }
 
 /// The additive Laplace component Grams computed directly from the inputs (no caches); for
@@ -390,7 +406,13 @@ impl<G: GroupGrams> Generic<'_, G> {
                 Some(cur) if c == kd => (cur, false),
                 _ => {
                     self.kk[var] = c;
-                    self.src.gram(&self.dims, &self.kk, &mut cand);
+                    // Per-layer: only layer `var % L` of the group's current Gram changes.
+                    match self.grams[g].as_ref() {
+                        Some(cur) if self.lk > 1 => self
+                            .src
+                            .gram_one_var_changed(&self.dims, &self.kk, var, cur, &mut cand),
+                        _ => self.src.gram(&self.dims, &self.kk, &mut cand),
+                    }
                     (self.lik.loglik(base, None, Some(&cand), kg), true)
                 }
             };

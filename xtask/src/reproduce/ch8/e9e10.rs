@@ -131,20 +131,47 @@ pub fn e9(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
         rule: "≥ 3 quadrants".into(),
         pass: q1 >= 3,
     });
-    let med_dist = |b: &[Vec<f64>]| {
+    // The claim (spec E9; thesis §8.4.6: later batches "around the global optimum and some
+    // other high valued regions", "e.g. around the local optimum (1.0, 0.4)") is about the
+    // global AND the secondary maxima, so the rule measures the distance to the nearest of the
+    // top E9_MAXIMA local maxima of the known draw (rule fixed before looking at the result);
+    // the former x*-only distance is reported beside it.
+    let maxima = top_local_maxima_2d(&|x: &[f64]| f.eval(x).unwrap_or(f64::NAN), E9_MAXIMA);
+    let med_dist = |b: &[&Vec<f64>], targets: &[Vec<f64>]| {
         let d: Vec<f64> = b
             .iter()
-            .map(|p| ((p[0] - x_star[0]).powi(2) + (p[1] - x_star[1]).powi(2)).sqrt())
+            .map(|p| {
+                targets
+                    .iter()
+                    .map(|m| ((p[0] - m[0]).powi(2) + (p[1] - m[1]).powi(2)).sqrt())
+                    .fold(f64::INFINITY, f64::min)
+            })
             .collect();
         super::util::median(&d)
     };
-    let (d1, dl) = (med_dist(&batches[0]), med_dist(&batches[iters - 1]));
+    let first: Vec<&Vec<f64>> = batches[0].iter().collect();
+    let last: Vec<&Vec<f64>> = batches[iters - 1].iter().collect();
+    let later: Vec<&Vec<f64>> = batches[iters / 2..].iter().flatten().collect();
+    let tops: Vec<Vec<f64>> = maxima.iter().map(|m| m.0.clone()).collect();
+    let (m1, ml) = (med_dist(&first, &tops), med_dist(&later, &tops));
+    let star = std::slice::from_ref(&x_star);
+    let (d1, dl) = (med_dist(&first, star), med_dist(&last, star));
     claims.push(Claim {
-        claim: "E9: later batches concentrate around the maxima — qualitative".into(),
-        reference: "Fig. 8-5".into(),
-        ours: format!("median distance to x*: first batch {d1:.3}, last batch {dl:.3}"),
-        rule: "last < first".into(),
-        pass: dl < d1,
+        claim: "E9: later batches concentrate around the global and secondary maxima — \
+                qualitative"
+            .into(),
+        reference: "Fig. 8-5 / 8-6".into(),
+        ours: format!(
+            "median distance to the nearest of the top {} local maxima: first batch {m1:.3}, \
+             batches {}–{iters} pooled {ml:.3} (x* only: first {d1:.3}, last {dl:.3})",
+            maxima.len(),
+            iters / 2 + 1
+        ),
+        rule: format!(
+            "later half < first batch, distance to the nearest of the top {E9_MAXIMA} local \
+             maxima of f (401² grid, 8-neighbour maxima, compass-search refinement)"
+        ),
+        pass: iters >= 2 && maxima.len() == E9_MAXIMA && ml < m1,
     });
     let mut changed = (0, 0);
     for t in 1..iters {
@@ -171,15 +198,22 @@ pub fn e9(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
         pass: changed.1 > 0 && changed.0 == changed.1,
     });
     let best = opt.best().map(|b| b.1).unwrap_or(f64::NAN);
+    let listed: Vec<String> = maxima
+        .iter()
+        .map(|(x, v)| format!("({:.3}, {:.3}) f = {v:.4}", x[0], x[1]))
+        .collect();
     let body = format!(
         "2-D draw (§5.2: z = [0, 1], k = [10, 10], σ = 0.01, 100 support points), f* = {:.4} at \
          ({:.3}, {:.3}); EBO illustration row of §3.10 (S = 20, N_p = 50, ε = 0, B = 20), {iters} \
          iterations; every leaf model is a TileCoding TileGP with L = 100 layers (§3.3). Best \
-         observation {best:.4}. Figure: `fig8-5-partitions.png` (leaf boxes, \
+         observation {best:.4}. Top {} local maxima of f (the concentration claim's targets): \
+         {}. Figure: `fig8-5-partitions.png` (leaf boxes, \
          previous observations grey, the iteration's batch red, x* green).\n",
         f.optimum().unwrap_or(f64::NAN),
         x_star[0],
-        x_star[1]
+        x_star[1],
+        maxima.len(),
+        listed.join("; ")
     );
     write_report(
         &dir,
@@ -190,6 +224,88 @@ pub fn e9(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
         t0.elapsed().as_secs_f64(),
     )?;
     Ok(claims)
+}
+
+/// How many local maxima of the E9 draw (the global one and the best secondary ones) the
+/// concentration claim measures distances to.
+const E9_MAXIMA: usize = 3;
+
+/// The `keep` best local maxima of `f` on `[0, 1]²`, best first: every point of a 401 × 401
+/// grid that is ≥ all of its (up to 8) grid neighbours, refined by a compass search (the best
+/// of the 8 moves of step `h`, clamped to the square, taken while it improves, else `h /= 2`,
+/// from the grid step down to 1e-9), then deduplicated (a maximum within 0.01 of a better one
+/// is the same one).
+fn top_local_maxima_2d(f: &dyn Fn(&[f64]) -> f64, keep: usize) -> Vec<(Vec<f64>, f64)> {
+    let n = 401usize;
+    let step = 1.0 / (n - 1) as f64;
+    let vals: Vec<f64> = (0..n * n)
+        .map(|i| f(&[(i / n) as f64 * step, (i % n) as f64 * step]))
+        .collect();
+    let moves = [
+        (-1i64, -1i64),
+        (-1, 0),
+        (-1, 1),
+        (0, -1),
+        (0, 1),
+        (1, -1),
+        (1, 0),
+        (1, 1),
+    ];
+    let mut found: Vec<(Vec<f64>, f64)> = Vec::new();
+    for i in 0..n {
+        for j in 0..n {
+            let v = vals[i * n + j];
+            let is_max = v.is_finite()
+                && moves.iter().all(|&(di, dj)| {
+                    let (a, b) = (i as i64 + di, j as i64 + dj);
+                    a < 0
+                        || b < 0
+                        || a >= n as i64
+                        || b >= n as i64
+                        || vals[a as usize * n + b as usize] <= v
+                });
+            if !is_max {
+                continue;
+            }
+            let (mut x, mut fx) = (vec![i as f64 * step, j as f64 * step], v);
+            let mut h = step;
+            while h > 1e-9 {
+                let best = moves
+                    .iter()
+                    .map(|&(di, dj)| {
+                        let y = vec![
+                            (x[0] + di as f64 * h).clamp(0.0, 1.0),
+                            (x[1] + dj as f64 * h).clamp(0.0, 1.0),
+                        ];
+                        let fy = f(&y);
+                        (y, fy)
+                    })
+                    .fold(None::<(Vec<f64>, f64)>, |acc, c| match acc {
+                        Some(a) if a.1 >= c.1 => Some(a),
+                        _ => Some(c),
+                    });
+                match best {
+                    Some((y, fy)) if fy > fx => (x, fx) = (y, fy),
+                    _ => h /= 2.0,
+                }
+            }
+            found.push((x, fx));
+        }
+    }
+    found.sort_by(|a, b| b.1.total_cmp(&a.1));
+    let mut out: Vec<(Vec<f64>, f64)> = Vec::new();
+    for (x, v) in found {
+        let near = out
+            .iter()
+            .any(|(y, _)| ((x[0] - y[0]).powi(2) + (x[1] - y[1]).powi(2)).sqrt() < 0.01);
+        if !near {
+            out.push((x, v));
+            if out.len() == keep {
+                break;
+            }
+        }
+    }
+    out
 }
 
 /// Posterior mean and latent variance of the 2-point additive GP of the §4 crossover example.
@@ -540,4 +656,39 @@ pub fn e10(args: &ReproduceArgs) -> anyhow::Result<Vec<Claim>> {
         t0.elapsed().as_secs_f64(),
     )?;
     Ok(claims)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::top_local_maxima_2d;
+
+    #[test]
+    fn top_local_maxima_of_a_known_additive_function() {
+        // g(t) = e^{−50(t−0.3)²} + 0.6 e^{−50(t−0.8)²}: local maxima of g(x₀) + g(x₁) at
+        // (0.3, 0.3) (value ≈ 2), (0.3, 0.8) and (0.8, 0.3) (≈ 1.6), (0.8, 0.8) (≈ 1.2); the
+        // cross terms shift the peaks by < 1e-4.
+        let g =
+            |t: f64| (-50.0 * (t - 0.3).powi(2)).exp() + 0.6 * (-50.0 * (t - 0.8).powi(2)).exp();
+        let m = top_local_maxima_2d(&|x: &[f64]| g(x[0]) + g(x[1]), 4);
+        assert_eq!(m.len(), 4);
+        let close = |x: &[f64], a: f64, b: f64| (x[0] - a).abs() < 1e-3 && (x[1] - b).abs() < 1e-3;
+        assert!(
+            close(&m[0].0, 0.3, 0.3) && (m[0].1 - 2.0).abs() < 1e-3,
+            "{m:?}"
+        );
+        assert!(m[1..3].iter().any(|p| close(&p.0, 0.3, 0.8)), "{m:?}");
+        assert!(m[1..3].iter().any(|p| close(&p.0, 0.8, 0.3)), "{m:?}");
+        assert!(
+            close(&m[3].0, 0.8, 0.8) && (m[3].1 - 1.2).abs() < 1e-3,
+            "{m:?}"
+        );
+        // A kink off the grid (Laplace-like draws peak at support points) and a maximum on the
+        // boundary: −|x₀ − 0.3712| − |x₁ − 1|.
+        let m = top_local_maxima_2d(&|x: &[f64]| -(x[0] - 0.3712).abs() - (x[1] - 1.0).abs(), 3);
+        assert_eq!(m.len(), 1, "{m:?}");
+        assert!(
+            (m[0].0[0] - 0.3712).abs() < 1e-6 && m[0].0[1] == 1.0,
+            "{m:?}"
+        );
+    }
 }

@@ -1,5 +1,6 @@
 //! The tile Gram source against a direct count of shared cells, its bins against the
-//! binary-search definition, and per-layer cut counts against the brute-force posterior.
+//! binary-search definition, per-layer cut counts against the brute-force posterior, and the
+//! one-layer Gram update against the full recount (Gram by Gram and chain by chain).
 
 use super::*;
 use crate::config::{CutCounts, LeafKernel};
@@ -313,4 +314,165 @@ fn per_layer_cut_counts_need_a_per_layer_source_and_a_tile_back_end() {
     assert_eq!(back.cut_counts, CutCounts::PerLayer);
     let legacy: EboConfig = serde_json::from_str("{}").unwrap();
     assert_eq!(legacy.cut_counts, CutCounts::Shared);
+}
+
+/// The per-layer tile Gram by its definition: entry `(i, j)` counts the layers in which rows
+/// `i` and `j` share a cell of `dims`, layer `l` binned at `k[dim · L + l]`
+/// ([`crate::tile::AxisGrid::bin`] of the clamped coordinate), times `1/L` (as the source
+/// scales it).
+fn direct_layer_gram(
+    grids: &TileGrids,
+    x: &[f64],
+    n: usize,
+    dims: &[usize],
+    k: &[u32],
+) -> Mat<f64> {
+    let (d, layers) = (grids.dim(), grids.layers());
+    let bin = |dd: usize, l: usize, r: usize| {
+        grids
+            .axis(dd, l, k[dd * layers + l])
+            .bin(x[r * d + dd].clamp(0.0, 1.0))
+    };
+    let mut out = Mat::<f64>::zeros(n, n);
+    for j in 0..n {
+        for i in j..n {
+            let shared = (0..layers)
+                .filter(|&l| dims.iter().all(|&dd| bin(dd, l, i) == bin(dd, l, j)))
+                .count();
+            out[(i, j)] = shared as f64 * (1.0 / layers as f64);
+        }
+    }
+    out
+}
+
+#[test]
+fn one_layer_updates_of_the_per_layer_tile_gram_equal_the_full_recount() {
+    // Per-layer counts on both sides of the dense/bucket switch; each single-variable change
+    // (every layer of every dim of the group, a range of new counts) must give bit-for-bit
+    // the full `gram` and the definition, for 1-, 2- and 3-dim groups and both schemes.
+    let (n, d, layers) = (40, 4, 6);
+    let mut x = points(n, d, 31);
+    x[0] = 0.0;
+    x[1] = 1.5;
+    x[d] = x[0];
+    for scheme in [TileScheme::TileCoding, TileScheme::MondrianGrid] {
+        let grids = TileGrids::draw(scheme, d, layers, &mut ChaCha8Rng::seed_from_u64(5)).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        let k: Vec<u32> = (0..d * layers)
+            .map(|v| {
+                if v / layers == 3 {
+                    200
+                } else {
+                    rng.random_range(1..12)
+                }
+            })
+            .collect();
+        let mut src = TileGramSource::new(&x, n, &grids, &k, true);
+        let groups: [&[usize]; 5] = [&[0], &[3], &[0, 2], &[1, 3], &[0, 1, 2]];
+        for dims in groups {
+            let mut cur = Mat::<f64>::zeros(n, n);
+            src.gram(dims, &k, &mut cur);
+            assert_eq!(
+                lower_bits(&cur),
+                lower_bits(&direct_layer_gram(&grids, &x, n, dims, &k))
+            );
+            for &dim in dims {
+                for layer in 0..layers {
+                    let var = dim * layers + layer;
+                    for c in [1u32, k[var], k[var] + 1, 3 * k[var] + 2] {
+                        let mut kk = k.clone();
+                        kk[var] = c;
+                        let mut fast = Mat::<f64>::zeros(n, n);
+                        src.gram_one_var_changed(dims, &kk, var, &cur, &mut fast);
+                        let mut full = Mat::<f64>::zeros(n, n);
+                        src.gram(dims, &kk, &mut full);
+                        assert_eq!(
+                            lower_bits(&fast),
+                            lower_bits(&full),
+                            "{scheme:?} {dims:?} {var} {c}"
+                        );
+                        let direct = direct_layer_gram(&grids, &x, n, dims, &kk);
+                        assert_eq!(
+                            lower_bits(&fast),
+                            lower_bits(&direct),
+                            "{scheme:?} definition"
+                        );
+                    }
+                }
+            }
+        }
+        // After set_k the update starts from the new current counts.
+        let var = 2 * layers + 1;
+        src.set_k(var, 9);
+        let mut k2 = k.clone();
+        k2[var] = 9;
+        let mut cur = Mat::<f64>::zeros(n, n);
+        src.gram(&[0, 2], &k2, &mut cur);
+        let mut kk = k2.clone();
+        kk[var] = 4;
+        let mut fast = Mat::<f64>::zeros(n, n);
+        src.gram_one_var_changed(&[0, 2], &kk, var, &cur, &mut fast);
+        let direct = direct_layer_gram(&grids, &x, n, &[0, 2], &kk);
+        assert_eq!(
+            lower_bits(&fast),
+            lower_bits(&direct),
+            "{scheme:?} after set_k"
+        );
+    }
+}
+
+/// The tile source without its one-layer update (every candidate Gram recounted in full).
+struct FullRecount<'a>(TileGramSource<'a>);
+
+impl GroupGrams for FullRecount<'_> {
+    fn gram(&mut self, dims: &[usize], k: &[u32], out: &mut Mat<f64>) {
+        self.0.gram(dims, k, out);
+    }
+    fn set_k(&mut self, var: usize, k: u32) {
+        self.0.set_k(var, k);
+    }
+    fn layers(&self) -> Option<usize> {
+        self.0.layers()
+    }
+}
+
+/// A per-layer chain on the tile source and on [`FullRecount`] of it, from the same seed.
+fn per_layer_chains(n: usize, layers: usize, sweeps: usize) -> (GenericFit, GenericFit) {
+    let d = 4;
+    let (x, y) = problem(n, d, 41);
+    let cfg = EboConfig {
+        leaf_kernel: LeafKernel::TileCoding,
+        n_layers: layers,
+        cut_counts: CutCounts::PerLayer,
+        gibbs_sweeps: sweeps,
+        ..EboConfig::push14()
+    };
+    let grids = TileGrids::draw(
+        TileScheme::TileCoding,
+        d,
+        layers,
+        &mut ChaCha8Rng::seed_from_u64(8),
+    )
+    .unwrap();
+    let (z0, k0) = ([0usize, 0, 1, 2], [4u32, 6, 3, 8]);
+    let mut fast = TileGramSource::new(&x, n, &grids, &k0, true);
+    let mut full = FullRecount(TileGramSource::new(&x, n, &grids, &k0, true));
+    let seed = || ChaCha8Rng::seed_from_u64(3);
+    let a = leaf_gibbs_with(&mut fast, n, d, &y, 0.01, &z0, &k0, &cfg, &mut seed()).unwrap();
+    let b = leaf_gibbs_with(&mut full, n, d, &y, 0.01, &z0, &k0, &cfg, &mut seed()).unwrap();
+    (a, b)
+}
+
+#[test]
+fn per_layer_chain_with_one_layer_updates_is_the_full_recount_chain() {
+    let (a, b) = per_layer_chains(50, 12, 2);
+    assert_eq!((&a.z, &a.k, &a.k_layers), (&b.z, &b.k, &b.k_layers));
+    assert_eq!(a.loglik.to_bits(), b.loglik.to_bits());
+    assert_eq!(lower_bits(&a.chol), lower_bits(&b.chol));
+    // The chain moved some per-layer count away from its start.
+    assert!(a
+        .k_layers
+        .unwrap()
+        .iter()
+        .any(|&v| ![4, 6, 3, 8].contains(&v)));
 }
