@@ -196,7 +196,8 @@ pub fn run_suite(args: &ReproduceArgs, spec: SuiteSpec<'_>, dir: &Path) -> anyho
 }
 
 impl Suite {
-    fn ok(&self, p: usize, m: usize) -> Vec<&BatchTrace> {
+    /// The traces of the runs of method `m` on problem `p` that finished.
+    pub fn ok(&self, p: usize, m: usize) -> Vec<&BatchTrace> {
         self.traces[p][m]
             .iter()
             .filter_map(|t| t.as_ref().and_then(|r| r.as_ref().ok()))

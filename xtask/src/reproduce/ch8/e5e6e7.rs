@@ -218,6 +218,36 @@ pub fn e5(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
     Ok(claims)
 }
 
+/// Issue #5's cost target for E6's full protocol, from the EBO traces of its repeats: the
+/// slowest repeat's algorithm CPU time (all threads) must stay under 90 min. A process that
+/// always has a runnable thread takes no longer in wall time than in CPU time on an otherwise
+/// idle machine, so the CPU time bounds the idle 2-core wall time whatever else shared the
+/// machine during the run; the measured wall time is reported beside it (`load`: the machine
+/// load to quote).
+fn protocol_time_claim(ebo_runs: &[&BatchTrace], load: &str) -> Claim {
+    let slowest =
+        |v: &dyn Fn(&BatchTrace) -> f64| ebo_runs.iter().map(|t| v(t)).fold(f64::NAN, f64::max);
+    let wall = slowest(&|t| t.algo_s.last().copied().unwrap_or(f64::NAN));
+    let cpu = slowest(&|t| t.algo_cpu_s.last().copied().unwrap_or(f64::NAN));
+    Claim {
+        claim: "E6 (issue #5): one repeat of the full protocol (10⁴ + 2·10⁴ observations, 200 \
+                iterations) in under 90 minutes on 2 cores"
+            .into(),
+        reference: "issue #5 target (thesis: minutes on 240 cores)".into(),
+        ours: format!(
+            "EBO algorithm time (evaluations excluded), slowest of {} repeat(s): {:.1} min CPU \
+             (all threads), {:.1} min wall on this machine ({load})",
+            ebo_runs.len(),
+            cpu / 60.0,
+            wall / 60.0,
+        ),
+        rule: "CPU time < 90 min (it bounds the wall time on an idle machine: wall ≤ CPU for a \
+               process that always has a runnable thread)"
+            .into(),
+        pass: cpu < 90.0 * 60.0,
+    }
+}
+
 /// E6 (push 14-D) or E7 (rover 60-D): median best reward per iteration.
 ///
 /// The leaf overlap is `ε = 0`, what the thesis ran ("We used ε = 0 in our experiments", ch. 8
@@ -426,6 +456,14 @@ fn e6e7_arms(
             rule: "best EBO ≥ 8.5".into(),
             pass: overall_best("EBO").is_some_and(|b| b >= 8.5),
         });
+        // Issue #5's cost target, checked only when the run is the full protocol.
+        if n_init == 10_000 && iters == 200 && batch == 100 {
+            let ebo_runs: Vec<&BatchTrace> = suite
+                .method("EBO")
+                .map(|m| suite.ok(0, m))
+                .unwrap_or_default();
+            claims.push(protocol_time_claim(&ebo_runs, &super::uptime()));
+        }
         claims.push(Claim {
             claim: "E6: EBO has smaller spread across runs than CEM".into(),
             reference: "thesis text".into(),
@@ -469,7 +507,8 @@ fn e6e7_arms(
         let rows: Vec<(Claim, Option<String>)> = claims
             .into_iter()
             .map(|c| {
-                let alone = c.claim.starts_with("E6 (soft): best EBO");
+                let alone = c.claim.starts_with("E6 (soft): best EBO")
+                    || c.claim.starts_with("E6 (issue #5)");
                 let not_run = (!alone).then(|| why.to_string());
                 (c, not_run)
             })
@@ -490,4 +529,39 @@ fn e6e7_arms(
         t0.elapsed().as_secs_f64(),
     )?;
     Ok(claims)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn trace(wall_s: f64, cpu_s: f64) -> BatchTrace {
+        BatchTrace {
+            algo_s: vec![wall_s / 2.0, wall_s],
+            algo_cpu_s: vec![cpu_s / 2.0, cpu_s],
+            ..Default::default()
+        }
+    }
+
+    /// The cost claim passes on the slowest repeat's CPU time under 90 min, whatever the wall
+    /// time on a loaded machine, fails above it, and names both numbers.
+    #[test]
+    fn protocol_time_claim_uses_the_slowest_repeat_cpu_time() {
+        let (fast, loaded, slow) = (
+            trace(3000.0, 2900.0),
+            trace(7000.0, 5000.0),
+            trace(5000.0, 5500.0),
+        );
+        let c = protocol_time_claim(&[&fast, &loaded], "load 1");
+        assert!(c.pass, "{}", c.ours);
+        assert!(
+            c.ours.contains("83.3 min CPU") && c.ours.contains("116.7 min wall"),
+            "{}",
+            c.ours
+        );
+        let c = protocol_time_claim(&[&fast, &slow], "load 1");
+        assert!(!c.pass, "{}", c.ours);
+        assert!(c.ours.contains("91.7 min CPU"), "{}", c.ours);
+        assert!(!protocol_time_claim(&[], "-").pass);
+    }
 }

@@ -80,6 +80,10 @@ pub struct BatchTrace {
     pub algo_s: Vec<f64>,
     /// Seconds of evaluation per iteration.
     pub eval_s: Vec<f64>,
+    /// Cumulative algorithm CPU seconds (all threads) after each iteration (NaN where the
+    /// platform has no process CPU clock).
+    #[serde(default)]
+    pub algo_cpu_s: Vec<f64>,
     /// Failed evaluations.
     pub failures: usize,
 }
@@ -290,6 +294,7 @@ pub fn run_batch(
         tr.batch_f.push(bf);
         tr.algo_s.push(algo);
         tr.eval_s.push(eval_s);
+        tr.algo_cpu_s.push(saved.algo_cpu_s);
         let line = serde_json::json!({
             "problem": tag.problem, "method": tag.method, "repeat": tag.repeat, "iteration": t,
             "n_obs": opt.n_obs(), "best": best, "batch_best_f": bf, "algo_s": algo,
