@@ -302,29 +302,12 @@ pub fn run(args: &ReproduceDocArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The id of the running build for report headers: `git rev-parse --short HEAD`, with
-/// `+dirty` when tracked files differ from it, or `unknown` outside a git checkout.
+/// The id of the running build for report headers: the commit the binary was built from
+/// (`git rev-parse --short HEAD` at build time, xtask/build.rs), with `+dirty` when tracked
+/// files differed from it, or `unknown` outside a git checkout. Read at build time, not at run
+/// time: a long run started before a commit still names the code it ran.
 pub fn build_id() -> String {
-    let git = |args: &[&str]| {
-        std::process::Command::new("git")
-            .args(args)
-            .output()
-            .ok()
-            .filter(|o| o.status.success())
-            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-    };
-    match git(&["rev-parse", "--short", "HEAD"]) {
-        Some(sha) if !sha.is_empty() => {
-            let dirty = git(&["status", "--porcelain", "--untracked-files=no"])
-                .is_some_and(|s| !s.is_empty());
-            if dirty {
-                format!("{sha}+dirty")
-            } else {
-                sha
-            }
-        }
-        _ => "unknown".into(),
-    }
+    env!("XTASK_BUILD_ID").to_string()
 }
 
 #[cfg(test)]
