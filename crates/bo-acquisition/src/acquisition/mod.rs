@@ -25,6 +25,30 @@ use crate::error::{AcqError, Result};
 use faer::MatRef;
 use gp_core::{Surrogate, VarianceMode};
 use rayon::prelude::*;
+use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+/// A multiply–rotate hasher for the `(μ, σ)` bit pairs of candidate scoring (the default
+/// SipHash cost as much as the evaluations it saved); no security need, keys are ours.
+#[derive(Default)]
+struct PairHasher(u64);
+
+impl Hasher for PairHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for b in bytes {
+            self.write_u64(u64::from(*b));
+        }
+    }
+    fn write_u64(&mut self, x: u64) {
+        self.0 = (self.0.rotate_left(5) ^ x).wrapping_mul(0x517c_c1b7_2722_0a95);
+    }
+}
+
+/// The map type of that scoring.
+type PairMap<V> = HashMap<(u64, u64), V, BuildHasherDefault<PairHasher>>;
 
 /// Candidates per parallel task in [`Marginalised`]'s batched scoring.
 const VALUE_CHUNK: usize = 512;
@@ -268,6 +292,15 @@ pub trait Score: Send + Sync {
     fn refine_prep(&self) -> Vec<f64> {
         Vec::new()
     }
+
+    /// A radius `b ≥ 0` such that `h(μ, σ)` as this rule computes it ([`Score::value`],
+    /// [`Score::bounds`], [`Score::refined_bounds`]) equals `h(0, σ)` bit for bit whenever
+    /// `|μ| < b`; `0` (no claim) by default. Candidate scoring then shares one evaluation
+    /// among candidates whose means differ only below the rule's rounding: far from the data
+    /// of a short-lengthscale GP (ch. 6 E1), `μ` is ~1e-20 and `σ` the prior's to the last bit.
+    fn neutral_mean_radius(&self) -> f64 {
+        0.0
+    }
 }
 
 /// An acquisition `α(x) = (1/|E|) Σ_η h_η(μ_η(x), σ_η(x))`: one [`Score`] per ensemble member,
@@ -370,10 +403,11 @@ impl<R: Score> Acquisition for Marginalised<'_, R> {
         Ok(out)
     }
 
-    /// Exact values for every candidate whose upper bound (the member average of
-    /// [`Score::bounds`]) reaches the `top`-th best exact value among the `top` candidates
-    /// with the largest lower bounds; the others get their upper bound. Falls back to
-    /// [`Acquisition::values_many`] for rules without bounds.
+    /// Exact values for the candidates a branch and bound over the member averages of
+    /// [`Score::bounds`] and [`Score::refined_bounds`] cannot rule out (see
+    /// [`Marginalised::values_top_from_moments`]); the others get an upper bound below the
+    /// `top`-th best exact value. Falls back to [`Acquisition::values_many`] for rules without
+    /// bounds.
     fn values_many_top(&self, xs: MatRef<'_, f64>, top: usize) -> Result<Vec<f64>> {
         self.check_len("columns of acquisition query points", xs.ncols())?;
         let preps: Vec<(f64, f64)> = self.rules.iter().map(Score::bound_prep).collect();
@@ -392,6 +426,15 @@ impl<R: Score> Marginalised<'_, R> {
     /// [`Acquisition::values_many_top`] from the members' `(μ, σ)` at the candidates, as
     /// [`Ensemble::moments_many`] returns them (one pair of vectors per member), so a caller
     /// that already has them (the mean-field CDF of MES-G) skips a second prediction.
+    ///
+    /// Stages (ch. 6 §2.5's MES candidate scoring; any [`Score`] with bounds): exact values
+    /// of the `top` candidates with the largest lower and the `top` with the largest upper
+    /// [`Score::bounds`] set a threshold; the rest above it get [`Score::refined_bounds`]'
+    /// upper value; then, in decreasing order of that bound, exact values while the bound
+    /// reaches the running `top`-th best exact value. With one member, candidates with the
+    /// same `σ` and `μ` (bits, or both means inside [`Score::neutral_mean_radius`]) share one
+    /// evaluation. Every value is the one the exhaustive scoring computes, bit for bit, where
+    /// it is exact.
     pub fn values_top_from_moments(
         &self,
         moments: &[(Vec<f64>, Vec<f64>)],
@@ -423,6 +466,27 @@ impl<R: Score> Marginalised<'_, R> {
                 .map(|(rule, (ms, ss))| w * rule.value(ms[c], ss[c]))
                 .sum()
         };
+        // One member (H-fixed): candidates with the same (μ, σ) bits, or the same σ and means
+        // inside the rule's neutral radius, have bit-identical values and bounds, computed
+        // once (`key`; `None` for ensembles, which score every candidate).
+        let radius = match self.rules.as_slice() {
+            [rule] => rule.neutral_mean_radius(),
+            _ => 0.0,
+        };
+        let key = |c: usize| -> Option<(u64, u64)> {
+            let [(ms, ss)] = moments else {
+                return None;
+            };
+            let mean = if ms[c].abs() < radius { 0.0 } else { ms[c] };
+            Some((mean.to_bits(), ss[c].to_bits()))
+        };
+        let mut memo: PairMap<f64> = PairMap::default();
+        let mut exact = |c: usize| -> f64 {
+            match key(c) {
+                Some(k) => *memo.entry(k).or_insert_with(|| exact(c)),
+                None => exact(c),
+            }
+        };
         let bounded = self.rules[0].bounds(0.0, 1.0, preps[0]).is_some();
         if top == 0 || m <= 2 * top || !bounded {
             return Ok((0..m).map(exact).collect());
@@ -446,12 +510,14 @@ impl<R: Score> Marginalised<'_, R> {
             order.truncate(top);
             order
         };
+        let mut out = vec![0.0; m];
         let mut in_top = vec![false; m];
         let mut top_values = Vec::with_capacity(2 * top);
         for c in pick(&lower).into_iter().chain(pick(&upper)) {
             if !in_top[c] {
                 in_top[c] = true;
-                top_values.push(exact(c));
+                out[c] = exact(c);
+                top_values.push(out[c]);
             }
         }
         top_values.sort_by(|a, b| b.total_cmp(a));
@@ -468,10 +534,27 @@ impl<R: Score> Marginalised<'_, R> {
                 !in_top[c] && upper[c].partial_cmp(&threshold) != Some(std::cmp::Ordering::Less)
             })
             .collect();
-        let mut refined_hi = vec![0.0; left.len()];
-        let has_refined = refined_hi
+        // The distinct keys among them (first occurrence), each bounded once.
+        let mut rep_of: PairMap<usize> =
+            PairMap::with_capacity_and_hasher(left.len(), Default::default());
+        let mut reps: Vec<usize> = Vec::with_capacity(left.len());
+        let slot: Vec<usize> = left
+            .iter()
+            .map(|&c| match key(c) {
+                Some(k) => *rep_of.entry(k).or_insert_with(|| {
+                    reps.push(c);
+                    reps.len() - 1
+                }),
+                None => {
+                    reps.push(c);
+                    reps.len() - 1
+                }
+            })
+            .collect();
+        let mut rep_hi = vec![0.0; reps.len()];
+        let has_refined = rep_hi
             .par_chunks_mut(VALUE_CHUNK)
-            .zip(left.par_chunks(VALUE_CHUNK))
+            .zip(reps.par_chunks(VALUE_CHUNK))
             .map(|(hi, cs)| {
                 let mut ok = true;
                 for ((rule, prep), (ms, ss)) in self.rules.iter().zip(&refine).zip(moments) {
@@ -482,31 +565,65 @@ impl<R: Score> Marginalised<'_, R> {
                 ok
             })
             .reduce(|| true, |a, b| a && b);
-        let mut slot = vec![usize::MAX; m];
-        for (i, &c) in left.iter().enumerate() {
-            slot[c] = i;
+        // Every candidate outside `in_top` starts at its tightest upper bound.
+        for c in 0..m {
+            if !in_top[c] {
+                out[c] = upper[c];
+            }
         }
-        let refined = |c: usize| -> Option<f64> { has_refined.then(|| refined_hi[slot[c]]) };
-        let mut out = vec![0.0; m];
-        // Each candidate is independent of the others: the parallel split changes nothing.
-        out.par_chunks_mut(VALUE_CHUNK)
-            .enumerate()
-            .for_each(|(chunk, o)| {
-                for (k, v) in o.iter_mut().enumerate() {
-                    let c = chunk * VALUE_CHUNK + k;
-                    // NaN bounds fall through to the exact value.
-                    *v = if in_top[c] {
-                        exact(c)
-                    } else if upper[c] < threshold {
-                        upper[c]
-                    } else {
-                        match refined(c) {
-                            Some(hi) if hi < threshold => hi,
-                            _ => exact(c),
-                        }
-                    };
+        if has_refined {
+            for (&c, &i) in left.iter().zip(&slot) {
+                out[c] = rep_hi[i];
+            }
+        }
+        // Third stage, branch and bound: the remaining candidates in decreasing order of that
+        // bound (NaN first, as +∞; ties by index), each evaluated exactly while its bound
+        // reaches the running threshold, the `top`-th largest exact value so far (which only
+        // rises; NaN values never raise it). Once a bound falls below it, so do all later ones:
+        // those candidates keep their bound, below an attained value with `top` candidates at
+        // or above it. So the `top` best and their values are exactly those of the exhaustive
+        // scoring (a candidate at or above the final threshold has a bound at least as large
+        // and is reached), with far fewer exact sums than the fixed first-stage threshold needs.
+        // A max-heap on (bound in the total order, then the lower index): built in O(n), popped
+        // only as far as the loop goes.
+        let total_order = |x: f64| -> i64 {
+            let b = x.to_bits() as i64;
+            b ^ (((b >> 63) as u64) >> 1) as i64
+        };
+        let mut order: std::collections::BinaryHeap<(i64, std::cmp::Reverse<usize>)> = left
+            .iter()
+            .map(|&c| {
+                let b = if out[c].is_nan() {
+                    f64::INFINITY
+                } else {
+                    out[c]
+                };
+                (total_order(b), std::cmp::Reverse(c))
+            })
+            .collect();
+        // The `top` largest non-NaN exact values so far, descending (a NaN threshold, as the
+        // fixed threshold could be, would have every candidate evaluated: so does −∞).
+        let mut best: Vec<f64> = top_values.iter().copied().filter(|v| !v.is_nan()).collect();
+        let mut threshold = if best.len() >= top && !threshold.is_nan() {
+            best[top - 1]
+        } else {
+            f64::NEG_INFINITY
+        };
+        while let Some((_, std::cmp::Reverse(c))) = order.pop() {
+            if out[c] < threshold {
+                break;
+            }
+            let v = exact(c);
+            out[c] = v;
+            if !v.is_nan() && (best.len() < top || v > best[top - 1]) {
+                let at = best.partition_point(|&t| t >= v);
+                best.insert(at, v);
+                best.truncate(top);
+                if best.len() == top {
+                    threshold = best[top - 1];
                 }
-            });
+            }
+        }
         Ok(out)
     }
 }

@@ -205,6 +205,23 @@ impl Score for MesScore {
         true
     }
 
+    /// `min_j |y*_j| · 2⁻⁵⁵`: every evaluation here sees `μ` only through `y*_j − μ` (value,
+    /// bounds and refined bounds, whose edges are samples), and for `|μ|` below a quarter ulp
+    /// of every `y*_j` that difference rounds to `y*_j` itself (`ulp(y) > |y| · 2⁻⁵³`; a
+    /// quarter, since the spacing just below a power of two is half an ulp). `0` when a sample
+    /// is `0`.
+    fn neutral_mean_radius(&self) -> f64 {
+        let smallest = self
+            .samples
+            .iter()
+            .fold(f64::INFINITY, |a, &y| a.min(y.abs()));
+        if smallest.is_finite() {
+            smallest * f64::powi(2.0, -55)
+        } else {
+            0.0
+        }
+    }
+
     /// `[e_0, …, e_B, n_0, …, n_{B−1}]` for `B = ⌊K/10⌋` bins, at most [`MES_BINS`] (empty, no
     /// refined stage, for `K < 20`, where the exact sum is as cheap).
     fn refine_prep(&self) -> Vec<f64> {

@@ -605,3 +605,102 @@ fn batched_mes_bounds_equal_the_pointwise_bounds() {
     };
     assert!(!small.add_refined_upper_many(&[0.0], &[1.0], &small.refine_prep(), 1.0, &mut [0.0]));
 }
+
+#[test]
+fn mes_neutral_mean_radius_leaves_every_evaluation_unchanged() {
+    // Inside the radius, value, score, bounds and refined bounds at μ equal those at μ = 0 bit
+    // for bit; samples include powers of two (half-ulp spacing below them), negatives and
+    // values of very different magnitudes, whose smallest sets the radius.
+    let mut rng = ChaCha8Rng::seed_from_u64(61);
+    for case in 0..6 {
+        let mut samples: Vec<f64> = (0..100)
+            .map(|_| (4.0 * rng.random::<f64>() - 1.0) * 10f64.powi(case - 2))
+            .collect();
+        samples[3] = 2.0;
+        samples[7] = -0.5;
+        samples[11] = 2f64.powi(-(case + 1));
+        let rule = MesScore { samples };
+        let radius = rule.neutral_mean_radius();
+        let smallest = rule
+            .samples
+            .iter()
+            .fold(f64::INFINITY, |a, &y| a.min(y.abs()));
+        assert!(
+            radius > 0.0 && radius <= smallest * 2f64.powi(-54),
+            "{radius}"
+        );
+        let (prep, refine) = (rule.bound_prep(), rule.refine_prep());
+        for _ in 0..200 {
+            let sd = 10f64.powf(-2.0 + 3.0 * rng.random::<f64>());
+            let u: f64 = rng.random();
+            let mean = match rng.random_range(0..4) {
+                0 => radius * u,
+                1 => -radius * u,
+                2 => radius * (1.0 - f64::EPSILON),
+                _ => -f64::MIN_POSITIVE * u,
+            };
+            assert!(mean.abs() < radius);
+            let at = |m: f64| {
+                let (v, a, b) = rule.score(m, sd);
+                let (lo, hi) = rule.bounds(m, sd, prep).unwrap();
+                let (rlo, rhi) = rule.refined_bounds(m, sd, &refine).unwrap();
+                [rule.value(m, sd), v, a, b, lo, hi, rlo, rhi].map(f64::to_bits)
+            };
+            assert_eq!(at(mean), at(0.0), "case {case}: μ = {mean:e}, σ = {sd}");
+        }
+    }
+    // A sample at 0: no radius.
+    let rule = MesScore {
+        samples: vec![0.0, 1.0, 2.0],
+    };
+    assert_eq!(rule.neutral_mean_radius(), 0.0);
+    // Other rules make no claim.
+    assert_eq!(EiScore { theta: 1.0 }.neutral_mean_radius(), 0.0);
+}
+
+#[test]
+fn pruned_scoring_matches_the_exhaustive_top_on_prior_like_candidates() {
+    // E1-like posteriors with one to four observations: most candidates sit at the prior,
+    // where the far-field values are shared (neutral radius) and near-tied; K = 100 and
+    // K = 1 (bounds exact up to rounding), top 1 and 3. The pruned scoring's `top` best must
+    // be those of the exhaustive exact values (same indices in the optimiser's stable order,
+    // same bits), and every other entry a bound at least its exact value (to rounding) and
+    // below the `top`-th best.
+    for seed in 0..8u64 {
+        let mut rng = ChaCha8Rng::seed_from_u64(700 + seed);
+        let n = 1 + (seed % 4) as usize;
+        let x = Mat::from_fn(n, 3, |_, _| rng.random::<f64>());
+        let y: Vec<f64> = (0..n).map(|_| 3.0 * rng.random::<f64>() - 1.0).collect();
+        let kernel = SeArd::isotropic(5.0, 0.0625, 3).unwrap();
+        let gp = ExactGp::fit(kernel, x.as_ref(), &y, 1e-4, FitOptions::default()).unwrap();
+        let xs = random_points(710 + seed, 1500, 3);
+        for k in [100usize, 1] {
+            let samples: Vec<f64> = (0..k)
+                .map(|_| 4.0 - 0.8 * (-rng.random::<f64>().max(1e-300).ln()).ln())
+                .collect();
+            let acq = mes(Ensemble::single(&gp, VarianceMode::Noisy), vec![samples]).unwrap();
+            let exact = acq.values_many(xs.as_ref()).unwrap();
+            let mut order: Vec<usize> = (0..exact.len()).collect();
+            order.sort_by(|&i, &j| exact[j].total_cmp(&exact[i]));
+            for top in [1usize, 3] {
+                let fast = acq.values_many_top(xs.as_ref(), top).unwrap();
+                let mut fast_order: Vec<usize> = (0..fast.len()).collect();
+                fast_order.sort_by(|&i, &j| fast[j].total_cmp(&fast[i]));
+                assert_eq!(
+                    fast_order[..top],
+                    order[..top],
+                    "seed {seed} K {k} top {top}"
+                );
+                let kth = exact[order[top - 1]];
+                for &i in &order[..top] {
+                    assert_eq!(fast[i].to_bits(), exact[i].to_bits());
+                }
+                for (i, (&f, &e)) in fast.iter().zip(&exact).enumerate() {
+                    if f.to_bits() != e.to_bits() {
+                        assert!(f >= e - 1e-12 && f < kth, "{i}: {f} vs {e}, kth {kth}");
+                    }
+                }
+            }
+        }
+    }
+}
