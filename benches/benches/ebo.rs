@@ -1,10 +1,10 @@
 //! ebo-ensemble benchmarks: one leaf Gibbs sweep (ch. 8 §3.4, the joint (z, k) sampler on one
-//! leaf of S = 150 points in 14-D; exact Laplace and, at S = 150, the TileCoding TileGP with
-//! L = 100), one whole EBO iteration at a medium size (3000
-//! observations in 14-D, push-14 configuration with N_p = 200, B = 100: partition, leaves,
-//! sync and filter), and issue #5's large iteration: 30 000 observations in 14-D with
-//! N_p = 1000, S = 150, ε = 0, B = 100 (target: under 30 s on the 2-core machine; 10 flat
-//! samples, so the group takes several minutes).
+//! leaf of 100, S = 150 and 400 points in 14-D, 400 being an E6 leaf once N_p binds; exact
+//! Laplace and, at S = 150, the TileCoding TileGP with L = 100), one whole EBO iteration at
+//! a medium size (3000 observations in 14-D, push-14 configuration with N_p = 200, B = 100:
+//! partition, leaves, sync and filter), and issue #5's large iteration: 30 000 observations
+//! in 14-D with N_p = 1000, S = 150, ε = 0, B = 100 (target: under 30 s on the 2-core
+//! machine; 10 flat samples, so the group takes several minutes).
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, SamplingMode};
 use ebo_ensemble::gibbs::{leaf_gibbs, prior_draw};
@@ -32,7 +32,7 @@ fn data(n: usize, seed: u64) -> (Vec<Vec<f64>>, Vec<f64>) {
 fn bench_gibbs_sweep(c: &mut Criterion) {
     let mut g = c.benchmark_group("ebo_gibbs");
     g.sample_size(10);
-    for n in [100usize, 150] {
+    for n in [100usize, 150, 400] {
         let (x, y) = data(n, 1);
         let flat: Vec<f64> = x.concat();
         let cfg = EboConfig {

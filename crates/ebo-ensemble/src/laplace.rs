@@ -97,10 +97,11 @@ pub(crate) fn cholesky_lower(a: &mut Mat<f64>) -> Option<()> {
     cholesky_lower_with(a, &mut buffer)
 }
 
-/// Up to this size the panel Cholesky of [`small`] beats faer's blocked one (it was 3× at
-/// n = 30 for the plain column algorithm it replaces; leaves hold ≤ S ≈ 100–150 points);
-/// beyond it the matrix no longer sits in L2 and faer's cache blocking wins.
-pub(crate) const SMALL_CHOLESKY: usize = 256;
+/// Up to this size the two-level panel Cholesky of [`small`] is used: it beats faer's blocked
+/// one below n ≈ 600 (single core, this Zen 3: 41 against 55 µs at 150, 616 against 682 µs at
+/// 400, 2278 against 2353 µs at 600) and ties at 800, without faer's copy in and out; E6's
+/// leaves reach 400–700 points once N_p binds. Beyond it, faer's.
+pub(crate) const SMALL_CHOLESKY: usize = 1024;
 
 mod small;
 pub(crate) use gp_core::vexp::exp_in_place;

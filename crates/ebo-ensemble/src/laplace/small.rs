@@ -1,17 +1,30 @@
 //! Dense kernels for the small matrices of the leaf sampler (ch. 8 §3.4 "Speed": one Cholesky
-//! and one triangular solve per Gibbs candidate, leaves of ≤ S ≈ 100–150 points).
+//! and one triangular solve per Gibbs candidate; leaves of S ≈ 100–150 points, and up to
+//! several hundred once E6's `N_p` binds).
 //!
 //! Both work on a column-major lower triangle with leading dimension `ld` (a faer `Mat`'s
-//! storage). The Cholesky is left-looking in panels of [`NB`] columns: the update of a panel by
-//! the columns left of it runs as a register-blocked product (`R` rows × `NB` columns of
-//! accumulators per pass over `k`), then the panel is factored column by column. Every entry
-//! still receives its updates `a_ij − l_i0 l_j0 − l_i1 l_j1 − …` one at a time in increasing
-//! `k` (separate multiply and subtract, no FMA), so the factor is bit-for-bit the one of the
-//! plain left-looking column algorithm, whatever the blocking or the instruction set (AVX2 is
-//! used when the CPU has it: the same IEEE operations, four lanes wide).
+//! storage). The Cholesky is blocked on two levels: outer blocks of [`NBO`] columns (one block
+//! up to [`ONE_BLOCK`]) are factored left-looking in panels of [`NB`] columns — the update of a
+//! panel by the block's columns left of it runs as a register-blocked product (`R` rows × `NB`
+//! columns of accumulators per pass over `k`), then the panel is factored column by column —
+//! and each factored block is then subtracted from the trailing matrix by the same
+//! register-blocked product (a rank-`NBO` update whose operands stay in L1/L2, where the
+//! one-level left-looking scheme re-read the whole factored part from memory per panel once
+//! the matrix left L2). Every entry still receives its updates `a_ij − l_i0 l_j0 − l_i1 l_j1 −
+//! …` one fused multiply-add at a time in increasing `k`, so the factor is bit-for-bit the one
+//! of the plain left-looking column algorithm (`tests::reference`), whatever the blocking or
+//! the instruction set (AVX2 + FMA is used when the CPU has it: the same IEEE operations, four
+//! lanes wide).
 
 /// Panel width (columns updated together).
 const NB: usize = 4;
+
+/// Outer block width (a multiple of [`NB`]): the columns factored left-looking together
+/// before their rank-`NBO` update of the trailing matrix.
+const NBO: usize = 48;
+
+/// Up to this order the factorisation is one outer block.
+const ONE_BLOCK: usize = 128;
 
 /// Whether the CPU runs the AVX2 versions (runtime detection, cached by std).
 #[inline(always)]
@@ -26,15 +39,22 @@ fn has_avx2_fma() -> bool {
     }
 }
 
-/// `a[i0..i0+R, j0..j0+NB] −= Σ_{k<kend} a[i0..i0+R, k] · a[j0..j0+NB, k]ᵀ`, each entry
-/// updated in increasing `k`.
+/// `a[i0..i0+R, j0..j0+NB] −= Σ_{kbeg≤k<kend} a[i0..i0+R, k] · a[j0..j0+NB, k]ᵀ`, each
+/// entry updated in increasing `k`.
 #[inline(always)]
-fn panel_block<const R: usize>(a: &mut [f64], ld: usize, i0: usize, j0: usize, kend: usize) {
+fn panel_block<const R: usize>(
+    a: &mut [f64],
+    ld: usize,
+    i0: usize,
+    j0: usize,
+    kbeg: usize,
+    kend: usize,
+) {
     let mut acc = [[0.0f64; R]; NB];
     for (c, col) in acc.iter_mut().enumerate() {
         col.copy_from_slice(&a[(j0 + c) * ld + i0..][..R]);
     }
-    for col in a.chunks_exact(ld).take(kend) {
+    for col in a.chunks_exact(ld).take(kend).skip(kbeg) {
         let x: &[f64; R] = col[i0..i0 + R].try_into().expect("R rows");
         let b: &[f64; NB] = col[j0..j0 + NB].try_into().expect("NB columns");
         for c in 0..NB {
@@ -73,36 +93,68 @@ fn panel_solve<const R: usize>(a: &mut [f64], ld: usize, i0: usize, j0: usize, i
     }
 }
 
-/// `a[i, j] −= Σ_{k<kend} a[i, k] a[j, k]` for one entry, in increasing `k`.
+/// `a[i, j] −= Σ_{kbeg≤k<kend} a[i, k] a[j, k]` for one entry, in increasing `k`.
 #[inline(always)]
-fn entry_update(a: &mut [f64], ld: usize, i: usize, j: usize, kend: usize) {
+fn entry_update(a: &mut [f64], ld: usize, i: usize, j: usize, kbeg: usize, kend: usize) {
     let mut s = a[j * ld + i];
-    for k in 0..kend {
+    for k in kbeg..kend {
         s = (-a[k * ld + i]).mul_add(a[k * ld + j], s);
     }
     a[j * ld + i] = s;
 }
 
-/// The left-looking panel Cholesky with `R`-row register blocks; `false` at a non-positive
-/// or non-finite pivot. Zeroes the strict upper triangle of the factored columns.
+/// `a[i, j] −= Σ_{kbeg≤k<kend} a[i, k] a[j, k]` for every `j ≥ kend`, `i ≥ j` (the trailing
+/// update by the outer block `kbeg..kend`), in `NB`-column strips of `R`-row register blocks;
+/// each entry in increasing `k`.
 #[inline(always)]
-fn cholesky_body<const R: usize>(a: &mut [f64], n: usize, ld: usize) -> bool {
-    let mut j0 = 0;
+fn trailing_update<const R: usize>(a: &mut [f64], n: usize, ld: usize, kbeg: usize, kend: usize) {
+    let mut j0 = kend;
     while j0 < n {
         let jb = NB.min(n - j0);
-        if j0 > 0 {
+        if jb == NB {
+            // Whole blocks only: the last one runs into the padding rows, which only ever
+            // feed padding rows.
+            let mut i0 = j0;
+            while i0 < n {
+                panel_block::<R>(a, ld, i0, j0, kbeg, kend);
+                i0 += R;
+            }
+        } else {
+            for c in 0..jb {
+                for i in j0 + c..n {
+                    entry_update(a, ld, i, j0 + c, kbeg, kend);
+                }
+            }
+        }
+        j0 += jb;
+    }
+}
+
+/// Left-looking factorisation of the columns `kbeg..kend` (rows to `n`), already updated by
+/// every column left of `kbeg`, in panels of [`NB`] with `R`-row register blocks; `false` at
+/// a non-positive or non-finite pivot. Zeroes the strict upper triangle of these columns.
+#[inline(always)]
+fn factor_block<const R: usize>(
+    a: &mut [f64],
+    n: usize,
+    ld: usize,
+    kbeg: usize,
+    kend: usize,
+) -> bool {
+    let mut j0 = kbeg;
+    while j0 < kend {
+        let jb = NB.min(kend - j0);
+        if j0 > kbeg {
             if jb == NB {
-                // Whole blocks only: the last one runs into the padding rows `n..ld`, which
-                // only ever feed padding rows.
                 let mut i0 = j0;
                 while i0 < n {
-                    panel_block::<R>(a, ld, i0, j0, j0);
+                    panel_block::<R>(a, ld, i0, j0, kbeg, j0);
                     i0 += R;
                 }
             } else {
                 for c in 0..jb {
                     for i in j0 + c..n {
-                        entry_update(a, ld, i, j0 + c, j0);
+                        entry_update(a, ld, i, j0 + c, kbeg, j0);
                     }
                 }
             }
@@ -154,10 +206,37 @@ fn cholesky_body<const R: usize>(a: &mut [f64], n: usize, ld: usize) -> bool {
     true
 }
 
+/// The two-level Cholesky: outer blocks of [`NBO`] columns, each factored left-looking by
+/// [`factor_block`] (`R`-row blocks) and then subtracted from the trailing matrix by
+/// [`trailing_update`] (`RT`-row blocks, a rank-`NBO` update that keeps the block's columns
+/// in cache). Every entry still receives `a_ij − l_i0 l_j0 − l_i1 l_j1 − …` one fused
+/// multiply-add at a time in increasing `k`, so the factor is bit-for-bit the plain column
+/// algorithm's. `false` at a non-positive or non-finite pivot.
+#[inline(always)]
+fn cholesky_body<const R: usize, const RT: usize>(a: &mut [f64], n: usize, ld: usize) -> bool {
+    // Small matrices sit in L1/L2 whole: one block (the plain panel algorithm) is faster.
+    let nbo = if n <= ONE_BLOCK { n } else { NBO };
+    let mut k0 = 0;
+    while k0 < n {
+        let k1 = (k0 + nbo).min(n);
+        if !factor_block::<R>(a, n, ld, k0, k1) {
+            return false;
+        }
+        trailing_update::<RT>(a, n, ld, k0, k1);
+        k0 = k1;
+    }
+    true
+}
+
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn cholesky_avx2(a: &mut [f64], n: usize, ld: usize) -> bool {
-    cholesky_body::<8>(a, n, ld)
+    cholesky_body::<8, 12>(a, n, ld)
+}
+
+/// The portable path of [`cholesky_in_place`].
+fn cholesky_portable(a: &mut [f64], n: usize, ld: usize) -> bool {
+    cholesky_body::<4, 4>(a, n, ld)
 }
 
 /// The leading dimension [`cholesky_in_place`] needs for `n × n` matrices: `n` rounded up to
@@ -167,10 +246,10 @@ pub(crate) fn padded_ld(n: usize) -> usize {
 }
 
 /// Padding rows below the matrix in every column (at least the largest row block).
-const PAD: usize = 8;
+const PAD: usize = 12;
 
 /// `A = LLᵀ` in place on the lower triangle of the column-major `n × n` matrix in `a`
-/// (leading dimension `ld ≥ n + 8`, e.g. [`padded_ld`], and `a.len() ≥ ld·n`; the padding
+/// (leading dimension `ld ≥ n + 12`, e.g. [`padded_ld`], and `a.len() ≥ ld·n`; the padding
 /// rows are scratch); zeroes the strict upper triangle. `false` (matrix partly overwritten)
 /// when `A` is not numerically positive definite.
 pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize, ld: usize) -> bool {
@@ -183,7 +262,7 @@ pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize, ld: usize) -> bool {
         // SAFETY: AVX2 is available on this CPU (checked at run time).
         return unsafe { cholesky_avx2(a, n, ld) };
     }
-    cholesky_body::<4>(a, n, ld)
+    cholesky_portable(a, n, ld)
 }
 
 /// Forward substitution `L z = y` in place (`y` becomes `z`) with the lower factor `l`
@@ -310,7 +389,7 @@ pub(crate) mod tests {
             let mut fast = a.clone();
             assert!(cholesky_in_place(&mut fast, n, ld));
             let mut portable = a.clone();
-            assert!(cholesky_body::<4>(&mut portable, n, ld));
+            assert!(cholesky_portable(&mut portable, n, ld));
             for j in 0..n {
                 for i in 0..n {
                     let (w, f, p) = (want[j * ld + i], fast[j * ld + i], portable[j * ld + i]);
@@ -330,6 +409,157 @@ pub(crate) mod tests {
                 }
             }
             assert!(z == zr && zp == zr, "n = {n}: solve");
+        }
+    }
+
+    /// xorshift uniforms on `[0, 1)` from `seed`.
+    fn uniforms(seed: u64) -> impl FnMut() -> f64 {
+        let mut state = seed;
+        move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    /// Column-major lower triangle (leading dimension `ld`) of a leaf-like Gram: the additive
+    /// Laplace kernel of two groups on 3-D points with random integer rates, plus `σ² = 0.01`
+    /// on the diagonal. The strict upper triangle holds `upper`, the padding rows `pad`.
+    fn leaf_gram(
+        n: usize,
+        ld: usize,
+        upper: f64,
+        pad: f64,
+        u: &mut impl FnMut() -> f64,
+    ) -> Vec<f64> {
+        let x: Vec<f64> = (0..3 * n).map(|_| u()).collect();
+        let k: Vec<f64> = (0..3).map(|_| (1.0 + 9.0 * u()).floor()).collect();
+        let mut a = vec![pad; ld * n];
+        for j in 0..n {
+            for i in 0..n {
+                a[j * ld + i] = if i < j {
+                    upper
+                } else {
+                    let d = |t: usize| k[t] * (x[3 * i + t] - x[3 * j + t]).abs();
+                    0.5 * ((-d(0)).exp() + (-(d(1) + d(2))).exp()) + if i == j { 0.01 } else { 0.0 }
+                };
+            }
+        }
+        a
+    }
+
+    /// The lower factor (leading dimension `ld`) agrees with the reference's bit for bit and
+    /// its strict upper triangle is zero.
+    fn assert_same_factor(got: &[f64], want: &[f64], n: usize, ld: usize, what: &str) {
+        for j in 0..n {
+            for i in 0..n {
+                let (g, w) = (got[j * ld + i], want[j * ld + i]);
+                assert!(
+                    g.to_bits() == w.to_bits(),
+                    "{what}, n = {n}, ({i}, {j}): {g} vs {w}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn two_level_blocking_matches_the_column_algorithm_at_every_order_up_to_260_and_beyond() {
+        // Every order 1..=260 covers each remainder of the panel (4), row-block (8, 12) and
+        // outer-block (48) widths on both sides of the one-block limit; a few larger orders
+        // run several outer blocks. Both paths, bit for bit, and within 1e-12 of faer.
+        let mut u = uniforms(0x5851_f42d_4c95_7f2d);
+        let sizes: Vec<usize> = (1..=260).chain([301, 389, 450]).collect();
+        for n in sizes {
+            let ld = padded_ld(n) + n % 5;
+            let a = leaf_gram(n, ld, 0.0, f64::NAN, &mut u);
+            let mut want = a.clone();
+            assert!(reference(&mut want, n, ld), "n = {n}: reference");
+            let mut fast = a.clone();
+            assert!(cholesky_in_place(&mut fast, n, ld));
+            assert_same_factor(&fast, &want, n, ld, "dispatched");
+            let mut portable = a.clone();
+            assert!(cholesky_portable(&mut portable, n, ld));
+            assert_same_factor(&portable, &want, n, ld, "portable");
+            if n % 37 == 0 || n > 256 {
+                let packed: Vec<f64> = (0..n * n).map(|t| a[(t / n) * ld + t % n]).collect();
+                let lf = faer_factor(&packed, n).expect("faer");
+                let lmax = (0..n).map(|i| lf[(i, i)]).fold(0.0, f64::max);
+                for j in 0..n {
+                    for i in j..n {
+                        let d = (fast[j * ld + i] - lf[(i, j)]).abs();
+                        assert!(d <= 1e-12 * lmax, "n = {n} ({i}, {j}): {d:e} vs faer");
+                    }
+                }
+            }
+            // The solve with this factor against plain forward substitution.
+            let y: Vec<f64> = (0..n).map(|_| u() - 0.5).collect();
+            let mut z = y.clone();
+            solve_lower_in_place(&fast, n, ld, &mut z);
+            let mut zp = y.clone();
+            solve_body(&fast, n, ld, &mut zp);
+            let mut zr = y;
+            for j in 0..n {
+                zr[j] /= want[j * ld + j];
+                for i in j + 1..n {
+                    zr[i] = (-want[j * ld + i]).mul_add(zr[j], zr[i]);
+                }
+            }
+            assert!(z == zr && zp == zr, "n = {n}: solve");
+        }
+    }
+
+    #[test]
+    fn the_strict_upper_triangle_and_the_padding_rows_are_ignored() {
+        let mut u = uniforms(0x1405_7b7e_f767_814f);
+        for n in [5usize, 47, 129, 150, 203, 300] {
+            let ld = padded_ld(n) + 3;
+            let clean = leaf_gram(n, ld, 0.0, 0.0, &mut u);
+            let mut want = clean.clone();
+            assert!(reference(&mut want, n, ld));
+            for (upper, pad) in [(f64::NAN, f64::NAN), (1e300, -1e300), (f64::INFINITY, 7.0)] {
+                let mut a = clean.clone();
+                for j in 0..n {
+                    a[j * ld..j * ld + j].fill(upper);
+                    a[j * ld + n..(j + 1) * ld].fill(pad);
+                }
+                for path in [cholesky_in_place, cholesky_portable] {
+                    let mut got = a.clone();
+                    assert!(path(&mut got, n, ld), "n = {n}: {upper} / {pad}");
+                    assert_same_factor(&got, &want, n, ld, "garbage outside the lower triangle");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_bad_pivot_or_nan_in_a_late_outer_block_fails_on_both_paths() {
+        let mut u = uniforms(0x2127_599b_f432_5c37);
+        for n in [130usize, 200, 301] {
+            let ld = padded_ld(n);
+            let a = leaf_gram(n, ld, 0.0, 0.0, &mut u);
+            let mut l = a.clone();
+            assert!(reference(&mut l, n, ld));
+            // Pivots inside and at the edges of outer blocks (NBO = 48) and the last one.
+            for p in [47usize, 48, 49, 100, 127, n - 1] {
+                // a_pp set just below Σ_k l_pk² makes the pivot −1e-3: not positive definite.
+                let schur: f64 = (0..p).map(|k| l[k * ld + p].powi(2)).sum();
+                let mut bad = a.clone();
+                bad[p * ld + p] = schur - 1e-3;
+                assert!(
+                    !reference(&mut bad.clone(), n, ld),
+                    "n = {n}, p = {p}: reference"
+                );
+                for path in [cholesky_in_place, cholesky_portable] {
+                    assert!(!path(&mut bad.clone(), n, ld), "n = {n}, p = {p}: not PD");
+                }
+                // A NaN below the diagonal (row p, an early column) reaches pivot p.
+                let mut nan = a.clone();
+                nan[3 * ld + p] = f64::NAN;
+                for path in [cholesky_in_place, cholesky_portable] {
+                    assert!(!path(&mut nan.clone(), n, ld), "n = {n}, p = {p}: NaN");
+                }
+            }
         }
     }
 
