@@ -85,6 +85,18 @@ fn min_time(n: usize, mut f: impl FnMut()) -> f64 {
     best
 }
 
+/// faer's sequential in-place Cholesky of `m` (lower triangle), the reference rate.
+fn faer_llt(m: &mut Mat<f64>, buf: &mut MemBuffer) {
+    cholesky_in_place(
+        m.as_mut(),
+        Default::default(),
+        Par::Seq,
+        MemStack::new(buf),
+        Default::default(),
+    )
+    .expect("SPD");
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     if args.first().is_some_and(|a| a.starts_with("once")) {
@@ -103,14 +115,7 @@ fn main() {
             let mut m = m0.clone();
             for _ in 0..reps {
                 m.copy_from(&m0);
-                cholesky_in_place(
-                    m.as_mut(),
-                    Default::default(),
-                    Par::Seq,
-                    MemStack::new(&mut buf),
-                    Default::default(),
-                )
-                .expect("SPD");
+                faer_llt(&mut m, &mut buf);
             }
             black_box(&m);
         } else {
@@ -154,14 +159,7 @@ fn main() {
         });
         let faer = min_time(n, || {
             m.copy_from(black_box(&m0));
-            cholesky_in_place(
-                m.as_mut(),
-                Default::default(),
-                Par::Seq,
-                MemStack::new(&mut buf),
-                Default::default(),
-            )
-            .expect("SPD");
+            faer_llt(&mut m, &mut buf);
             black_box(&m);
         }) - fcopy;
         // The two factors agree (a sanity check of the timed work, not a test).
