@@ -347,19 +347,7 @@ mod tests {
     #[test]
     fn smoke_run_writes_figure_and_report() {
         let out = std::env::temp_dir().join(format!("sp-ch2-test-{}", std::process::id()));
-        let args = ReproduceArgs {
-            chapter: "ch2".into(),
-            profile: Profile::Smoke,
-            exp: None,
-            seed: 7,
-            out: out.clone(),
-            quiet: true,
-            methods: None,
-            repeats: None,
-            latent_variance: false,
-            split_merge: 0,
-            noise_free_support: false,
-        };
+        let args = ReproduceArgs::smoke("ch2", None, 7, &out);
         let outcome = run(&args).expect("ch2 smoke run");
         assert!(outcome.all_pass(), "{:?}", outcome.claims);
         let dir = out.join("ch2").join("fig2-1");

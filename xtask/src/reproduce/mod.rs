@@ -107,6 +107,30 @@ pub struct ReproduceArgs {
 }
 
 impl ReproduceArgs {
+    /// A quiet smoke-profile run of `chapter`'s `exp` (`None`: all) with every other flag at
+    /// its default, for tests (they override the flags they exercise).
+    #[cfg(test)]
+    pub(crate) fn smoke(
+        chapter: &str,
+        exp: Option<&str>,
+        seed: u64,
+        out: &std::path::Path,
+    ) -> Self {
+        ReproduceArgs {
+            chapter: chapter.into(),
+            profile: Profile::Smoke,
+            exp: exp.map(str::to_string),
+            seed,
+            out: out.to_path_buf(),
+            quiet: true,
+            methods: None,
+            repeats: None,
+            latent_variance: false,
+            split_merge: 0,
+            noise_free_support: false,
+        }
+    }
+
     /// The labels of `--methods`, trimmed, empty entries dropped (`None`: every method).
     pub fn method_filter(&self) -> Option<Vec<String>> {
         self.methods.as_ref().map(|list| {

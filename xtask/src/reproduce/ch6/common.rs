@@ -735,3 +735,18 @@ pub fn not_run_notes(methods: &[MethodSpec]) -> String {
     }
     s
 }
+
+/// The repeats of a run: `--repeats` if given, else the profile's, and the note the report's
+/// setting adds when they differ (`" (`--repeats 5`; the profile has 20)"`, or empty).
+pub fn repeats_override(
+    args: &crate::reproduce::ReproduceArgs,
+    profile_repeats: usize,
+) -> (usize, String) {
+    let repeats = args.repeats.unwrap_or(profile_repeats);
+    let note = if repeats != profile_repeats {
+        format!(" (`--repeats {repeats}`; the profile has {profile_repeats})")
+    } else {
+        String::new()
+    };
+    (repeats, note)
+}

@@ -174,8 +174,7 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<ClaimRow>> {
         Profile::Quick => (3, 30, 1_000, 300, 3),
         Profile::Full => (10, 200, 10_000, 1_000, 5),
     };
-    let profile_repeats = repeats;
-    let repeats = args.repeats.unwrap_or(repeats);
+    let (repeats, cut) = repeats_override(args, repeats);
     let budget = Budget::new(iterations, candidates, 1);
     let objs = objectives()?;
     // H-once per run (§8): a fit on fresh random points for every (function, repeat), shared
@@ -255,11 +254,6 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<ClaimRow>> {
             )
         })
         .collect();
-    let cut = if repeats != profile_repeats {
-        format!(" (`--repeats {repeats}`; the profile has {profile_repeats})")
-    } else {
-        String::new()
-    };
     let setting = format!(
         "{repeats} repeats{cut}, T = {} iterations, {} random candidates, noise-free objectives on \
          the unit cube. H-once per run (§1.4, §8): for every (function, repeat) ML-II \

@@ -70,13 +70,7 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<ClaimRow>> {
         Profile::Quick => (2, 20, 1_000, 5, 10, 100),
         Profile::Full => (20, 100, 10_000, 1, 10, 1000),
     };
-    let profile_repeats = repeats;
-    let repeats = args.repeats.unwrap_or(repeats);
-    let repeats_note = if repeats != profile_repeats {
-        format!(" (`--repeats {repeats}`; the profile has {profile_repeats})")
-    } else {
-        String::new()
-    };
+    let (repeats, repeats_note) = repeats_override(args, repeats);
     let budget = Budget::new(iterations, candidates, rec_every);
     let lm = LmConfig {
         max_epochs,

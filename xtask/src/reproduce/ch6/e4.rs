@@ -32,13 +32,7 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<ClaimRow>> {
         Profile::Quick => (3, 30, 1_000, 5, 20),
         Profile::Full => (20, 150, 10_000, 1, 50),
     };
-    let profile_repeats = repeats;
-    let repeats = args.repeats.unwrap_or(repeats);
-    let repeats_note = if repeats != profile_repeats {
-        format!(" (`--repeats {repeats}`; the profile has {profile_repeats})")
-    } else {
-        String::new()
-    };
+    let (repeats, repeats_note) = repeats_override(args, repeats);
     let budget = Budget::new(iterations, candidates, rec_every);
     let goals = |tag: &str, make: &dyn Fn(u64) -> Arc<dyn Objective>| -> Vec<Arc<dyn Objective>> {
         (0..repeats)

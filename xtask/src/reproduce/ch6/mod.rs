@@ -147,22 +147,9 @@ pub(crate) fn is_smoke(p: Profile) -> bool {
 mod tests {
     use super::*;
 
-    /// `ReproduceArgs` of a smoke-profile ch6 run of `exp` (`None`: all) with the defaults of
-    /// every other flag; tests override the flags they exercise.
+    /// `ReproduceArgs` of a smoke-profile ch6 run of `exp` (`None`: all).
     fn smoke_args(exp: Option<&str>, seed: u64, out: &std::path::Path) -> ReproduceArgs {
-        ReproduceArgs {
-            chapter: "ch6".into(),
-            profile: Profile::Smoke,
-            exp: exp.map(str::to_string),
-            seed,
-            out: out.to_path_buf(),
-            quiet: true,
-            methods: None,
-            repeats: None,
-            latent_variance: false,
-            split_merge: 0,
-            noise_free_support: false,
-        }
+        ReproduceArgs::smoke("ch6", exp, seed, out)
     }
 
     /// A test-sized E1 (one draw, two iterations, 60 candidates) through the shared runner

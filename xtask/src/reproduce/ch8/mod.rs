@@ -456,19 +456,7 @@ mod tests {
     use super::*;
 
     fn args(exp: &str, out: &std::path::Path) -> ReproduceArgs {
-        ReproduceArgs {
-            chapter: "ch8".into(),
-            profile: Profile::Smoke,
-            exp: Some(exp.into()),
-            seed: 13,
-            out: out.to_path_buf(),
-            quiet: true,
-            methods: None,
-            repeats: None,
-            latent_variance: false,
-            split_merge: 0,
-            noise_free_support: false,
-        }
+        ReproduceArgs::smoke("ch8", Some(exp), 13, out)
     }
 
     /// The cheap experiments (E9, E10, the Add-GP studies E2/E3/E8, and E5's batch-BO suite
