@@ -297,20 +297,33 @@ fn render_selection(md: &mut String) {
     ));
 }
 
-/// EBO (benches/benches/ebo.rs): one Gibbs sweep of a 14-D leaf and one whole iteration at
-/// the push-14D configuration (partition, leaf Gibbs + acquisition, filter; no evaluation).
+/// EBO (benches/benches/ebo.rs): one Gibbs sweep of a 14-D leaf (ExactLaplace at n = 100, 150
+/// and 400; the TileCoding back-end at 150), one whole iteration at the push-14D configuration
+/// (partition, leaf Gibbs + acquisition, filter; no evaluation) and the issue-5 iteration at
+/// 30 000 observations.
 fn render_ebo(md: &mut String) {
     md.push_str(
-        "\n## EBO (14-D, push configuration of ch. 8 §3.10)\n\n| what | time |\n|---|---|\n",
+        "\n## EBO (14-D, push configuration of ch. 8 §3.10)\n\n| what | time | target |\n|---|---|---|\n",
     );
-    for n in [100usize, 150] {
+    for n in [100usize, 150, 400] {
         md.push_str(&format!(
-            "| one Gibbs sweep (z and k) of a leaf with {n} points | {} |\n",
+            "| one Gibbs sweep (z and k) of a leaf with {n} points | {} | |\n",
             fmt_time(mean_secs("ebo_gibbs", &format!("one_sweep_14d/{n}")))
         ));
     }
     md.push_str(&format!(
-        "| one iteration, 3000 observations, B = 100 | {} |\n",
+        "| the same sweep at 150 points, TileCoding back-end (L = 100) | {} | |\n",
+        fmt_time(mean_secs("ebo_gibbs", "one_sweep_14d_tile_coding/150"))
+    ));
+    md.push_str(&format!(
+        "| one iteration, 3000 observations, B = 100 | {} | |\n",
         fmt_time(mean_secs("ebo_iteration", "push14_cfg_B100/3000"))
+    ));
+    md.push_str(&format!(
+        "| one iteration, 30 000 observations, N_p = 1000, S = 150, ε = 0, B = 100 | {} | < 30 s |\n",
+        fmt_time(mean_secs(
+            "ebo_iteration_30k",
+            "np1000_s150_eps0_B100/30000"
+        ))
     ));
 }
