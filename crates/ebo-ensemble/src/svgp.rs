@@ -3,13 +3,15 @@
 //!
 //! Kernel: `κ(x, x') = s² · κ_L(x, x')` with `κ_L` the additive Laplace kernel of
 //! [`AdditiveLaplace`] (unit variance, per-dimension rates `k_d`), noise variance `σ²`.
-//! `q(u) = N(m, S)` over the function values at `M` inducing inputs `Z` (a random subset of
-//! the data, fixed). Bound (§7):
+//! `q(u) = N(m, S)` over the function values at `M` inducing inputs `Z` (initialised at a random
+//! subset of the data, then learnt with the kernel parameters). Bound (§7):
 //! `L = Σ_i [ln N(y_i | a_iᵀm, σ²) − (k_ii − a_iᵀk_i + a_iᵀ S a_i)/(2σ²)] − KL(q(u) ‖ p(u))`,
 //! `a_i = K_mm⁻¹ k_i`; its minibatch estimator scales the sum over a batch of `b` by `n/b`.
 //!
-//! Fitting (§7: "natural-gradient steps on (m, S) plus momentum SGD on kernel log-parameters
-//! with inducing points fixed"): each iteration draws a minibatch and
+//! Fitting (§7 and the thesis' BO-SVI paragraph: "200 inducing points and 500 iterations to
+//! optimize the data likelihood with 0.1 step rate and 0.9 momentum"; the spec allows fixed
+//! inducing points as a simplification, which `SviConfig::learn_inducing = false` keeps): each
+//! iteration draws a minibatch and
 //! 1. takes a natural-gradient step on `q(u)`: with natural parameters `θ₁ = S⁻¹m`,
 //!    `Θ₂ = S⁻¹`, the minibatch estimate of the optimum is
 //!    `Θ̂₂ = K⁻¹ + (n/b) K⁻¹K_mb K_bm K⁻¹/σ²`, `θ̂₁ = (n/b) K⁻¹ K_mb y_b / σ²`, and a step of size
@@ -20,6 +22,9 @@
 //!    bound at fixed `(m, S)` ([`Svgp::elbo_grad`]), divided by `n` (the bound per
 //!    observation \[I\]: the §7 step 0.1 on the raw sum, whose gradient grows with `n`, diverges),
 //!    each coordinate's step capped at `0.5` \[I\], and the result clamped to a box.
+//! 3. takes the same momentum-SGD step on the inducing inputs along `∂L/∂Z / n`
+//!    ([`Svgp::elbo_grad_inducing`], at the same point as step 2), each coordinate's step
+//!    capped at `0.05` \[I\] (a twentieth of the unit cube), clamped to `[0, 1]`.
 //!
 //! Prediction `μ = a_*ᵀ m`, `σ² = k_** − a_*ᵀ k_* + a_*ᵀ S a_*`. The acquisition is `η` with
 //! `f*` minimised by §3.5's block-coordinate search over the kernel's groups (random points
@@ -106,13 +111,17 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
-/// Adds `w · ∂κ_L(a, b)/∂ln k_d` into `grad[d]` for every `d`; returns `κ_L(a, b)`.
-fn kernel_with_rate_grad(
+/// `κ_L(a, b)`, adding `w · ∂κ_L(a, b)/∂ln k_d` into `rate_grad[d]` and `w · ∂κ_L(a, b)/∂a_d`
+/// into `input_grad[d]` (the inducing-input gradient) for every `d`, when given. The L1 form is
+/// not differentiable in `a` where `a_d = b_d`; it takes the subgradient 0 there, as the L2 form
+/// does at `a = b` within a group.
+fn kernel_grads(
     k: &AdditiveLaplace,
     a: &[f64],
     b: &[f64],
     w: f64,
-    grad: &mut [f64],
+    mut rate_grad: Option<&mut [f64]>,
+    mut input_grad: Option<&mut [f64]>,
 ) -> f64 {
     let kg = k.groups.len() as f64;
     let mut value = 0.0;
@@ -123,7 +132,15 @@ fn kernel_with_rate_grad(
                 let c = (-s).exp() / kg;
                 value += c;
                 for &d in g {
-                    grad[d] -= w * c * k.rates[d] * (a[d] - b[d]).abs();
+                    let diff = a[d] - b[d];
+                    if let Some(gr) = rate_grad.as_deref_mut() {
+                        gr[d] -= w * c * k.rates[d] * diff.abs();
+                    }
+                    if let Some(gi) = input_grad.as_deref_mut() {
+                        if diff != 0.0 {
+                            gi[d] -= w * c * k.rates[d] * diff.signum();
+                        }
+                    }
                 }
             }
             GroupNorm::L2 => {
@@ -136,7 +153,13 @@ fn kernel_with_rate_grad(
                 value += c;
                 if r > 0.0 {
                     for &d in g {
-                        grad[d] -= w * c * (k.rates[d] * (a[d] - b[d])).powi(2) / r;
+                        let diff = a[d] - b[d];
+                        if let Some(gr) = rate_grad.as_deref_mut() {
+                            gr[d] -= w * c * (k.rates[d] * diff).powi(2) / r;
+                        }
+                        if let Some(gi) = input_grad.as_deref_mut() {
+                            gi[d] -= w * c * k.rates[d] * k.rates[d] * diff / r;
+                        }
                     }
                 }
             }
@@ -240,6 +263,76 @@ impl Svgp {
         (&self.mean, &self.cov)
     }
 
+    /// The inducing inputs `Z` (unit cube).
+    pub fn inducing(&self) -> &[Vec<f64>] {
+        &self.z
+    }
+
+    /// Moves the inducing inputs to `z` (same count and dimension, finite), keeping
+    /// `q(u) = N(m, S)`; on a `K_mm` that is not positive definite the old inputs are kept and
+    /// the error returned.
+    pub fn set_inducing(&mut self, z: Vec<Vec<f64>>) -> Result<()> {
+        let p = self.log_params();
+        self.update(&p, Some(z))
+    }
+
+    /// Sets the log-parameters and (optionally) the inducing inputs together with one `K_mm`
+    /// refresh, restoring everything when the new `K_mm` is not positive definite.
+    fn update(&mut self, p: &[f64], z: Option<Vec<Vec<f64>>>) -> Result<()> {
+        let d = self.kernel.rates.len();
+        if p.len() != d + 2 {
+            return Err(EboError::DimensionMismatch {
+                what: "SVGP log-parameters",
+                expected: d + 2,
+                got: p.len(),
+            });
+        }
+        check_finite("SVGP log-parameters", p)?;
+        if let Some(z) = &z {
+            ensure(z.len() == self.z.len(), "SVGP inducing inputs", || {
+                format!("{} points given, the model has {}", z.len(), self.z.len())
+            })?;
+            for (j, zj) in z.iter().enumerate() {
+                if zj.len() != d {
+                    return Err(EboError::DimensionMismatch {
+                        what: "SVGP inducing input",
+                        expected: d,
+                        got: zj.len(),
+                    });
+                }
+                ensure(
+                    zj.iter().all(|v| v.is_finite()),
+                    "SVGP inducing inputs",
+                    || format!("point {j} = {zj:?} is not finite"),
+                )?;
+            }
+        }
+        let old = (
+            self.kernel.rates.clone(),
+            self.signal_var,
+            self.noise_var,
+            z.as_ref().map(|_| self.z.clone()),
+        );
+        for (r, v) in self.kernel.rates.iter_mut().zip(p) {
+            *r = v.exp();
+        }
+        self.signal_var = p[d].exp();
+        self.noise_var = p[d + 1].exp();
+        if let Some(z) = z {
+            self.z = z;
+        }
+        if let Err(e) = self.refresh_kmm() {
+            let (rates, signal, noise, z_old) = old;
+            (self.kernel.rates, self.signal_var, self.noise_var) = (rates, signal, noise);
+            if let Some(z_old) = z_old {
+                self.z = z_old;
+            }
+            self.refresh_kmm()?;
+            return Err(e);
+        }
+        Ok(())
+    }
+
     /// The log-parameters `(ln k_1 … ln k_D, ln s², ln σ²)`.
     pub fn log_params(&self) -> Vec<f64> {
         let mut p: Vec<f64> = self.kernel.rates.iter().map(|r| r.ln()).collect();
@@ -250,27 +343,7 @@ impl Svgp {
 
     /// Sets the log-parameters (order of [`Svgp::log_params`]) keeping `q(u) = N(m, S)`.
     pub fn set_log_params(&mut self, p: &[f64]) -> Result<()> {
-        let d = self.kernel.rates.len();
-        if p.len() != d + 2 {
-            return Err(EboError::DimensionMismatch {
-                what: "SVGP log-parameters",
-                expected: d + 2,
-                got: p.len(),
-            });
-        }
-        check_finite("SVGP log-parameters", p)?;
-        let old = (self.kernel.rates.clone(), self.signal_var, self.noise_var);
-        for (r, v) in self.kernel.rates.iter_mut().zip(p) {
-            *r = v.exp();
-        }
-        self.signal_var = p[d].exp();
-        self.noise_var = p[d + 1].exp();
-        if let Err(e) = self.refresh_kmm() {
-            (self.kernel.rates, self.signal_var, self.noise_var) = old;
-            self.refresh_kmm()?;
-            return Err(e);
-        }
-        Ok(())
+        self.update(p, None)
     }
 
     /// `κ(a, b) = s² κ_L(a, b)`.
@@ -370,9 +443,30 @@ impl Svgp {
             format!("{} inputs and {b} outputs", xb.len())
         })?;
         let (kmb, a) = self.kmb_and_a(xb);
-        self.elbo_grad_with(&kmb, &a, xb, yb, n)
+        self.elbo_grad_with(&kmb, &a, xb, yb, n, None)
     }
 
+    /// [`Svgp::elbo_grad`] and the gradient with respect to the inducing inputs at fixed
+    /// `q(u)`, row-major `M × D` (`∂L/∂z_j = Σ_i G_mb[j,i] ∂k(z_j, x_i)/∂z_j +
+    /// Σ_{l≠j} (G_mm[j,l] + G_mm[l,j]) ∂k(z_j, z_l)/∂z_j`; `k_ii` does not depend on `Z`).
+    pub fn elbo_grad_inducing(
+        &self,
+        xb: &[&[f64]],
+        yb: &[f64],
+        n: usize,
+    ) -> Result<(f64, Vec<f64>, Vec<f64>)> {
+        let b = yb.len();
+        ensure(b > 0 && xb.len() == b, "Svgp minibatch", || {
+            format!("{} inputs and {b} outputs", xb.len())
+        })?;
+        let (kmb, a) = self.kmb_and_a(xb);
+        let mut gz = vec![0.0; self.z.len() * self.kernel.rates.len()];
+        let (value, grad) = self.elbo_grad_with(&kmb, &a, xb, yb, n, Some(&mut gz))?;
+        Ok((value, grad, gz))
+    }
+
+    /// The bound, its log-parameter gradient and, into `gz` (row-major `M × D`) when given,
+    /// its inducing-input gradient.
     fn elbo_grad_with(
         &self,
         kmb: &Mat<f64>,
@@ -380,6 +474,7 @@ impl Svgp {
         xb: &[&[f64]],
         yb: &[f64],
         n: usize,
+        mut gz: Option<&mut [f64]>,
     ) -> Result<(f64, Vec<f64>)> {
         let m = self.z.len();
         let b = yb.len();
@@ -428,7 +523,8 @@ impl Svgp {
         for i in 0..b {
             for j in 0..m {
                 let w = g_mb[(j, i)] * self.signal_var;
-                gs += w * kernel_with_rate_grad(&self.kernel, &self.z[j], xb[i], w, &mut gr);
+                let row = gz.as_deref_mut().map(|g| &mut g[j * d..(j + 1) * d]);
+                gs += w * kernel_grads(&self.kernel, &self.z[j], xb[i], w, Some(&mut gr), row);
             }
         }
         // ∂K is symmetric with a constant diagonal: pairs j < l count G_jl + G_lj.
@@ -436,8 +532,19 @@ impl Svgp {
             gs += g_mm[(j, j)] * self.signal_var * (1.0 + JITTER);
             for l in j + 1..m {
                 let w = (g_mm[(j, l)] + g_mm[(l, j)]) * self.signal_var;
-                let kv = kernel_with_rate_grad(&self.kernel, &self.z[j], &self.z[l], w, &mut gr);
-                gs += w * kv;
+                let (zj, zl) = (&self.z[j], &self.z[l]);
+                let row_j = gz.as_deref_mut().map(|g| &mut g[j * d..(j + 1) * d]);
+                gs += w * kernel_grads(&self.kernel, zj, zl, w, Some(&mut gr), row_j);
+                if let Some(g) = gz.as_deref_mut() {
+                    kernel_grads(
+                        &self.kernel,
+                        zl,
+                        zj,
+                        w,
+                        None,
+                        Some(&mut g[l * d..(l + 1) * d]),
+                    );
+                }
             }
         }
         grad[..d].copy_from_slice(&gr);
@@ -447,18 +554,20 @@ impl Svgp {
     }
 
     /// One iteration of §7's fit on the minibatch `(xb, yb)` of `n` observations: a
-    /// natural-gradient step of size `rho` on `q(u)`, then (if `hyper` is given) a
-    /// momentum-SGD step on the log-parameters along `∇L/n` (module docs), clamped to the
-    /// parameter box (a step whose `K_mm` is not positive definite is rejected: parameters
-    /// kept, velocity zeroed). Returns the minibatch bound estimate before the hyper-parameter step
-    /// (`None` without one).
+    /// natural-gradient step of size `rho` on `q(u)`, then momentum-SGD steps along `∇L/n`
+    /// (module docs) on the log-parameters (if `hyper` is given; clamped to the parameter box)
+    /// and on the inducing inputs (if `inducing` is given; clamped to the unit cube), both
+    /// gradients taken at the same point. A step whose `K_mm` is not positive definite is
+    /// rejected: parameters and inputs kept, velocities zeroed. Returns the minibatch bound
+    /// estimate before the SGD step (`None` without one).
     pub fn svi_step(
         &mut self,
         xb: &[&[f64]],
         yb: &[f64],
         n: usize,
         rho: f64,
-        hyper: Option<&mut Momentum>,
+        mut hyper: Option<&mut Momentum>,
+        mut inducing: Option<&mut Momentum>,
     ) -> Result<Option<f64>> {
         let b = yb.len();
         ensure(b > 0 && xb.len() == b, "Svgp minibatch", || {
@@ -466,37 +575,51 @@ impl Svgp {
         })?;
         let (kmb, a) = self.kmb_and_a(xb);
         self.natural_step_with(&a, yb, n, rho)?;
-        let Some(mom) = hyper else {
+        if hyper.is_none() && inducing.is_none() {
             return Ok(None);
-        };
-        let (value, grad) = self.elbo_grad_with(&kmb, &a, xb, yb, n)?;
+        }
         let d = self.kernel.rates.len();
-        if mom.velocity.len() != d + 2 {
-            mom.velocity = vec![0.0; d + 2];
-        }
+        let m = self.z.len();
+        let mut gz = inducing.as_ref().map(|_| vec![0.0; m * d]);
+        let (value, grad) = self.elbo_grad_with(&kmb, &a, xb, yb, n, gz.as_deref_mut())?;
         let mut p = self.log_params();
-        for (k, (pk, gk)) in p.iter_mut().zip(&grad).enumerate() {
-            let v = (mom.momentum * mom.velocity[k] + mom.step * gk / n as f64)
-                .clamp(-mom.max_step, mom.max_step);
-            mom.velocity[k] = v;
-            let (lo, hi) = if k < d {
-                LOG_RATE_RANGE
-            } else if k == d {
-                LOG_SIGNAL_RANGE
-            } else {
-                LOG_NOISE_RANGE
-            };
-            let new = (*pk + v).clamp(lo, hi);
-            if new != *pk + v {
-                mom.velocity[k] = 0.0;
+        if let Some(mom) = hyper.as_deref_mut() {
+            if mom.velocity.len() != d + 2 {
+                mom.velocity = vec![0.0; d + 2];
             }
-            *pk = new;
+            for (k, (pk, gk)) in p.iter_mut().zip(&grad).enumerate() {
+                let (lo, hi) = if k < d {
+                    LOG_RATE_RANGE
+                } else if k == d {
+                    LOG_SIGNAL_RANGE
+                } else {
+                    LOG_NOISE_RANGE
+                };
+                mom.advance(k, pk, *gk / n as f64, (lo, hi));
+            }
         }
-        if let Err(e) = self.set_log_params(&p) {
-            // K_mm of the proposed parameters is numerically singular (e.g. all rates tiny):
-            // keep the current parameters and restart the momentum.
-            tracing::debug!(error = %e, "SVGP hyper-parameter step rejected");
-            mom.velocity.fill(0.0);
+        let new_z = match (inducing.as_deref_mut(), &gz) {
+            (Some(mom), Some(gz)) => {
+                if mom.velocity.len() != m * d {
+                    mom.velocity = vec![0.0; m * d];
+                }
+                let mut z = self.z.clone();
+                for (j, zj) in z.iter_mut().enumerate() {
+                    for (c, v) in zj.iter_mut().enumerate() {
+                        mom.advance(j * d + c, v, gz[j * d + c] / n as f64, (0.0, 1.0));
+                    }
+                }
+                Some(z)
+            }
+            _ => None,
+        };
+        if let Err(e) = self.update(&p, new_z) {
+            // K_mm of the proposed step is numerically singular (e.g. all rates tiny, or two
+            // inducing inputs merged): keep the current state and restart the momentum.
+            tracing::debug!(error = %e, "SVGP SGD step rejected");
+            for mom in [hyper, inducing].into_iter().flatten() {
+                mom.velocity.fill(0.0);
+            }
         }
         Ok(Some(value))
     }
@@ -548,6 +671,19 @@ pub struct Momentum {
 }
 
 impl Momentum {
+    /// One momentum step of coordinate `k` along the ascent direction `g`: `v ← μ v + η g`
+    /// capped at `±max_step`, `x ← x + v` clamped to `range` (a clamped step zeroes `v`).
+    fn advance(&mut self, k: usize, x: &mut f64, g: f64, range: (f64, f64)) {
+        let v =
+            (self.momentum * self.velocity[k] + self.step * g).clamp(-self.max_step, self.max_step);
+        self.velocity[k] = v;
+        let new = (*x + v).clamp(range.0, range.1);
+        if new != *x + v {
+            self.velocity[k] = 0.0;
+        }
+        *x = new;
+    }
+
     /// Zero velocity.
     pub fn new(step: f64, momentum: f64) -> Self {
         Self {

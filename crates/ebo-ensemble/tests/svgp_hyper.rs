@@ -2,7 +2,9 @@
 //! gradient of the bound with respect to the log-parameters against central finite
 //! differences of the bound (full batch and the minibatch estimator, whose expectation over
 //! minibatches is the full bound), and momentum SGD with natural-gradient steps raising the
-//! bound and recovering the parameters of data drawn from a known GP.
+//! bound and recovering the parameters of data drawn from a known GP; the same for the
+//! inducing inputs (gradient against central differences, `set_inducing`'s checks, and
+//! full-batch SGD moving them above the fixed-input fit from the same start).
 
 use ebo_ensemble::laplace::AdditiveLaplace;
 use ebo_ensemble::svgp::Momentum;
@@ -229,7 +231,7 @@ fn sgd_raises_the_bound_and_recovers_planted_parameters() {
             let ids: Vec<usize> = (0..100).map(|_| rng.random_range(0..n)).collect();
             let xb: Vec<&[f64]> = ids.iter().map(|&i| x[i].as_slice()).collect();
             let yb: Vec<f64> = ids.iter().map(|&i| y[i]).collect();
-            gp.svi_step(&xb, &yb, n, 0.1, Some(&mut mom)).unwrap();
+            gp.svi_step(&xb, &yb, n, 0.1, Some(&mut mom), None).unwrap();
         }
         let after = gp.elbo(&x, &y).unwrap();
         let prod = gp.kernel().rates[0] * gp.signal_var();
@@ -363,4 +365,139 @@ fn block_search_refines_the_best_random_point() {
     // Rows 1.. of the best half are other good random points: none beats row 0.
     let etas = gp.eta_many(&refined, f_star);
     assert!(etas.iter().all(|&e| e >= e1 - 1e-12), "{etas:?}");
+}
+
+/// Inducing inputs away from every data point and from each other (the Laplace kernel has a
+/// kink where two inputs share a coordinate), and a generic `q(u)`.
+fn model_off_data(norm: GroupNorm, x: &[Vec<f64>], y: &[f64]) -> Svgp {
+    let mut rng = ChaCha8Rng::seed_from_u64(77);
+    let z: Vec<Vec<f64>> = (0..10)
+        .map(|_| (0..3).map(|_| 0.05 + 0.9 * rng.random::<f64>()).collect())
+        .collect();
+    let mut k = AdditiveLaplace::new(&[0, 1, 0], &[3, 4, 2], norm);
+    k.rates = vec![3.3, 4.1, 1.7];
+    let mut gp = Svgp::with_signal(k, 1.3, z, 0.05).unwrap();
+    let xr: Vec<&[f64]> = x[5..25].iter().map(|v| v.as_slice()).collect();
+    gp.natural_step(&xr, &y[5..25], 60, 0.6).unwrap();
+    gp
+}
+
+/// Central differences of `f` in every inducing coordinate (row-major `M × D`).
+fn fd_inducing(gp: &Svgp, f: &dyn Fn(&Svgp) -> f64) -> Vec<f64> {
+    let z0 = gp.inducing().to_vec();
+    let h = 1e-6;
+    let mut out = Vec::new();
+    for j in 0..z0.len() {
+        for c in 0..z0[j].len() {
+            let mut g = gp.clone();
+            let mut z = z0.clone();
+            z[j][c] += h;
+            g.set_inducing(z.clone()).unwrap();
+            let up = f(&g);
+            z[j][c] -= 2.0 * h;
+            g.set_inducing(z).unwrap();
+            let dn = f(&g);
+            out.push((up - dn) / (2.0 * h));
+        }
+    }
+    out
+}
+
+#[test]
+fn inducing_gradient_matches_finite_differences_of_the_bound() {
+    let (x, y) = data(40, 3, 1);
+    let xr: Vec<&[f64]> = x.iter().map(|v| v.as_slice()).collect();
+    for norm in [GroupNorm::L1, GroupNorm::L2] {
+        let gp = model_off_data(norm, &x, &y);
+        let (value, grad, gz) = gp.elbo_grad_inducing(&xr, &y, x.len()).unwrap();
+        // The same bound and log-parameter gradient as `elbo_grad`.
+        let (v2, g2) = gp.elbo_grad(&xr, &y, x.len()).unwrap();
+        assert_eq!(value, v2);
+        assert_eq!(grad, g2);
+        let fd = fd_inducing(&gp, &|g| g.elbo(&x, &y).unwrap());
+        assert_close(&gz, &fd, 1e-5, &format!("{norm:?} inducing, full batch"));
+        assert!(
+            gz.iter().filter(|g| g.abs() > 1e-6).count() > gz.len() / 2,
+            "{norm:?}: most inducing coordinates matter: {gz:?}"
+        );
+        // A minibatch estimator (repeated index included).
+        let idx = [3usize, 17, 17, 29, 0, 38, 11, 5];
+        let xb: Vec<Vec<f64>> = idx.iter().map(|&i| x[i].clone()).collect();
+        let yb: Vec<f64> = idx.iter().map(|&i| y[i]).collect();
+        let xbr: Vec<&[f64]> = xb.iter().map(|v| v.as_slice()).collect();
+        let (_, _, gzb) = gp.elbo_grad_inducing(&xbr, &yb, x.len()).unwrap();
+        let fdb = fd_inducing(&gp, &|g| g.elbo_estimate(&xb, &yb, x.len()).unwrap());
+        assert_close(&gzb, &fdb, 1e-5, &format!("{norm:?} inducing, minibatch"));
+    }
+}
+
+#[test]
+fn set_inducing_rejects_bad_input_and_keeps_the_model() {
+    let (x, y) = data(40, 3, 2);
+    let mut gp = model_off_data(GroupNorm::L1, &x, &y);
+    let before = gp.elbo(&x, &y).unwrap();
+    let z = gp.inducing().to_vec();
+    let mut short = z.clone();
+    short.pop();
+    let err = gp.set_inducing(short).unwrap_err().to_string();
+    assert!(err.contains("9 points given"), "{err}");
+    let mut wrong_dim = z.clone();
+    wrong_dim[2].push(0.5);
+    assert!(gp.set_inducing(wrong_dim).is_err());
+    let mut nan = z.clone();
+    nan[4][1] = f64::NAN;
+    let err = gp.set_inducing(nan).unwrap_err().to_string();
+    assert!(err.contains("point 4") && err.contains("NaN"), "{err}");
+    assert_eq!(gp.inducing(), z.as_slice());
+    assert_eq!(gp.elbo(&x, &y).unwrap(), before);
+}
+
+#[test]
+fn learning_inducing_inputs_raises_the_bound_above_fixed_inputs() {
+    // Full batch, so both fits are deterministic: 10 inducing inputs bunched in one corner
+    // cannot explain data spread over the cube; moving them must do better than the kernel
+    // parameters alone from the same start.
+    let (x, y) = data(60, 3, 5);
+    let n = x.len();
+    let xr: Vec<&[f64]> = x.iter().map(|v| v.as_slice()).collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let z: Vec<Vec<f64>> = (0..10)
+        .map(|_| (0..3).map(|_| 0.2 * rng.random::<f64>()).collect())
+        .collect();
+    let fit = |learn_z: bool| {
+        let mut k = AdditiveLaplace::new(&[0, 1, 2], &[2, 2, 2], GroupNorm::L1);
+        k.rates = vec![2.0, 2.0, 2.0];
+        let mut gp = Svgp::with_signal(k, 1.0, z.clone(), 0.1).unwrap();
+        let mut mom = Momentum::new(0.1, 0.9);
+        let mut mom_z = Momentum::new(0.1, 0.9);
+        mom_z.max_step = 0.05;
+        for _ in 0..300 {
+            let zm = learn_z.then_some(&mut mom_z);
+            gp.svi_step(&xr, &y, n, 0.5, Some(&mut mom), zm).unwrap();
+        }
+        gp
+    };
+    let fixed = fit(false);
+    let learnt = fit(true);
+    assert_eq!(fixed.inducing(), z.as_slice());
+    assert!(learnt
+        .inducing()
+        .iter()
+        .flatten()
+        .all(|v| (0.0..=1.0).contains(v)));
+    let largest = learnt
+        .inducing()
+        .iter()
+        .flatten()
+        .cloned()
+        .fold(0.0, f64::max);
+    let (b_fixed, b_learnt) = (fixed.elbo(&x, &y).unwrap(), learnt.elbo(&x, &y).unwrap());
+    assert!(
+        b_learnt > b_fixed + 1.0,
+        "bound with learnt inputs {b_learnt} vs fixed {b_fixed}"
+    );
+    assert!(
+        largest > 0.4,
+        "the inputs left the corner: largest coordinate {largest}"
+    );
 }

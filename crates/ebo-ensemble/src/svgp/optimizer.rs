@@ -16,6 +16,9 @@ fn default_momentum() -> f64 {
 fn default_max_step() -> f64 {
     0.5
 }
+fn default_inducing_max_step() -> f64 {
+    0.05
+}
 fn default_one() -> f64 {
     1.0
 }
@@ -73,6 +76,15 @@ pub struct SviConfig {
     /// Cap on the change of one log-parameter per SGD step \[I\] (0.5; [`Momentum::max_step`]).
     #[serde(default = "default_max_step")]
     pub hyper_max_step: f64,
+    /// Momentum SGD on the inducing inputs too (same step and momentum as the kernel
+    /// parameters; the thesis' SVI optimised "the data likelihood", GPflow-style, which moves
+    /// the inducing inputs). `false` keeps them at the random data subset (the spec's allowed
+    /// simplification).
+    #[serde(default = "default_true")]
+    pub learn_inducing: bool,
+    /// Cap on the move of one inducing coordinate per step (unit cube) \[I\] (0.05).
+    #[serde(default = "default_inducing_max_step")]
+    pub inducing_max_step: f64,
     /// Initial signal variance `s²` (1).
     #[serde(default = "default_one")]
     pub signal_var: f64,
@@ -113,6 +125,8 @@ impl SviConfig {
             hyper_step: 0.1,
             momentum: 0.9,
             hyper_max_step: 0.5,
+            learn_inducing: true,
+            inducing_max_step: 0.05,
             signal_var: 1.0,
             local_max_evals: 60,
             eval_points: 1000,
@@ -271,12 +285,15 @@ impl SviOptimizer {
         let b = self.config.minibatch.min(n);
         let mut mom = Momentum::new(self.config.hyper_step, self.config.momentum);
         mom.max_step = self.config.hyper_max_step;
+        let mut mom_z = Momentum::new(self.config.hyper_step, self.config.momentum);
+        mom_z.max_step = self.config.inducing_max_step;
         for _ in 0..iterations {
             let batch: Vec<usize> = (0..b).map(|_| rng.random_range(0..n)).collect();
             let xb: Vec<&[f64]> = batch.iter().map(|&i| self.x[i].as_slice()).collect();
             let yb: Vec<f64> = batch.iter().map(|&i| ys[i]).collect();
             let hyper = self.config.learn_hyper.then_some(&mut mom);
-            gp.svi_step(&xb, &yb, n, self.config.step, hyper)?;
+            let inducing = self.config.learn_inducing.then_some(&mut mom_z);
+            gp.svi_step(&xb, &yb, n, self.config.step, hyper, inducing)?;
         }
         Ok(gp)
     }
