@@ -3,11 +3,25 @@
 //! `cargo run --release --example gibbs_cost -p ebo-ensemble -- [laplace|tile|mondrian] [d n1
 //! n2 ...]` (the word picks the leaf kernel back-end, default `laplace`; tile back-ends use
 //! `L = 100` layers).
+//!
+//! Besides the wall time it prints the CPU seconds of each thread of the rayon pool the
+//! sampler runs on (`CLOCK_THREAD_CPUTIME_ID`, not inflated by other processes on a shared
+//! machine; the pool has the global pool's size, so `RAYON_NUM_THREADS=1` or `=2` picks the
+//! sequential or the parallel candidate scoring of ch. 8 §3.11, with identical chains), the
+//! sampler's Cholesky work (`Σ n³/3` per factorisation done, [`LeafFit::chol_flops`]) and its
+//! rate per CPU second.
+//!
+//! [`LeafFit::chol_flops`]: ebo_ensemble::gibbs::LeafFit::chol_flops
 
 use ebo_ensemble::gibbs::{leaf_gibbs, prior_draw};
 use ebo_ensemble::{EboConfig, LeafKernel};
 use rand::{Rng, SeedableRng};
 use std::time::Instant;
+
+/// CPU seconds of the calling thread.
+fn thread_cpu() -> f64 {
+    ebo_ensemble::cpu_time::thread_cpu_seconds().expect("thread CPU clock (Linux)")
+}
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -29,7 +43,15 @@ fn main() {
         leaf_kernel,
         ..EboConfig::push14()
     };
-    println!("{leaf_kernel:?}, L = {}", cfg.n_layers);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(rayon::current_num_threads())
+        .build()
+        .expect("thread pool");
+    println!(
+        "{leaf_kernel:?}, L = {}, {} rayon threads",
+        cfg.n_layers,
+        pool.current_num_threads()
+    );
     for n in ns {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(n as u64);
         let x: Vec<f64> = (0..n * d).map(|_| rng.random()).collect();
@@ -42,14 +64,31 @@ fn main() {
             })
             .collect();
         let (z0, k0) = prior_draw(d, &cfg, &mut rng);
+        let c0 = pool.broadcast(|_| thread_cpu());
         let t0 = Instant::now();
-        let fit = leaf_gibbs(&x, d, &y, &z0, &k0, &cfg, &mut rng).unwrap();
+        let fit = pool.install(|| leaf_gibbs(&x, d, &y, &z0, &k0, &cfg, &mut rng).unwrap());
         let s = t0.elapsed().as_secs_f64();
+        let per: Vec<f64> = pool
+            .broadcast(|_| thread_cpu())
+            .iter()
+            .zip(&c0)
+            .map(|(b, a)| b - a)
+            .collect();
+        let cpu: f64 = per.iter().sum();
         let flop = (n as f64).powi(3) / 3.0;
         println!(
             "n={n}: {s:.3}s, {:.0} Cholesky-equivalents (at n³/3 flops and 12 GFLOP/s), s/n³ = {:.3e}",
             s * 12e9 / flop,
             s / (n as f64).powi(3),
+        );
+        println!(
+            "    thread CPU s {:?}, Σ {cpu:.3}s; Cholesky work {:.1} GFLOP = {:.0} factorisations: {:.2} GFLOP/s \
+             per CPU second, {:.2} per wall second",
+            per.iter().map(|c| (c * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
+            fit.chol_flops * 1e-9,
+            fit.chol_flops / flop,
+            fit.chol_flops * 1e-9 / cpu,
+            fit.chol_flops * 1e-9 / s,
         );
         println!(
             "    z={:?} k={:?} loglik={:e}",

@@ -18,23 +18,9 @@ use faer::linalg::cholesky::llt::factor::{cholesky_in_place, cholesky_in_place_s
 use faer::{Mat, Par};
 use std::hint::black_box;
 
-#[repr(C)]
-struct Timespec {
-    sec: i64,
-    nsec: i64,
-}
-
-extern "C" {
-    fn clock_gettime(clock: i32, tp: *mut Timespec) -> i32;
-}
-
-/// CPU seconds of this thread (`CLOCK_THREAD_CPUTIME_ID`).
+/// CPU seconds of the calling thread.
 fn cpu_seconds() -> f64 {
-    let mut t = Timespec { sec: 0, nsec: 0 };
-    // SAFETY: a valid out-pointer; clock id 3 is CLOCK_THREAD_CPUTIME_ID on Linux.
-    let rc = unsafe { clock_gettime(3, &mut t) };
-    assert_eq!(rc, 0, "clock_gettime");
-    t.sec as f64 + t.nsec as f64 * 1e-9
+    ebo_ensemble::cpu_time::thread_cpu_seconds().expect("thread CPU clock (Linux)")
 }
 
 /// Column-major `n × n` leaf-like Gram with leading dimension `ld` (lower triangle filled,

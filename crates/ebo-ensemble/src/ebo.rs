@@ -73,6 +73,15 @@ pub struct IterationTimings {
     pub leaf_sizes: Vec<usize>,
     /// Synchronisation and filter.
     pub filter_s: f64,
+    /// Sum over leaves of the Gibbs samplers' Cholesky work, `Σ n³/3` per factorisation done
+    /// (memo hits excluded, [`crate::LeafResult::gibbs_chol_flops`]); with
+    /// [`IterationTimings::gibbs_cpu_s`] the achieved rate. Absent in older checkpoints: 0.
+    #[serde(default)]
+    pub gibbs_chol_flops: f64,
+    /// Per-leaf Cholesky work of the Gibbs samplers (`Σ n³/3`, task order). Absent in older
+    /// checkpoints: empty.
+    #[serde(default)]
+    pub leaf_chol_flops: Vec<f64>,
 }
 
 /// One line of the JSONL run history (ch. 8 §8 "JSONL history"): the state after a completed
@@ -534,6 +543,8 @@ impl EboOptimizer {
             leaf_task_s: results.iter().map(|r| r.gibbs_secs + r.acq_secs).collect(),
             leaf_sizes: tasks.iter().map(|t| t.y.len()).collect(),
             filter_s,
+            gibbs_chol_flops: results.iter().map(|r| r.gibbs_chol_flops).sum(),
+            leaf_chol_flops: results.iter().map(|r| r.gibbs_chol_flops).collect(),
         });
         tracing::debug!(
             iteration = t,

@@ -40,24 +40,31 @@ impl Local {
 
 impl Executor for Local {
     fn run_leaves(&self, tasks: &[LeafTask], cfg: &EboConfig, d: usize) -> Vec<Result<LeafResult>> {
-        // Largest leaves first (their Gibbs cost grows like n³), so that a big leaf does not
-        // start last and set the pace alone; results go back to task order. Every worker seeds
-        // itself from its task, so the order cannot change a result.
-        let mut order: Vec<usize> = (0..tasks.len()).collect();
-        order.sort_by_key(|&i| std::cmp::Reverse(tasks[i].y.len()));
-        let go = || {
-            let mut out: Vec<(usize, Result<LeafResult>)> = order
-                .par_iter()
-                .map(|&i| (i, leaf_worker(&tasks[i], cfg, d)))
-                .collect();
-            out.sort_by_key(|p| p.0);
-            out.into_iter().map(|p| p.1).collect::<Vec<_>>()
-        };
+        let sizes: Vec<usize> = tasks.iter().map(|t| t.y.len()).collect();
+        let go = || largest_first(&sizes, |i| leaf_worker(&tasks[i], cfg, d));
         match &self.pool {
             Some(p) => p.install(go),
             None => go(),
         }
     }
+}
+
+/// `f(i)` for every `i < sizes.len()` on the current rayon pool, started largest `sizes[i]`
+/// first (a leaf's Gibbs cost grows like `n³`, so a big leaf must not start last and set the
+/// pace alone), each call its own stealable job: a plain `par_iter` would let rayon's
+/// adaptive splitter run a contiguous run of the sorted order (the biggest leaf and the next
+/// ones) sequentially on one thread while the others run dry (§3.11). Results are in index
+/// order; the schedule cannot change them when `f` is deterministic.
+pub(crate) fn largest_first<T: Send>(sizes: &[usize], f: impl Fn(usize) -> T + Sync) -> Vec<T> {
+    let mut order: Vec<usize> = (0..sizes.len()).collect();
+    order.sort_by_key(|&i| std::cmp::Reverse(sizes[i]));
+    let mut out: Vec<(usize, T)> = order
+        .par_iter()
+        .with_max_len(1)
+        .map(|&i| (i, f(i)))
+        .collect();
+    out.sort_by_key(|p| p.0);
+    out.into_iter().map(|p| p.1).collect()
 }
 
 /// Simulated wall time of one synchronous iteration whose leaf tasks took `task_secs` when
@@ -75,4 +82,56 @@ pub fn simulated_makespan(task_secs: &[f64], workers: usize) -> f64 {
         load[i] += v;
     }
     load.into_iter().fold(0.0, f64::max)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::largest_first;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    use std::time::{Duration, Instant};
+
+    /// Every job but the largest runs while the largest one is still running (two threads):
+    /// the largest job waits until all the others have finished, which can only happen when
+    /// none of them is stuck behind it on its thread. A plain `par_iter` over the sorted
+    /// order runs the largest job and the next ones as one unsplit piece and fails here. The
+    /// results come back in index order.
+    #[test]
+    fn largest_first_lets_the_other_thread_take_every_small_job() {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        for m in [7usize, 50, 200] {
+            // Sizes out of order; job 3 is the largest.
+            let sizes: Vec<usize> = (0..m)
+                .map(|i| if i == 3 { 10_000 } else { (i * 37) % 101 })
+                .collect();
+            let done = AtomicUsize::new(0);
+            let out = pool.install(|| {
+                largest_first(&sizes, |i| {
+                    if i == 3 {
+                        let t0 = Instant::now();
+                        while done.load(Ordering::SeqCst) < m - 1 {
+                            assert!(
+                                t0.elapsed() < Duration::from_secs(20),
+                                "{m} jobs: only {} small jobs ran beside the largest",
+                                done.load(Ordering::SeqCst)
+                            );
+                            std::thread::yield_now();
+                        }
+                        (i, rayon::current_thread_index())
+                    } else {
+                        done.fetch_add(1, Ordering::SeqCst);
+                        (i, rayon::current_thread_index())
+                    }
+                })
+            });
+            assert_eq!(
+                out.iter().map(|p| p.0).collect::<Vec<_>>(),
+                (0..m).collect::<Vec<_>>()
+            );
+            let big = out[3].1;
+            assert!(out.iter().enumerate().all(|(i, p)| i == 3 || p.1 != big));
+        }
+    }
 }

@@ -23,6 +23,13 @@
 //! target, are unchanged (the reused value is the same evidence, up to the rounding of another
 //! summation order). On large leaves, whose posterior is peaked, the chain often sits still and
 //! its next sweep's candidates repeat.
+//!
+//! Parallel candidates (§3.11): on a leaf of at least [`PAR_CANDIDATES_MIN_N`] points, in L1
+//! mode and on a rayon pool of several threads, the candidates of one step that need a
+//! Cholesky are factored in parallel (one job each, nested inside the leaf's job), each in its
+//! own buffer filled by the sequential arithmetic; the Gumbel-max is then taken in candidate
+//! order, so the chain is bit-identical to the sequential one for every thread count. The
+//! sampler counts its factorisations ([`LeafFit::chol_flops`]).
 
 use crate::config::{CutCounts, EboConfig, GroupNorm, LeafKernel, NewGroupPrior};
 use crate::error::{EboError, Result};
@@ -30,6 +37,7 @@ use crate::laplace::{model_units, AdditiveLaplace, LeafGp, ModelUnits, PackedCho
 use faer::Mat;
 use rand::Rng;
 use rand_distr::{Distribution, Gamma, Poisson};
+use rayon::prelude::*;
 use std::collections::HashMap;
 
 /// `log NB(k; β0, β1) = ln Γ(k+β0) − ln Γ(β0) − ln k! + k ln(β1/(1+β1)) − β0 ln(1+β1)`: the
@@ -117,10 +125,18 @@ struct State {
     pool: Vec<Mat<f64>>,
     /// Group Gram per label (`None` for empty labels).
     grams: Vec<Option<Mat<f64>>>,
-    /// The candidate covariance and then its factor: packed column-major `n × n`.
-    work: Vec<f64>,
-    rhs: Vec<f64>,
-    chol: PackedCholesky,
+    /// The candidate covariance and then its factor (packed column-major `n × n`), with the
+    /// factoriser and the solve's right-hand side.
+    main: Slot,
+    /// Extra candidate buffers of the parallel steps (one per candidate of a step: at most
+    /// `2W + 1` or the number of labels + 1).
+    slots: Vec<Slot>,
+    /// Candidates of a step are scored in parallel when `n ≥ par_min_n` and the rayon pool
+    /// has more than one thread ([`PAR_CANDIDATES_MIN_N`]; `usize::MAX`: never).
+    par_min_n: usize,
+    /// Cholesky factorisations done so far (memo hits and the debug builds' cross-checks
+    /// excluded), `n³/3` flops each.
+    n_chol: usize,
     /// Reusable `n × n` buffers of the steps (candidate Gram / walked `E_d`, running winner,
     /// the sum of the other groups, `exp(−|Δ_d|)`).
     buf_a: Mat<f64>,
@@ -179,9 +195,10 @@ impl State {
             cache: Vec::new(),
             pool: Vec::new(),
             grams: vec![None; cfg.labels(d)],
-            work: PackedCholesky::new(n).buffer(),
-            rhs: vec![0.0; n],
-            chol: PackedCholesky::new(n),
+            main: Slot::new(n),
+            slots: Vec::new(),
+            par_min_n: PAR_CANDIDATES_MIN_N,
+            n_chol: 0,
             buf_a: Mat::new(),
             buf_b: Mat::new(),
             buf_base: Mat::new(),
@@ -361,26 +378,62 @@ impl State {
 
     /// `log p(y)` of `(sum of group Grams)/kg + σ² I`; `−∞` if not positive definite.
     fn loglik(&mut self, sum: &Mat<f64>, kg: usize) -> f64 {
-        let n = self.n;
-        let inv = 1.0 / kg as f64;
-        let ld = self.chol.ld();
-        for c in 0..n {
-            let w = &mut self.work[c * ld + c..c * ld + n];
-            for (w, &s) in w.iter_mut().zip(&sum.col_as_slice(c)[c..]) {
-                *w = s * inv;
-            }
-            w[0] += self.noise;
-        }
+        fill_scaled(&mut self.main, self.noise, sum, kg);
         self.loglik_of_work()
     }
 
     /// `log p(y)` of the covariance in `work`'s lower triangle (−∞ when it is not positive
     /// definite).
     fn loglik_of_work(&mut self) -> f64 {
-        if !self.chol.factor(&mut self.work) {
-            return f64::NEG_INFINITY;
+        self.n_chol += 1;
+        self.main.loglik(&self.ys)
+    }
+
+    /// `f(self)` without counting its factorisations in [`State::n_chol`] (the debug
+    /// builds' cross-checks of reused likelihoods).
+    #[cfg(debug_assertions)]
+    fn uncounted(&mut self, f: impl FnOnce(&mut Self) -> f64) -> f64 {
+        let before = self.n_chol;
+        let v = f(self);
+        self.n_chol = before;
+        v
+    }
+
+    /// How many candidates a step scores at once: the rayon pool's threads when
+    /// `n ≥ par_min_n` (1: the sequential path).
+    fn par_width(&self) -> usize {
+        if self.n >= self.par_min_n {
+            rayon::current_num_threads().max(1)
+        } else {
+            1
         }
-        self.chol.loglik(&self.work, &self.ys, &mut self.rhs)
+    }
+
+    /// Makes sure there are `width` candidate slots.
+    fn ensure_slots(&mut self, width: usize) {
+        while self.slots.len() < width {
+            self.slots.push(Slot::new(self.n));
+        }
+    }
+
+    /// Factors the first `m` slots in parallel (each its own rayon job) and writes their
+    /// log-likelihoods to `lls[idx[j]]`; clears `idx`.
+    fn flush_slots(&mut self, idx: &mut Vec<usize>, lls: &mut [Option<f64>]) {
+        let m = idx.len();
+        if m == 0 {
+            return;
+        }
+        let ys = &self.ys;
+        let out: Vec<f64> = self.slots[..m]
+            .par_iter_mut()
+            .with_max_len(1)
+            .map(|s| s.loglik(ys))
+            .collect();
+        self.n_chol += m;
+        for (&i, v) in idx.iter().zip(out) {
+            lls[i] = Some(v);
+        }
+        idx.clear();
     }
 
     /// `log p(y)` of `(base − minus + plus)/kg + σ² I` without forming the sum.
@@ -391,27 +444,7 @@ impl State {
         plus: &Mat<f64>,
         kg: usize,
     ) -> f64 {
-        let n = self.n;
-        let inv = 1.0 / kg as f64;
-        let ld = self.chol.ld();
-        for c in 0..n {
-            let (b, p) = (&base.col_as_slice(c)[c..], &plus.col_as_slice(c)[c..]);
-            let w = &mut self.work[c * ld + c..c * ld + n];
-            match minus {
-                Some(m) => {
-                    let m = &m.col_as_slice(c)[c..];
-                    for i in 0..w.len() {
-                        w[i] = (b[i] - m[i] + p[i]) * inv;
-                    }
-                }
-                None => {
-                    for i in 0..w.len() {
-                        w[i] = (b[i] + p[i]) * inv;
-                    }
-                }
-            }
-            w[0] += self.noise;
-        }
+        fill_combo(&mut self.main, self.noise, base, minus, plus, kg);
         self.loglik_of_work()
     }
 
@@ -420,21 +453,7 @@ impl State {
     /// floating-point operations as [`State::times_cache_into`] then
     /// [`State::loglik_combo`]).
     fn loglik_moved(&mut self, base: &Mat<f64>, g: &Mat<f64>, e: &Mat<f64>, kg: usize) -> f64 {
-        let n = self.n;
-        let inv = 1.0 / kg as f64;
-        let ld = self.chol.ld();
-        for c in 0..n {
-            let (b, gc, ec) = (
-                &base.col_as_slice(c)[c..],
-                &g.col_as_slice(c)[c..],
-                &e.col_as_slice(c)[c..],
-            );
-            let w = &mut self.work[c * ld + c..c * ld + n];
-            for i in 0..w.len() {
-                w[i] = (b[i] - gc[i] + gc[i] * ec[i]) * inv;
-            }
-            w[0] += self.noise;
-        }
+        fill_moved(&mut self.main, self.noise, base, g, e, kg);
         self.loglik_of_work()
     }
 
@@ -490,27 +509,7 @@ impl State {
         e: &Mat<f64>,
         kg: usize,
     ) -> f64 {
-        let n = self.n;
-        let inv = 1.0 / kg as f64;
-        let ld = self.chol.ld();
-        for c in 0..n {
-            let (b, ec) = (&base.col_as_slice(c)[c..], &e.col_as_slice(c)[c..]);
-            let w = &mut self.work[c * ld + c..c * ld + n];
-            match rest {
-                Some(r) => {
-                    let r = &r.col_as_slice(c)[c..];
-                    for i in 0..w.len() {
-                        w[i] = (b[i] + r[i] * ec[i]) * inv;
-                    }
-                }
-                None => {
-                    for i in 0..w.len() {
-                        w[i] = (b[i] + ec[i]) * inv;
-                    }
-                }
-            }
-            w[0] += self.noise;
-        }
+        fill_times(&mut self.main, self.noise, base, rest, e, kg);
         self.loglik_of_work()
     }
 
@@ -590,80 +589,176 @@ impl State {
             }
             false
         };
-        for (i, &l) in labels.iter().enumerate() {
-            let taken = if l == a { None } else { self.grams[l].take() };
-            let old = if l == a {
-                gram_a_minus.as_ref()
-            } else {
-                taken.as_ref()
-            };
-            let key = self.key_with(Some((dim, l)), None);
-            let cached = match self.cur_ll {
-                // Moving `dim` back to its own group is the current state.
-                Some(cur) if l == a => Some(cur),
-                _ => self.recall(&key),
-            };
-            let ll = match (self.norm, old) {
-                (GroupNorm::L1, Some(g)) => match cached {
-                    Some(cur) => {
+        let width = if l1 { self.par_width() } else { 1 };
+        let new_prior = match cfg.new_group_prior {
+            NewGroupPrior::Collapsed => cfg.alpha.ln() + ((m_labels - kg_minus) as f64).ln(),
+            NewGroupPrior::Single => cfg.alpha.ln(),
+        };
+        if width > 1 {
+            // Parallel L1 path (§3.11): the candidates the memo cannot answer are written into
+            // their own slots by the sequential path's arithmetic and factored together (one
+            // rayon job each: no barrier inside the step for a descheduled thread to hold up);
+            // then every candidate is stored and offered in candidate order, so that the chain
+            // is the sequential one bit for bit (the keys of one step are distinct, so looking
+            // them all up before storing any changes no answer).
+            let n_cands = labels.len() + usize::from(empty.is_some());
+            self.ensure_slots(n_cands);
+            let mut keys = Vec::with_capacity(n_cands);
+            let mut lls: Vec<Option<f64>> = Vec::with_capacity(n_cands);
+            let mut queued: Vec<usize> = Vec::with_capacity(n_cands);
+            for i in 0..n_cands {
+                let label = labels.get(i).copied().or(empty).expect("candidate");
+                let key = self.key_with(Some((dim, label)), None);
+                let cached = match self.cur_ll {
+                    Some(cur) if i < labels.len() && label == a => Some(cur),
+                    Some(cur) if i == labels.len() && counts[a] == 0 => Some(cur),
+                    _ => self.recall(&key),
+                };
+                keys.push(key);
+                lls.push(cached);
+                match cached {
+                    Some(_cur) => {
                         #[cfg(debug_assertions)]
-                        check_cached(cur, self.loglik_moved(base_ref, g, &e_dim, kg_minus));
-                        cur
+                        {
+                            let taken = (i < labels.len() && label != a)
+                                .then(|| self.grams[label].take())
+                                .flatten();
+                            let joined = if i == labels.len() {
+                                None
+                            } else if label == a {
+                                gram_a_minus.as_ref()
+                            } else {
+                                taken.as_ref()
+                            };
+                            let fresh = match joined {
+                                Some(g) => self
+                                    .uncounted(|s| s.loglik_moved(base_ref, g, &e_dim, kg_minus)),
+                                None => self.uncounted(|s| {
+                                    s.loglik_times(base_ref, None, &e_dim, kg_minus + 1)
+                                }),
+                            };
+                            if taken.is_some() {
+                                self.grams[label] = taken;
+                            }
+                            check_cached(_cur, fresh);
+                        }
                     }
-                    None => self.loglik_moved(base_ref, g, &e_dim, kg_minus),
-                },
-                _ => {
-                    let mut dims = self.dims_of(l, Some(dim));
-                    dims.push(dim);
-                    self.group_gram_into(&dims, None, &mut cand);
-                    match cached {
-                        Some(cur) => cur,
-                        None => self.loglik_combo(base_ref, old, &cand, kg_minus),
+                    None => {
+                        // The Gram `dim` joins (`None`: the empty label,
+                        // `(base + E_dim)/(K_g + 1)`); a non-empty candidate group has one.
+                        let joined = (i < labels.len()).then(|| {
+                            if label == a {
+                                gram_a_minus.as_ref().expect("a without dim is non-empty")
+                            } else {
+                                self.grams[label].as_ref().expect("non-empty group")
+                            }
+                        });
+                        let slot = &mut self.slots[queued.len()];
+                        match joined {
+                            Some(g) => fill_moved(slot, self.noise, base_ref, g, &e_dim, kg_minus),
+                            None => {
+                                fill_times(slot, self.noise, base_ref, None, &e_dim, kg_minus + 1)
+                            }
+                        }
+                        queued.push(i);
                     }
                 }
-            };
-            if l != a {
-                self.grams[l] = taken;
             }
-            self.remember(key, ll);
-            let w = ll + (counts[l] as f64 + cfg.alpha).ln();
-            if offer(l, w, ll, noise[i]) && self.norm == GroupNorm::L2 {
-                std::mem::swap(&mut cand, &mut best_gram);
-            }
-        }
-        if let Some(empty) = empty {
-            let key = self.key_with(Some((dim, empty)), None);
-            let cached = match self.cur_ll {
-                // `dim` alone in its group: a new group is the current state (labels are
-                // exchangeable).
-                Some(cur) if counts[a] == 0 => Some(cur),
-                _ => self.recall(&key),
-            };
-            let ll = match self.norm {
-                // `1 ⊙ E_dim` is `E_dim`: `(base + E_dim)/K_g`.
-                GroupNorm::L1 => match cached {
-                    Some(cur) => {
-                        #[cfg(debug_assertions)]
-                        check_cached(cur, self.loglik_times(base_ref, None, &e_dim, kg_minus + 1));
-                        cur
+            self.flush_slots(&mut queued, &mut lls);
+            for (i, (key, ll)) in keys.into_iter().zip(lls).enumerate() {
+                let ll = ll.expect("every candidate scored");
+                self.remember(key, ll);
+                match labels.get(i) {
+                    Some(&l) => {
+                        offer(l, ll + (counts[l] as f64 + cfg.alpha).ln(), ll, noise[i]);
                     }
-                    None => self.loglik_times(base_ref, None, &e_dim, kg_minus + 1),
-                },
-                GroupNorm::L2 => {
-                    self.group_gram_into(&[dim], None, &mut cand);
-                    match cached {
-                        Some(cur) => cur,
-                        None => self.loglik_combo(base_ref, None, &cand, kg_minus + 1),
+                    None => {
+                        offer(empty.expect("empty label"), ll + new_prior, ll, noise[i]);
                     }
                 }
-            };
-            self.remember(key, ll);
-            let prior = match cfg.new_group_prior {
-                NewGroupPrior::Collapsed => cfg.alpha.ln() + ((m_labels - kg_minus) as f64).ln(),
-                NewGroupPrior::Single => cfg.alpha.ln(),
-            };
-            if offer(empty, ll + prior, ll, noise[labels.len()]) && self.norm == GroupNorm::L2 {
-                std::mem::swap(&mut cand, &mut best_gram);
+            }
+        } else {
+            for (i, &l) in labels.iter().enumerate() {
+                let taken = if l == a { None } else { self.grams[l].take() };
+                let old = if l == a {
+                    gram_a_minus.as_ref()
+                } else {
+                    taken.as_ref()
+                };
+                let key = self.key_with(Some((dim, l)), None);
+                let cached = match self.cur_ll {
+                    // Moving `dim` back to its own group is the current state.
+                    Some(cur) if l == a => Some(cur),
+                    _ => self.recall(&key),
+                };
+                let ll = match (self.norm, old) {
+                    (GroupNorm::L1, Some(g)) => match cached {
+                        Some(cur) => {
+                            #[cfg(debug_assertions)]
+                            check_cached(
+                                cur,
+                                self.uncounted(|s| s.loglik_moved(base_ref, g, &e_dim, kg_minus)),
+                            );
+                            cur
+                        }
+                        None => self.loglik_moved(base_ref, g, &e_dim, kg_minus),
+                    },
+                    _ => {
+                        let mut dims = self.dims_of(l, Some(dim));
+                        dims.push(dim);
+                        self.group_gram_into(&dims, None, &mut cand);
+                        match cached {
+                            Some(cur) => cur,
+                            None => self.loglik_combo(base_ref, old, &cand, kg_minus),
+                        }
+                    }
+                };
+                if l != a {
+                    self.grams[l] = taken;
+                }
+                self.remember(key, ll);
+                let w = ll + (counts[l] as f64 + cfg.alpha).ln();
+                if offer(l, w, ll, noise[i]) && self.norm == GroupNorm::L2 {
+                    std::mem::swap(&mut cand, &mut best_gram);
+                }
+            }
+            if let Some(empty) = empty {
+                let key = self.key_with(Some((dim, empty)), None);
+                let cached = match self.cur_ll {
+                    // `dim` alone in its group: a new group is the current state (labels are
+                    // exchangeable).
+                    Some(cur) if counts[a] == 0 => Some(cur),
+                    _ => self.recall(&key),
+                };
+                let ll = match self.norm {
+                    // `1 ⊙ E_dim` is `E_dim`: `(base + E_dim)/K_g`.
+                    GroupNorm::L1 => match cached {
+                        Some(cur) => {
+                            #[cfg(debug_assertions)]
+                            check_cached(
+                                cur,
+                                self.uncounted(|s| {
+                                    s.loglik_times(base_ref, None, &e_dim, kg_minus + 1)
+                                }),
+                            );
+                            cur
+                        }
+                        None => self.loglik_times(base_ref, None, &e_dim, kg_minus + 1),
+                    },
+                    GroupNorm::L2 => {
+                        self.group_gram_into(&[dim], None, &mut cand);
+                        match cached {
+                            Some(cur) => cur,
+                            None => self.loglik_combo(base_ref, None, &cand, kg_minus + 1),
+                        }
+                    }
+                };
+                self.remember(key, ll);
+                if offer(empty, ll + new_prior, ll, noise[labels.len()])
+                    && self.norm == GroupNorm::L2
+                {
+                    std::mem::swap(&mut cand, &mut best_gram);
+                }
             }
         }
         self.buf_base = base;
@@ -766,41 +861,119 @@ impl State {
                 let mut walk = Self::take_buf(&mut self.buf_a, &mut self.pool, n);
                 let mut best_cache = Self::take_buf(&mut self.buf_b, &mut self.pool, n);
                 self.fill_cache(dim, 1, &mut step);
-                for (i, c) in (lo..=hi).enumerate() {
-                    if i == 0 {
-                        self.fill_cache(dim, c, &mut walk);
-                    } else {
-                        for cc in 0..n {
-                            let s = &step.col_as_slice(cc)[cc..];
-                            let w = &mut walk.col_as_slice_mut(cc)[cc..];
-                            for r in 0..w.len() {
-                                w[r] *= s[r];
+                let width = self.par_width();
+                if width > 1 {
+                    // Parallel path (§3.11): the walk stays sequential; each candidate the
+                    // memo cannot answer gets its covariance written into a slot by the
+                    // sequential arithmetic, the slots are factored together at the end of the
+                    // window (one rayon job each), and the candidates are stored and offered in
+                    // window order as soon as all before them are scored. The winner's `E_dim`
+                    // is copied from the walk when it is the current candidate, else re-walked
+                    // (the same products in the same order): the chain is the sequential one
+                    // bit for bit.
+                    let cands: Vec<u32> = (lo..=hi).collect();
+                    let last = cands.len() - 1;
+                    self.ensure_slots(cands.len());
+                    let mut keys: Vec<ConfigKey> = Vec::with_capacity(cands.len());
+                    let mut lls: Vec<Option<f64>> = Vec::with_capacity(cands.len());
+                    let mut queued: Vec<usize> = Vec::with_capacity(cands.len());
+                    let (mut next, mut in_cache) = (0usize, false);
+                    for (i, &c) in cands.iter().enumerate() {
+                        if i == 0 {
+                            self.fill_cache(dim, c, &mut walk);
+                        } else {
+                            walk_step(&mut walk, &step);
+                        }
+                        let key = self.key_with(None, Some((dim, c)));
+                        let cached = match self.cur_ll {
+                            Some(cur) if c == kd => Some(cur),
+                            _ => self.recall(&key),
+                        };
+                        keys.push(key);
+                        lls.push(cached);
+                        match cached {
+                            Some(_cur) => {
+                                #[cfg(debug_assertions)]
+                                check_cached(
+                                    _cur,
+                                    self.uncounted(|s| {
+                                        s.loglik_times(&base, rest_gram.as_ref(), &walk, kg)
+                                    }),
+                                );
+                            }
+                            None => {
+                                let slot = &mut self.slots[queued.len()];
+                                fill_times(slot, self.noise, &base, rest_gram.as_ref(), &walk, kg);
+                                queued.push(i);
+                            }
+                        }
+                        if i == last {
+                            self.flush_slots(&mut queued, &mut lls);
+                        }
+                        if queued.is_empty() {
+                            while next <= i {
+                                let ll = lls[next].expect("scored");
+                                self.remember(std::mem::take(&mut keys[next]), ll);
+                                let w = ll + prior(cands[next]);
+                                if w.is_finite() {
+                                    let s = w + noise[next];
+                                    if best.is_none_or(|(_, b, _)| s > b) {
+                                        best = Some((cands[next], s, ll));
+                                        in_cache = next == i;
+                                        if in_cache {
+                                            copy_lower(&mut best_cache, &walk);
+                                        }
+                                    }
+                                }
+                                next += 1;
                             }
                         }
                     }
-                    let key = self.key_with(None, Some((dim, c)));
-                    let cached = match self.cur_ll {
-                        Some(cur) if c == kd => Some(cur),
-                        _ => self.recall(&key),
-                    };
-                    let ll = match cached {
-                        Some(cur) => {
-                            #[cfg(debug_assertions)]
-                            check_cached(
-                                cur,
-                                self.loglik_times(&base, rest_gram.as_ref(), &walk, kg),
-                            );
-                            cur
+                    if let Some((cw, _, _)) = best.filter(|_| !in_cache) {
+                        self.fill_cache(dim, lo, &mut best_cache);
+                        for _ in lo..cw {
+                            walk_step(&mut best_cache, &step);
                         }
-                        None => self.loglik_times(&base, rest_gram.as_ref(), &walk, kg),
-                    };
-                    self.remember(key, ll);
-                    let w = ll + prior(c);
-                    if w.is_finite() {
-                        let s = w + noise[i];
-                        if best.is_none_or(|(_, b, _)| s > b) {
-                            best = Some((c, s, ll));
-                            copy_lower(&mut best_cache, &walk);
+                    }
+                } else {
+                    for (i, c) in (lo..=hi).enumerate() {
+                        if i == 0 {
+                            self.fill_cache(dim, c, &mut walk);
+                        } else {
+                            for cc in 0..n {
+                                let s = &step.col_as_slice(cc)[cc..];
+                                let w = &mut walk.col_as_slice_mut(cc)[cc..];
+                                for r in 0..w.len() {
+                                    w[r] *= s[r];
+                                }
+                            }
+                        }
+                        let key = self.key_with(None, Some((dim, c)));
+                        let cached = match self.cur_ll {
+                            Some(cur) if c == kd => Some(cur),
+                            _ => self.recall(&key),
+                        };
+                        let ll = match cached {
+                            Some(cur) => {
+                                #[cfg(debug_assertions)]
+                                check_cached(
+                                    cur,
+                                    self.uncounted(|s| {
+                                        s.loglik_times(&base, rest_gram.as_ref(), &walk, kg)
+                                    }),
+                                );
+                                cur
+                            }
+                            None => self.loglik_times(&base, rest_gram.as_ref(), &walk, kg),
+                        };
+                        self.remember(key, ll);
+                        let w = ll + prior(c);
+                        if w.is_finite() {
+                            let s = w + noise[i];
+                            if best.is_none_or(|(_, b, _)| s > b) {
+                                best = Some((c, s, ll));
+                                copy_lower(&mut best_cache, &walk);
+                            }
                         }
                     }
                 }
@@ -835,7 +1008,10 @@ impl State {
                             #[cfg(debug_assertions)]
                             {
                                 let cur_gram = self.grams[g].take().expect("group Gram");
-                                check_cached(cur, self.loglik_combo(&base, None, &cur_gram, kg));
+                                check_cached(
+                                    cur,
+                                    self.uncounted(|s| s.loglik_combo(&base, None, &cur_gram, kg)),
+                                );
                                 self.grams[g] = Some(cur_gram);
                             }
                             (cur, false)
@@ -850,7 +1026,10 @@ impl State {
                             let ll = match self.recall(&key) {
                                 Some(cur) => {
                                     #[cfg(debug_assertions)]
-                                    check_cached(cur, self.loglik_combo(&base, None, &cand, kg));
+                                    check_cached(
+                                        cur,
+                                        self.uncounted(|s| s.loglik_combo(&base, None, &cand, kg)),
+                                    );
                                     cur
                                 }
                                 None => self.loglik_combo(&base, None, &cand, kg),
@@ -943,6 +1122,155 @@ fn add_lower(dst: &mut Mat<f64>, src: &Mat<f64>) {
     }
 }
 
+/// Leaf size from which the candidates of one step are scored in parallel (ch. 8 §3.11:
+/// one Cholesky of an `n × n` Gram per candidate, which dominates a step from a few hundred
+/// points on; below, a step is too short to share).
+pub const PAR_CANDIDATES_MIN_N: usize = 256;
+
+/// `n³/3`: the flops of one Cholesky factorisation of an `n × n` matrix.
+pub fn chol_flops(n: usize) -> f64 {
+    let n = n as f64;
+    n * n * n / 3.0
+}
+
+/// One candidate's buffers: its covariance and then its factor (packed column-major `n × n`,
+/// [`PackedCholesky`] layout), the factoriser and the solve's right-hand side.
+struct Slot {
+    work: Vec<f64>,
+    rhs: Vec<f64>,
+    chol: PackedCholesky,
+}
+
+impl Slot {
+    fn new(n: usize) -> Self {
+        let chol = PackedCholesky::new(n);
+        Self {
+            work: chol.buffer(),
+            rhs: vec![0.0; n],
+            chol,
+        }
+    }
+
+    /// `log p(y)` (§1.1) of the covariance in `work`'s lower triangle (−∞ when it is not
+    /// positive definite); `work` then holds its factor.
+    fn loglik(&mut self, ys: &[f64]) -> f64 {
+        if !self.chol.factor(&mut self.work) {
+            return f64::NEG_INFINITY;
+        }
+        self.chol.loglik(&self.work, ys, &mut self.rhs)
+    }
+}
+
+/// Writes the lower triangle of `work` column by column: `col(c, 1/kg, w)` fills column `c`'s
+/// entries from the diagonal down (`w[0]` is the diagonal), then `σ²` is added to the
+/// diagonal. The `fill_*` helpers below are its column bodies, shared by the sequential and
+/// the parallel candidate paths so that both do the same arithmetic.
+fn fill_lower(
+    slot: &mut Slot,
+    noise: f64,
+    n: usize,
+    kg: usize,
+    mut col: impl FnMut(usize, f64, &mut [f64]),
+) {
+    let inv = 1.0 / kg as f64;
+    let ld = slot.chol.ld();
+    for c in 0..n {
+        let w = &mut slot.work[c * ld + c..c * ld + n];
+        col(c, inv, w);
+        w[0] += noise;
+    }
+}
+
+/// `work = sum/kg + σ² I` (lower triangle).
+fn fill_scaled(slot: &mut Slot, noise: f64, sum: &Mat<f64>, kg: usize) {
+    fill_lower(slot, noise, sum.nrows(), kg, |c, inv, w| {
+        for (w, &s) in w.iter_mut().zip(&sum.col_as_slice(c)[c..]) {
+            *w = s * inv;
+        }
+    });
+}
+
+/// `work = (base − minus + plus)/kg + σ² I` (lower triangle; no `minus`: `base + plus`).
+fn fill_combo(
+    slot: &mut Slot,
+    noise: f64,
+    base: &Mat<f64>,
+    minus: Option<&Mat<f64>>,
+    plus: &Mat<f64>,
+    kg: usize,
+) {
+    fill_lower(slot, noise, base.nrows(), kg, |c, inv, w| {
+        let (b, p) = (&base.col_as_slice(c)[c..], &plus.col_as_slice(c)[c..]);
+        match minus {
+            Some(m) => {
+                let m = &m.col_as_slice(c)[c..];
+                for i in 0..w.len() {
+                    w[i] = (b[i] - m[i] + p[i]) * inv;
+                }
+            }
+            None => {
+                for i in 0..w.len() {
+                    w[i] = (b[i] + p[i]) * inv;
+                }
+            }
+        }
+    });
+}
+
+/// `work = (base − g + g ⊙ e)/kg + σ² I` (lower triangle): a dimension with cache `e` moved
+/// into the group with Gram `g` (L1).
+fn fill_moved(slot: &mut Slot, noise: f64, base: &Mat<f64>, g: &Mat<f64>, e: &Mat<f64>, kg: usize) {
+    fill_lower(slot, noise, base.nrows(), kg, |c, inv, w| {
+        let (b, gc, ec) = (
+            &base.col_as_slice(c)[c..],
+            &g.col_as_slice(c)[c..],
+            &e.col_as_slice(c)[c..],
+        );
+        for i in 0..w.len() {
+            w[i] = (b[i] - gc[i] + gc[i] * ec[i]) * inv;
+        }
+    });
+}
+
+/// `work = (base + rest ⊙ e)/kg + σ² I` (lower triangle; no `rest`: `base + e`).
+fn fill_times(
+    slot: &mut Slot,
+    noise: f64,
+    base: &Mat<f64>,
+    rest: Option<&Mat<f64>>,
+    e: &Mat<f64>,
+    kg: usize,
+) {
+    fill_lower(slot, noise, base.nrows(), kg, |c, inv, w| {
+        let (b, ec) = (&base.col_as_slice(c)[c..], &e.col_as_slice(c)[c..]);
+        match rest {
+            Some(r) => {
+                let r = &r.col_as_slice(c)[c..];
+                for i in 0..w.len() {
+                    w[i] = (b[i] + r[i] * ec[i]) * inv;
+                }
+            }
+            None => {
+                for i in 0..w.len() {
+                    w[i] = (b[i] + ec[i]) * inv;
+                }
+            }
+        }
+    });
+}
+
+/// `w[r] *= s[r]` on the lower triangles: one step `E(c+1) = E(c) ⊙ exp(−|Δ|)` of the k
+/// step's walk.
+fn walk_step(walk: &mut Mat<f64>, step: &Mat<f64>) {
+    for cc in 0..walk.nrows() {
+        let s = &step.col_as_slice(cc)[cc..];
+        let w = &mut walk.col_as_slice_mut(cc)[cc..];
+        for r in 0..w.len() {
+            w[r] *= s[r];
+        }
+    }
+}
+
 /// What [`leaf_gibbs`] returns: the chain's final `(z, k)` (§9 item 24) and the GP fitted
 /// with it.
 #[derive(Debug, Clone)]
@@ -956,6 +1284,9 @@ pub struct LeafFit {
     pub k_layers: Option<Vec<u32>>,
     /// The leaf GP at `(z, k)`.
     pub gp: LeafGp,
+    /// `Σ n³/3` over the Cholesky factorisations the chain and the final fit did (memo hits
+    /// excluded; ch. 8 §3.4 "Speed"); 0 for the tile back-ends (not counted).
+    pub chol_flops: f64,
 }
 
 /// Runs `cfg.gibbs_sweeps` sweeps of the joint `(z, k)` sampler (ch. 8 §3.4) on the leaf data
@@ -987,14 +1318,19 @@ pub fn leaf_gibbs(
                     .into(),
             })
         }
-        LeafKernel::ExactLaplace => leaf_gibbs_laplace(x, d, y, z0, k0, cfg, rng),
+        LeafKernel::ExactLaplace => {
+            leaf_gibbs_laplace(x, d, y, z0, k0, cfg, rng, PAR_CANDIDATES_MIN_N)
+        }
         LeafKernel::TileCoding | LeafKernel::MondrianGrid => {
             crate::tile::tile_leaf_gibbs(x, d, y, z0, k0, cfg, rng)
         }
     }
 }
 
-/// [`leaf_gibbs`] of the exact Laplace back-end (Gram caches of §3.4 "Speed").
+/// [`leaf_gibbs`] of the exact Laplace back-end (Gram caches of §3.4 "Speed"), scoring the
+/// candidates of a step in parallel from `par_min_n` points on ([`PAR_CANDIDATES_MIN_N`];
+/// the tests force either path).
+#[allow(clippy::too_many_arguments)]
 fn leaf_gibbs_laplace(
     x: &[f64],
     d: usize,
@@ -1003,6 +1339,7 @@ fn leaf_gibbs_laplace(
     k0: &[u32],
     cfg: &EboConfig,
     rng: &mut impl Rng,
+    par_min_n: usize,
 ) -> Result<LeafFit> {
     let n = y.len();
     let ModelUnits {
@@ -1012,6 +1349,7 @@ fn leaf_gibbs_laplace(
         scale: y_scale,
     } = model_units(y, cfg.standardize_y, cfg.noise_sd * cfg.noise_sd);
     let mut st = State::new(x, d, ys, noise, z0, k0, cfg);
+    st.par_min_n = par_min_n;
     let mut order: Vec<usize> = (0..d).collect();
     for _ in 0..cfg.gibbs_sweeps {
         for i in (1..d).rev() {
@@ -1039,7 +1377,7 @@ fn leaf_gibbs_laplace(
         &st.ys,
         kernel,
         noise,
-        st.chol.to_mat(&st.work),
+        st.main.chol.to_mat(&st.main.work),
         y_shift,
         y_scale,
     )?;
@@ -1048,6 +1386,7 @@ fn leaf_gibbs_laplace(
         k: st.k,
         k_layers: None,
         gp,
+        chol_flops: st.n_chol as f64 * chol_flops(n),
     })
 }
 

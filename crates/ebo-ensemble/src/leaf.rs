@@ -56,6 +56,11 @@ pub struct LeafResult {
     pub gibbs_secs: f64,
     /// Seconds spent in the acquisition.
     pub acq_secs: f64,
+    /// `Σ n³/3` over the Cholesky factorisations of the Gibbs sampler (memo hits excluded;
+    /// ch. 8 §3.4, exact Laplace back-end; 0 for an empty leaf, a fixed `(z, k)` or a tile
+    /// back-end). Absent in older serialised results: 0.
+    #[serde(default)]
+    pub gibbs_chol_flops: f64,
 }
 
 /// Runs one leaf (§3.1). Deterministic given the task, the configuration and `seed`: its
@@ -79,20 +84,21 @@ pub fn leaf_worker(task: &LeafTask, cfg: &EboConfig, d: usize) -> Result<LeafRes
             k: None,
             gibbs_secs: 0.0,
             acq_secs: 0.0,
+            gibbs_chol_flops: 0.0,
         });
     }
     let t0 = Instant::now();
-    let (gp, z, k) = if cfg.gibbs_sweeps > 0 {
+    let (gp, z, k, gibbs_chol_flops) = if cfg.gibbs_sweeps > 0 {
         let (z0, k0) = if cfg.warm_start {
             (task.z0.clone(), task.k0.clone())
         } else {
             prior_draw(d, cfg, &mut rng)
         };
         let fit = leaf_gibbs(&task.x, d, &task.y, &z0, &k0, cfg, &mut rng)?;
-        (fit.gp, fit.z, fit.k)
+        (fit.gp, fit.z, fit.k, fit.chol_flops)
     } else {
         let gp = fit_leaf_fixed(&task.x, d, &task.y, &task.z0, &task.k0, cfg, &mut rng)?;
-        (gp, task.z0.clone(), task.k0.clone())
+        (gp, task.z0.clone(), task.k0.clone(), 0.0)
     };
     let gibbs_secs = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
@@ -114,5 +120,6 @@ pub fn leaf_worker(task: &LeafTask, cfg: &EboConfig, d: usize) -> Result<LeafRes
         k: Some(k),
         gibbs_secs,
         acq_secs: t1.elapsed().as_secs_f64(),
+        gibbs_chol_flops,
     })
 }

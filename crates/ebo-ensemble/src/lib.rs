@@ -28,6 +28,7 @@ pub mod acquisition;
 pub mod baselines;
 pub mod budget;
 pub mod config;
+pub mod cpu_time;
 pub mod ebo;
 pub mod error;
 pub mod executor;

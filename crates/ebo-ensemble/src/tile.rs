@@ -1052,6 +1052,7 @@ pub(crate) fn tile_leaf_gibbs(
         k: fit.k,
         k_layers: fit.k_layers,
         gp,
+        chol_flops: 0.0,
     })
 }
 

@@ -104,6 +104,70 @@ fn batch_is_identical_for_one_and_two_threads() {
     assert_eq!(batches[0], batches[1]);
 }
 
+/// A leaf above the parallel-candidate threshold (`PAR_CANDIDATES_MIN_N`: one partition cell
+/// of 300 points): one thread scores the Gibbs candidates sequentially, two in parallel
+/// (ch. 8 §3.11), and the batch, the synchronised `(z, k)` and the recorded Cholesky work are
+/// the same. The work is a whole number of `n³/3` factorisations per leaf, at least the final
+/// fit and at most one per candidate the chain scored; an old checkpoint without the fields
+/// still loads.
+#[test]
+fn large_leaf_batch_and_cholesky_work_are_identical_for_one_and_two_threads() {
+    use ebo_ensemble::gibbs::{chol_flops, PAR_CANDIDATES_MIN_N};
+    let obj = Bowl {
+        d: 3,
+        fail_above: None,
+        nan_above: None,
+    };
+    let n = 300;
+    assert!(n >= PAR_CANDIDATES_MIN_N);
+    let cfg = EboConfig {
+        max_leaves: 2,
+        split_threshold: 10_000,
+        ..small_cfg(5)
+    };
+    let mut runs = Vec::new();
+    for threads in [1, 2] {
+        let mut opt = EboOptimizer::for_objective(&obj, cfg.clone()).unwrap();
+        seeded(&mut opt, &obj, n);
+        let b = opt
+            .ask_with(6, &Local::with_threads(threads).unwrap())
+            .unwrap();
+        let t = opt.state().timings.last().unwrap().clone();
+        assert_eq!(t.leaf_sizes, vec![n]);
+        runs.push((
+            b,
+            opt.state().z.clone(),
+            opt.state().k.clone(),
+            t.leaf_chol_flops.clone(),
+        ));
+        assert_eq!(t.gibbs_chol_flops, t.leaf_chol_flops.iter().sum::<f64>());
+        let count = t.leaf_chol_flops[0] / chol_flops(n);
+        assert_eq!(count, count.round(), "whole factorisations");
+        // Candidates per sweep and dimension: at most d labels + one empty, and 2W + 1 rates.
+        let max_count = cfg.gibbs_sweeps * obj.d * (obj.d + 1 + 2 * cfg.k_window as usize + 1) + 1;
+        assert!(
+            count >= 1.0 && count <= max_count as f64,
+            "{count} factorisations"
+        );
+        // The checkpoint of a build without the Cholesky counters still loads.
+        let mut json = serde_json::to_value(opt.state()).unwrap();
+        for t in json["timings"].as_array_mut().unwrap() {
+            let t = t.as_object_mut().unwrap();
+            assert!(
+                t.remove("gibbs_chol_flops").is_some() && t.remove("leaf_chol_flops").is_some()
+            );
+        }
+        let old: ebo_ensemble::EboState = serde_json::from_value(json).unwrap();
+        let last = old.timings.last().unwrap();
+        assert_eq!(
+            (last.gibbs_chol_flops, last.leaf_chol_flops.len()),
+            (0.0, 0)
+        );
+        assert_eq!(old.x, opt.state().x);
+    }
+    assert_eq!(runs[0], runs[1]);
+}
+
 /// A 2-D bowl that never fails, a fresh temporary folder named after `tag` and the checkpoint
 /// path inside it.
 fn checkpoint_case(tag: &str) -> (Bowl, std::path::PathBuf, std::path::PathBuf) {

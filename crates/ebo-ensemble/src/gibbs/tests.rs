@@ -186,3 +186,147 @@ fn memo_keeps_the_chain_and_stores_the_dense_likelihood_of_every_configuration()
         }
     }
 }
+
+/// Runs `f` on a private rayon pool of `threads` threads.
+fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+        .install(f)
+}
+
+/// The parallel candidate scoring of the L1 steps (ch. 8 §3.11) against the sequential path,
+/// step by step on two threads: the same moves, bit-identical stored likelihoods, the same
+/// memo (contents and hit counts), the same Cholesky count and the same random draws, through
+/// repeated steps that the memo partly answers. The L2 steps stay sequential (same chain).
+#[test]
+fn parallel_candidate_steps_are_the_sequential_steps_bit_for_bit() {
+    let d = 5;
+    for (n, seed, norm) in [
+        (40usize, 7u64, GroupNorm::L1),
+        (90, 8, GroupNorm::L1),
+        (60, 9, GroupNorm::L2),
+    ] {
+        let (x, _, cfg, mu) = leaf_case(n, d, seed, norm, 4.0, 0.5);
+        let (z0, k0) = ([0usize, 0, 2, 3, 3], [5u32, 8, 3, 10, 6]);
+        let mut par = State::new(&x, d, mu.ys.clone(), mu.noise_var, &z0, &k0, &cfg);
+        let mut seq = State::new(&x, d, mu.ys.clone(), mu.noise_var, &z0, &k0, &cfg);
+        par.par_min_n = 0;
+        seq.par_min_n = usize::MAX;
+        let mut rng_p = ChaCha8Rng::seed_from_u64(300 + seed);
+        let mut rng_s = ChaCha8Rng::seed_from_u64(300 + seed);
+        let (mut moves, mut steps) = (0, 0);
+        on_threads(2, || {
+            assert_eq!(par.par_width(), 2);
+            assert_eq!(seq.par_width(), 1);
+            for sweep in 0..6 {
+                for dim in [sweep % d, 4, 0, 2, 1, 3] {
+                    for step in ["z", "k", "k", "z"] {
+                        let before = (par.z.clone(), par.k.clone());
+                        if step == "z" {
+                            par.step_z(dim, &cfg, &mut rng_p).unwrap();
+                            seq.step_z(dim, &cfg, &mut rng_s).unwrap();
+                        } else {
+                            par.step_k(dim, &cfg, &mut rng_p).unwrap();
+                            seq.step_k(dim, &cfg, &mut rng_s).unwrap();
+                        }
+                        let what = format!("{norm:?} n={n} sweep {sweep} {step}_{dim}");
+                        assert_eq!((&par.z, &par.k), (&seq.z, &seq.k), "{what}");
+                        let (lp, ls) = (par.cur_ll.unwrap(), seq.cur_ll.unwrap());
+                        assert_eq!(lp.to_bits(), ls.to_bits(), "{what}: {lp} vs {ls}");
+                        steps += 1;
+                        moves += usize::from(before != (par.z.clone(), par.k.clone()));
+                    }
+                }
+            }
+        });
+        assert_eq!(rng_p.next_u64(), rng_s.next_u64(), "same random draws");
+        assert!(
+            moves >= 5,
+            "{norm:?} n={n}: only {moves} of {steps} steps moved"
+        );
+        assert_eq!(par.memo_stats, seq.memo_stats);
+        assert!(par.memo_stats.1 > 0, "the memo answered some candidates");
+        assert_eq!(par.memo.len(), seq.memo.len());
+        for (key, v) in &seq.memo {
+            assert_eq!(par.memo[key].to_bits(), v.to_bits(), "memo {key:?}");
+        }
+        assert_eq!(par.n_chol, seq.n_chol);
+        // One Cholesky per candidate the memo could not answer (the current state's reused
+        // likelihood and the memo hits cost none).
+        let misses = seq.memo_stats.0 - seq.memo_stats.1;
+        assert!(misses > 0);
+        assert_eq!(seq.n_chol, misses);
+        // The groups' Grams the parallel chain kept are the sequential chain's.
+        for (gp, gs) in par.grams.iter().zip(&seq.grams) {
+            assert_eq!(gp.is_some(), gs.is_some());
+            if let (Some(a), Some(b)) = (gp, gs) {
+                for c in 0..n {
+                    assert_eq!(&a.col_as_slice(c)[c..], &b.col_as_slice(c)[c..]);
+                }
+            }
+        }
+        for dd in 0..d {
+            for c in 0..n {
+                assert_eq!(
+                    &par.cache[dd].col_as_slice(c)[c..],
+                    &seq.cache[dd].col_as_slice(c)[c..],
+                    "cache of dim {dd}"
+                );
+            }
+        }
+    }
+}
+
+/// The whole leaf sampler (ch. 8 §3.4) with the candidates scored in parallel (forced, or by
+/// the default threshold on leaves below and above it) against the sequential sampler, on 1
+/// and 2 threads: the same final `(z, k)`, bit-identical evidence of the fitted GP and
+/// predictions, the same Cholesky work.
+#[test]
+fn leaf_gibbs_is_the_same_chain_on_any_thread_count_and_leaf_size() {
+    let d = 5;
+    for (n, seed) in [(50usize, 11u64), (PAR_CANDIDATES_MIN_N + 14, 12)] {
+        let (x, y, cfg0, _) = leaf_case(n, d, seed, GroupNorm::L1, 5.0, 1.0);
+        let cfg = EboConfig {
+            gibbs_sweeps: 2,
+            ..cfg0
+        };
+        let (z0, k0) = ([0usize, 1, 1, 3, 4], [6u32, 4, 9, 3, 12]);
+        let run = |par_min_n: usize, threads: usize| {
+            on_threads(threads, || {
+                let mut rng = ChaCha8Rng::seed_from_u64(400 + seed);
+                let fit =
+                    leaf_gibbs_laplace(&x, d, &y, &z0, &k0, &cfg, &mut rng, par_min_n).unwrap();
+                let probe: Vec<f64> = (0..d).map(|j| 0.1 + 0.15 * j as f64).collect();
+                (
+                    fit.z,
+                    fit.k,
+                    fit.gp.loglik().to_bits(),
+                    fit.gp.eta(&probe, 2.0).to_bits(),
+                    fit.chol_flops,
+                    rng.next_u64(),
+                )
+            })
+        };
+        let reference = run(usize::MAX, 1);
+        assert!(reference.4 >= chol_flops(n), "at least the final fit");
+        for (par_min_n, threads) in [(0, 2), (0, 1), (usize::MAX, 2), (PAR_CANDIDATES_MIN_N, 2)] {
+            assert_eq!(
+                run(par_min_n, threads),
+                reference,
+                "n={n} par_min_n={par_min_n} threads={threads}"
+            );
+        }
+        // The public entry (default threshold) too.
+        let public = on_threads(2, || {
+            let mut rng = ChaCha8Rng::seed_from_u64(400 + seed);
+            leaf_gibbs(&x, d, &y, &z0, &k0, &cfg, &mut rng).unwrap()
+        });
+        assert_eq!(
+            (public.z, public.k),
+            (reference.0.clone(), reference.1.clone())
+        );
+        assert_eq!(public.gp.loglik().to_bits(), reference.2);
+    }
+}
