@@ -2,7 +2,8 @@
 //! stage, for instruction counts under callgrind:
 //! `cargo run --release -p bo-acquisition --example e1_selection -- K [n_obs] [m] [reps]`
 //! (`K` = 100 or 1; defaults 30 observations, 1000 candidates, 3 repetitions), e.g.
-//! `valgrind --tool=callgrind target/release/examples/e1_selection 100` and
+//! `RAYON_NUM_THREADS=1 valgrind --tool=callgrind target/release/examples/e1_selection 100`
+//! (one pool thread: every stage's work on the stage's own stack) and
 //! `callgrind_annotate --inclusive=yes callgrind.out.* | grep stage_`.
 //!
 //! The problem is E1's (3-D, SE s² = 5, ℓ = 0.0625, noise 0.01², H-fixed with the true
@@ -17,15 +18,16 @@
 
 mod support;
 
-use bo_acquisition::acquisition::{mes, Acquisition, Ensemble, Marginalised, MesScore};
+use bo_acquisition::acquisition::{mes, Ensemble, Marginalised, MesScore};
 use bo_acquisition::max_value::MeanFieldCdf;
-use bo_acquisition::optimize::{maximize_from_candidates, uniform_points};
-use bo_acquisition::{BoConfig, BoOptimizer, HyperRegime, Method, ProblemSpec};
+use bo_acquisition::optimize::uniform_points;
+use bo_acquisition::{BoConfig, BoOptimizer, Method, ProblemSpec};
 use faer::{Mat, MatRef};
-use gp_core::{ExactGp, FitOptions, SeArd, Surrogate};
+use gp_core::Surrogate;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use std::sync::atomic::{AtomicUsize, Ordering::Relaxed};
+use std::sync::atomic::Ordering::Relaxed;
+use support::{e1_config, stage_100_grads, stage_ask, stage_fit, stage_lbfgs, Counting};
 
 /// `f(x) = √(2s²/F) Σ_f cos(ω_f·x + b_f)`, `ω_f ~ N(0, I/ℓ²)`, `b_f ~ U(0, 2π)`: a draw from
 /// (an F-feature approximation of) the E1 GP prior.
@@ -68,55 +70,6 @@ impl RandomFunction {
     }
 }
 
-/// Counts `value_grad` (and `value`) calls of the wrapped acquisition.
-struct Counting<'a, A: Acquisition> {
-    inner: &'a A,
-    grads: AtomicUsize,
-    values: AtomicUsize,
-}
-
-impl<A: Acquisition> Acquisition for Counting<'_, A> {
-    fn dim(&self) -> usize {
-        self.inner.dim()
-    }
-    fn value(&self, x: &[f64]) -> bo_acquisition::error::Result<f64> {
-        self.values.fetch_add(1, Relaxed);
-        self.inner.value(x)
-    }
-    fn value_grad(&self, x: &[f64], grad: &mut [f64]) -> bo_acquisition::error::Result<f64> {
-        self.grads.fetch_add(1, Relaxed);
-        self.inner.value_grad(x, grad)
-    }
-}
-
-fn config(k: usize, m: usize) -> BoConfig {
-    let mut cfg = BoConfig::new(Method::MesGumbel { k }, 3);
-    cfg.kernel = SeArd::isotropic(5.0, 0.0625, 3).expect("kernel");
-    cfg.noise_var = 1e-4;
-    cfg.regime = HyperRegime::Fixed;
-    cfg.n_init = 1;
-    cfg.n_candidates = m;
-    cfg.optimizer.n_random = m;
-    cfg
-}
-
-#[inline(never)]
-fn stage_ask(opt: &BoOptimizer) -> Vec<f64> {
-    opt.clone().ask().expect("ask")
-}
-
-#[inline(never)]
-fn stage_fit(cfg: &BoConfig, x: MatRef<'_, f64>, y: &[f64]) -> ExactGp<SeArd> {
-    ExactGp::fit(
-        cfg.kernel.clone(),
-        x,
-        y,
-        cfg.noise_var,
-        FitOptions::default(),
-    )
-    .expect("fit")
-}
-
 #[inline(never)]
 fn stage_predict(ens: &Ensemble<'_>, cands: MatRef<'_, f64>) -> MeanFieldCdf {
     MeanFieldCdf::from_member(ens, 0, cands).expect("cdf")
@@ -139,29 +92,16 @@ fn stage_scoring(
     acq.values_top_from_moments(moments, top).expect("top")
 }
 
-#[inline(never)]
-fn stage_lbfgs<A: Acquisition>(
-    acq: &Counting<'_, A>,
-    cfg: &BoConfig,
-    cands: MatRef<'_, f64>,
-    values: &[f64],
-) -> bo_acquisition::Maximum {
-    let unit = vec![(0.0, 1.0); 3];
-    maximize_from_candidates(acq, &unit, cands, values, &cfg.optimizer).expect("max")
-}
-
-/// 100 `value_grad` calls at one point (the cost per L-BFGS evaluation).
-#[inline(never)]
-fn stage_100_grads<A: Acquisition>(acq: &A, x: &[f64]) -> f64 {
-    let mut g = vec![0.0; 3];
-    let mut s = 0.0;
-    for _ in 0..100 {
-        s += acq.value_grad(x, &mut g).expect("grad");
-    }
-    s + g[0]
-}
-
 fn main() {
+    // Everything on the pool's threads (RAYON_NUM_THREADS of them): with one thread, nested
+    // parallel loops run inline, so callgrind's inclusive counts per stage are complete.
+    rayon::ThreadPoolBuilder::new()
+        .build()
+        .expect("thread pool")
+        .install(run);
+}
+
+fn run() {
     let args: Vec<usize> = std::env::args()
         .skip(1)
         .map(|a| a.parse().expect("numeric arguments: K [n_obs] [m] [reps]"))
@@ -176,7 +116,7 @@ fn main() {
         .map(|_| (0..3).map(|_| prng.random()).collect())
         .collect();
     let y: Vec<f64> = pts.iter().map(|p| f.eval(p)).collect();
-    let cfg = config(k, m);
+    let cfg = e1_config(Method::MesGumbel { k }, m);
 
     // The whole selection through the loop's public path.
     let spec = ProblemSpec {
@@ -215,11 +155,7 @@ fn main() {
         let acq = mes(ens, vec![samples]).expect("mes");
         let top = cfg.optimizer.n_local_starts.max(1);
         let vals = stage_scoring(&acq, &moments, top);
-        let counting = Counting {
-            inner: &acq,
-            grads: AtomicUsize::new(0),
-            values: AtomicUsize::new(0),
-        };
+        let counting = Counting::new(&acq);
         let b = stage_lbfgs(&counting, &cfg, cands.as_ref(), &vals);
         grads = counting.grads.load(Relaxed);
         values = counting.values.load(Relaxed);

@@ -234,35 +234,111 @@ impl PairTable {
 /// Samples per block of the batched MES sums (the length of their stack buffers).
 const BLOCK: usize = 64;
 
-/// `Σ_j fast_mes_g((y_j − μ) · s)` over `ys`, summed left to right from `−0.0` exactly as
-/// `ys.iter().map(..).sum()` (so bit for bit the scalar sum of [`super::MesScore`]'s value,
-/// ch. 6 §2.5), with the table evaluations four samples at a time where the CPU has AVX2.
-pub(crate) fn mes_g_sum(ys: &[f64], mean: f64, inv_sd: f64) -> f64 {
-    let mut total = -0.0;
-    if let Some((&y0, rest)) = ys.split_first() {
-        if rest.iter().all(|y| y.to_bits() == y0.to_bits()) {
-            // All samples equal (the degenerate Gumbel fit of §2.6(c), step 1): one
-            // evaluation, the same additions.
-            let g = super::scores::fast_mes_g((y0 - mean) * inv_sd);
-            for _ in ys {
-                total += g;
-            }
-            return total;
+/// Most samples that the sorted path of the batched sums handles (stack buffers); more take
+/// the blocked path.
+const MAX_SORTED: usize = 256;
+
+/// The evaluation order of one max-value sample set `Y*` for the batched `K`-sums
+/// ([`mes_g_sum`], [`mes_score_sums`]; ch. 6 §2.5), prepared once per set (the same `Y*` serves
+/// every candidate and L-BFGS step of a selection): the samples in increasing order (so that
+/// four neighbours mostly share a table cell) with each sample's position in that order, and
+/// whether all samples have the same bits (the degenerate Gumbel fit of §2.6(c), step 1).
+/// Any order gives the same sums bit for bit (they add the terms in sample order); this one
+/// is only faster.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct SampleOrder {
+    /// The samples in increasing order (`total_cmp`); empty above [`MAX_SORTED`] samples.
+    sorted: Vec<f64>,
+    /// `rank[j]`: the position of sample `j` in `sorted` (`sorted[rank[j]] = ys[j]`).
+    rank: Vec<u32>,
+    /// All samples have the same bits (and there is at least one).
+    all_equal: bool,
+}
+
+impl SampleOrder {
+    /// The order of `ys` (one sort).
+    pub(crate) fn new(ys: &[f64]) -> Self {
+        let all_equal = ys
+            .split_first()
+            .is_some_and(|(&y0, rest)| rest.iter().all(|y| y.to_bits() == y0.to_bits()));
+        let n = ys.len();
+        if n > MAX_SORTED {
+            return Self {
+                sorted: Vec::new(),
+                rank: Vec::new(),
+                all_equal,
+            };
+        }
+        let mut perm: Vec<u32> = (0..n as u32).collect();
+        perm.sort_by(|&a, &b| ys[a as usize].total_cmp(&ys[b as usize]));
+        let mut rank = vec![0u32; n];
+        for (i, &p) in perm.iter().enumerate() {
+            rank[p as usize] = i as u32;
+        }
+        let sorted = perm.iter().map(|&p| ys[p as usize]).collect();
+        Self {
+            sorted,
+            rank,
+            all_equal,
         }
     }
-    let sorted = with_sorted(ys, |sorted, rank| {
+
+    /// Whether this is the order of `ys` (same length; every `sorted[rank[j]]` has the bits of
+    /// `ys[j]`), for debug assertions.
+    pub(crate) fn is_order_of(&self, ys: &[f64]) -> bool {
+        let equal = ys
+            .split_first()
+            .is_some_and(|(&y0, rest)| rest.iter().all(|y| y.to_bits() == y0.to_bits()));
+        if equal != self.all_equal {
+            return false;
+        }
+        if ys.len() > MAX_SORTED {
+            return self.sorted.is_empty() && self.rank.is_empty();
+        }
+        self.rank.len() == ys.len()
+            && self.sorted.len() == ys.len()
+            && ys.iter().zip(&self.rank).all(|(y, &r)| {
+                self.sorted
+                    .get(r as usize)
+                    .is_some_and(|s| s.to_bits() == y.to_bits())
+            })
+            && self
+                .sorted
+                .windows(2)
+                .all(|w| w[0].total_cmp(&w[1]).is_le())
+    }
+
+    /// `(sorted, rank)` on the sorted path, `None` above [`MAX_SORTED`] samples.
+    fn sorted_path(&self) -> Option<(&[f64], &[u32])> {
+        (!self.sorted.is_empty()).then_some((self.sorted.as_slice(), self.rank.as_slice()))
+    }
+}
+
+/// `Σ_j fast_mes_g((y_j − μ) · s)` over `ys`, summed left to right from `−0.0` exactly as
+/// `ys.iter().map(..).sum()` (so bit for bit the scalar sum of [`super::MesScore`]'s value,
+/// ch. 6 §2.5), with the table evaluations four samples at a time where the CPU has AVX2;
+/// `order` = [`SampleOrder::new`]`(ys)`, prepared once per sample set.
+pub(crate) fn mes_g_sum(ys: &[f64], order: &SampleOrder, mean: f64, inv_sd: f64) -> f64 {
+    debug_assert!(order.is_order_of(ys));
+    let mut total = -0.0;
+    if order.all_equal {
+        // All samples equal (the degenerate Gumbel fit of §2.6(c), step 1): one
+        // evaluation, the same additions.
+        let g = super::scores::fast_mes_g((ys[0] - mean) * inv_sd);
+        for _ in ys {
+            total += g;
+        }
+        return total;
+    }
+    if let Some((sorted, rank)) = order.sorted_path() {
         // Evaluated in increasing order of y (so four neighbours mostly share a table cell),
         // summed in sample order.
         let mut out = [0.0; MAX_SORTED];
         let out = &mut out[..sorted.len()];
         fill_g(sorted, mean, inv_sd, out);
-        let mut total = -0.0;
         for &r in rank {
             total += out[r as usize];
         }
-        total
-    });
-    if let Some(total) = sorted {
         return total;
     }
     let mut buf = [0.0; BLOCK];
@@ -279,25 +355,28 @@ pub(crate) fn mes_g_sum(ys: &[f64], mean: f64, inv_sd: f64) -> f64 {
 /// The three sums of [`super::MesScore`]'s score (ch. 6 §2.5) before the division by `K`:
 /// with `γ_j = (y_j − μ)/σ` and `(g, g') = fast_mes_g_and_prime(γ_j)`, `Σ g`, `−Σ g'/σ` and
 /// `−Σ g'γ_j/σ`, accumulated left to right from `0` exactly as the scalar loop (bit for bit),
-/// the table evaluations and divisions four samples at a time where the CPU has AVX2.
-pub(crate) fn mes_score_sums(ys: &[f64], mean: f64, sd: f64) -> (f64, f64, f64) {
-    let sorted = with_sorted(ys, |sorted, rank| {
+/// the table evaluations and divisions four samples at a time where the CPU has AVX2;
+/// `order` = [`SampleOrder::new`]`(ys)`.
+pub(crate) fn mes_score_sums(
+    ys: &[f64],
+    order: &SampleOrder,
+    mean: f64,
+    sd: f64,
+) -> (f64, f64, f64) {
+    debug_assert!(order.is_order_of(ys));
+    let (mut value, mut d_mean, mut d_sd) = (0.0, 0.0, 0.0);
+    if let Some((sorted, rank)) = order.sorted_path() {
         let n = sorted.len();
         let (mut g, mut a, mut b) = ([0.0; MAX_SORTED], [0.0; MAX_SORTED], [0.0; MAX_SORTED]);
         fill_score(sorted, mean, sd, &mut g[..n], &mut a[..n], &mut b[..n]);
-        let (mut value, mut d_mean, mut d_sd) = (0.0, 0.0, 0.0);
         for &r in rank {
             let r = r as usize;
             value += g[r];
             d_mean -= a[r];
             d_sd -= b[r];
         }
-        (value, d_mean, d_sd)
-    });
-    if let Some(sums) = sorted {
-        return sums;
+        return (value, d_mean, d_sd);
     }
-    let (mut value, mut d_mean, mut d_sd) = (0.0, 0.0, 0.0);
     let mut g = [0.0; BLOCK];
     let mut a = [0.0; BLOCK];
     let mut b = [0.0; BLOCK];
@@ -311,67 +390,6 @@ pub(crate) fn mes_score_sums(ys: &[f64], mean: f64, sd: f64) -> (f64, f64, f64) 
         }
     }
     (value, d_mean, d_sd)
-}
-
-/// Most samples that [`with_sorted`] handles (stack buffers); more take the blocked path.
-const MAX_SORTED: usize = 256;
-
-/// The last sample set's sorting permutation, per thread: `(address, length, perm)` with
-/// `perm[i]` the sample index of the `i`-th smallest.
-struct SortCache {
-    key: (usize, usize),
-    perm: Vec<u32>,
-    rank: Vec<u32>,
-}
-
-thread_local! {
-    static SORT_CACHE: std::cell::RefCell<SortCache> = const {
-        std::cell::RefCell::new(SortCache { key: (0, 0), perm: Vec::new(), rank: Vec::new() })
-    };
-}
-
-/// `f(sorted, rank)` with `sorted` the samples in increasing order and `rank[j]` the position
-/// of sample `j` in it (`sorted[rank[j]] = ys[j]`); `None` for more than [`MAX_SORTED`]
-/// samples. The permutation is cached per thread for the last sample set (the same `ys` for
-/// every candidate and L-BFGS step of one selection) and checked on every use (a stale or
-/// wrong one is recomputed; any permutation would give the same result, only slower, since
-/// the caller sums in sample order).
-fn with_sorted<T>(ys: &[f64], f: impl FnOnce(&[f64], &[u32]) -> T) -> Option<T> {
-    let n = ys.len();
-    if n > MAX_SORTED {
-        return None;
-    }
-    SORT_CACHE.with(|cache| {
-        let mut cache = cache.borrow_mut();
-        let key = (ys.as_ptr() as usize, n);
-        let mut sorted = [0.0; MAX_SORTED];
-        let sorted = &mut sorted[..n];
-        let fill = |cache: &SortCache, sorted: &mut [f64]| -> bool {
-            let mut ok = cache.perm.len() == n;
-            if ok {
-                let mut prev = f64::NEG_INFINITY;
-                for (slot, &p) in sorted.iter_mut().zip(&cache.perm) {
-                    let y = ys[p as usize];
-                    ok &= prev <= y;
-                    (prev, *slot) = (y, y);
-                }
-            }
-            ok
-        };
-        if cache.key != key || !fill(&cache, sorted) {
-            let mut perm: Vec<u32> = (0..n as u32).collect();
-            perm.sort_by(|&a, &b| ys[a as usize].total_cmp(&ys[b as usize]));
-            let mut rank = vec![0u32; n];
-            for (i, &p) in perm.iter().enumerate() {
-                rank[p as usize] = i as u32;
-            }
-            *cache = SortCache { key, perm, rank };
-            for (slot, &p) in sorted.iter_mut().zip(&cache.perm) {
-                *slot = ys[p as usize];
-            }
-        }
-        Some(f(sorted, &cache.rank))
-    })
 }
 
 /// `Σ_x log Ψ((z − μ_x)/σ_x)` over the candidates, summed in order from `−0.0` exactly as

@@ -1,7 +1,9 @@
 //! The per-member rules of PI, EI, GP-UCB, EST and MES (thesis ch. 6 §2.1–2.5) and their
 //! constructors over an [`Ensemble`].
 
-use super::fast_normal::{fill_g_div, mes_g_sum, mes_score_sums, mes_table, mills_table};
+use super::fast_normal::{
+    fill_g_div, mes_g_sum, mes_score_sums, mes_table, mills_table, SampleOrder,
+};
 use super::{Ensemble, Marginalised, Score};
 use crate::error::{ensure, ensure_finite, Result};
 use gp_core::stats::{inv_mills, log_norm_cdf, norm_cdf, norm_pdf, norm_sf};
@@ -72,11 +74,48 @@ impl Score for UcbScore {
     }
 }
 
-/// MES with `K` max-value samples (ch. 6 §2.5): `(1/K) Σ_{y*} g((y* − μ)/σ)`.
+/// MES with `K` max-value samples (ch. 6 §2.5): `(1/K) Σ_{y*} g((y* − μ)/σ)`. The samples
+/// are fixed at construction, together with the order the batched `K`-sums evaluate them in
+/// (sorted once here, not per candidate); serialised as `{"samples": [...]}`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(from = "MesSamples", into = "MesSamples")]
 pub struct MesScore {
-    /// The samples `Y*` of this member (K ≥ 1, finite).
-    pub samples: Vec<f64>,
+    /// The samples `Y*` of this member (K ≥ 1, finite: [`mes`] checks).
+    samples: Vec<f64>,
+    /// Their evaluation order, `SampleOrder::new(&samples)`.
+    order: SampleOrder,
+}
+
+/// The serialised form of [`MesScore`].
+#[derive(Serialize, Deserialize)]
+struct MesSamples {
+    samples: Vec<f64>,
+}
+
+impl From<MesSamples> for MesScore {
+    fn from(s: MesSamples) -> Self {
+        Self::new(s.samples)
+    }
+}
+
+impl From<MesScore> for MesSamples {
+    fn from(s: MesScore) -> Self {
+        Self { samples: s.samples }
+    }
+}
+
+impl MesScore {
+    /// The MES rule of one member with max-value samples `Y*` (ch. 6 §2.5; [`mes`] checks
+    /// that there is at least one and that all are finite).
+    pub fn new(samples: Vec<f64>) -> Self {
+        let order = SampleOrder::new(&samples);
+        Self { samples, order }
+    }
+
+    /// The samples `Y*`, in the order given.
+    pub fn samples(&self) -> &[f64] {
+        &self.samples
+    }
 }
 
 impl Score for MesScore {
@@ -84,7 +123,7 @@ impl Score for MesScore {
     /// partials `−(1/K) Σ g'(γ)/σ` and `−(1/K) Σ g'(γ)γ/σ` (summed in sample order,
     /// [`mes_score_sums`]).
     fn score(&self, mean: f64, sd: f64) -> (f64, f64, f64) {
-        let (value, dgamma_mean, dgamma_sd) = mes_score_sums(&self.samples, mean, sd);
+        let (value, dgamma_mean, dgamma_sd) = mes_score_sums(&self.samples, &self.order, mean, sd);
         let k = self.samples.len() as f64;
         (value / k, dgamma_mean / k, dgamma_sd / k)
     }
@@ -93,7 +132,7 @@ impl Score for MesScore {
     /// ([`mes_g_sum`]).
     fn value(&self, mean: f64, sd: f64) -> f64 {
         let inv_sd = 1.0 / sd;
-        mes_g_sum(&self.samples, mean, inv_sd) / self.samples.len() as f64
+        mes_g_sum(&self.samples, &self.order, mean, inv_sd) / self.samples.len() as f64
     }
 
     /// `g` is decreasing, so the average lies in `[g((y*_max − μ)/σ), g((y*_min − μ)/σ)]`.
@@ -438,9 +477,6 @@ pub fn mes(ensemble: Ensemble<'_>, samples: Vec<Vec<f64>>) -> Result<Marginalise
             ensure_finite("MES max-value sample", v)?;
         }
     }
-    let rules = samples
-        .into_iter()
-        .map(|samples| MesScore { samples })
-        .collect();
+    let rules = samples.into_iter().map(MesScore::new).collect();
     Marginalised::new(ensemble, rules)
 }

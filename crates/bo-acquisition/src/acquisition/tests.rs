@@ -437,9 +437,7 @@ fn mes_refined_bounds_bracket_the_exact_sum_and_shrink_the_gap() {
     let samples: Vec<f64> = (0..100)
         .map(|_| 2.0 - 0.4 * (-rng.random::<f64>().ln()).ln())
         .collect();
-    let rule = MesScore {
-        samples: samples.clone(),
-    };
+    let rule = MesScore::new(samples.clone());
     let prep = rule.refine_prep();
     assert_eq!(prep.len(), 21, "10 bins: 11 edges and 10 counts");
     let coarse_prep = rule.bound_prep();
@@ -460,9 +458,7 @@ fn mes_refined_bounds_bracket_the_exact_sum_and_shrink_the_gap() {
         assert!(hi - lo <= (chi - clo) / 10.0 * (1.0 + 1e-9) + tol, "gap");
     }
     // Fewer than 20 samples: no refined stage.
-    let small = MesScore {
-        samples: vec![1.0; 19],
-    };
+    let small = MesScore::new(vec![1.0; 19]);
     assert!(small
         .refined_bounds(0.0, 1.0, &small.refine_prep())
         .is_none());
@@ -556,9 +552,7 @@ fn batched_mes_bounds_equal_the_pointwise_bounds() {
     // MesScore::add_bounds_many (four candidates at a time) against the trait's default
     // loop over MesScore::bounds, bit for bit, on moments spread over both table tails.
     let mut rng = ChaCha8Rng::seed_from_u64(77);
-    let rule = MesScore {
-        samples: (0..37).map(|_| 1.0 + 3.0 * rng.random::<f64>()).collect(),
-    };
+    let rule = MesScore::new((0..37).map(|_| 1.0 + 3.0 * rng.random::<f64>()).collect());
     struct Pointwise<'a>(&'a MesScore);
     impl Score for Pointwise<'_> {
         fn score(&self, mean: f64, sd: f64) -> (f64, f64, f64) {
@@ -571,9 +565,7 @@ fn batched_mes_bounds_equal_the_pointwise_bounds() {
             self.0.refined_bounds(mean, sd, prep)
         }
     }
-    let wide = MesScore {
-        samples: (0..100).map(|_| 0.5 + 4.0 * rng.random::<f64>()).collect(),
-    };
+    let wide = MesScore::new((0..100).map(|_| 0.5 + 4.0 * rng.random::<f64>()).collect());
     let prep = rule.bound_prep();
     for m in [1usize, 3, 4, 7, 64, 65, 333] {
         let means: Vec<f64> = (0..m).map(|_| 8.0 * rng.random::<f64>() - 4.0).collect();
@@ -600,9 +592,7 @@ fn batched_mes_bounds_equal_the_pointwise_bounds() {
         }
     }
     // No refined stage below K = 20, batched or not.
-    let small = MesScore {
-        samples: vec![1.0; 19],
-    };
+    let small = MesScore::new(vec![1.0; 19]);
     assert!(!small.add_refined_upper_many(&[0.0], &[1.0], &small.refine_prep(), 1.0, &mut [0.0]));
 }
 
@@ -619,10 +609,10 @@ fn mes_neutral_mean_radius_leaves_every_evaluation_unchanged() {
         samples[3] = 2.0;
         samples[7] = -0.5;
         samples[11] = 2f64.powi(-(case + 1));
-        let rule = MesScore { samples };
+        let rule = MesScore::new(samples);
         let radius = rule.neutral_mean_radius();
         let smallest = rule
-            .samples
+            .samples()
             .iter()
             .fold(f64::INFINITY, |a, &y| a.min(y.abs()));
         assert!(
@@ -650,9 +640,7 @@ fn mes_neutral_mean_radius_leaves_every_evaluation_unchanged() {
         }
     }
     // A sample at 0: no radius.
-    let rule = MesScore {
-        samples: vec![0.0, 1.0, 2.0],
-    };
+    let rule = MesScore::new(vec![0.0, 1.0, 2.0]);
     assert_eq!(rule.neutral_mean_radius(), 0.0);
     // Other rules make no claim.
     assert_eq!(EiScore { theta: 1.0 }.neutral_mean_radius(), 0.0);
@@ -701,6 +689,35 @@ fn pruned_scoring_matches_the_exhaustive_top_on_prior_like_candidates() {
                     }
                 }
             }
+        }
+    }
+}
+
+/// `MesScore` keeps its samples in the given order (its sum order) and serialises as
+/// `{"samples": [...]}`; a parsed rule equals the original (its evaluation order rebuilt) and
+/// scores bit for bit alike, against the scalar sum of `fast_mes_g` in sample order.
+#[test]
+fn mes_score_round_trips_through_json_and_sums_in_sample_order() {
+    let mut rng = ChaCha8Rng::seed_from_u64(77);
+    for k in [1usize, 2, 7, 100, 300] {
+        let samples: Vec<f64> = (0..k).map(|_| 1.0 + 3.0 * rng.random::<f64>()).collect();
+        let rule = MesScore::new(samples.clone());
+        assert_eq!(rule.samples(), samples.as_slice());
+        let json = serde_json::to_string(&rule).unwrap();
+        let plain = serde_json::to_string(&serde_json::json!({ "samples": samples })).unwrap();
+        assert_eq!(json, plain);
+        let back: MesScore = serde_json::from_str(&json).unwrap();
+        assert_eq!(back, rule);
+        for _ in 0..20 {
+            let (mean, sd) = (4.0 * rng.random::<f64>(), 0.05 + rng.random::<f64>());
+            let inv_sd = 1.0 / sd;
+            let scalar: f64 = samples
+                .iter()
+                .map(|&y| scores::fast_mes_g((y - mean) * inv_sd))
+                .sum::<f64>()
+                / k as f64;
+            assert_eq!(rule.value(mean, sd).to_bits(), scalar.to_bits(), "K = {k}");
+            assert_eq!(back.score(mean, sd), rule.score(mean, sd));
         }
     }
 }

@@ -63,9 +63,7 @@ fn component_gradients_match_finite_differences() {
                 }),
                 Box::new(ComponentAcquisition {
                     component,
-                    rule: MesScore {
-                        samples: vec![0.3, 1.0],
-                    },
+                    rule: MesScore::new(vec![0.3, 1.0]),
                 }),
             ];
             for acq in &rules {
@@ -207,11 +205,11 @@ fn add_gp_loops_find_the_optimum_of_an_additive_function() {
                         let cdf = component_cdf(&c, cands.as_ref()).unwrap();
                         if method == 1 {
                             let noise = gp.component_noise_var(m).unwrap();
-                            rules.push(MesScore {
-                                samples: AddGumbelSampler::default()
+                            rules.push(MesScore::new(
+                                AddGumbelSampler::default()
                                     .sample(&cdf, noise, 1, &mut rng)
                                     .unwrap(),
-                            });
+                            ));
                         } else {
                             targets.push(TargetScore {
                                 theta: add_est_target(&cdf, &MHatOptions::default()).unwrap(),
@@ -248,7 +246,7 @@ fn add_gp_loops_find_the_optimum_of_an_additive_function() {
                     }
                     .sample(&gp, 1, &mut rng)
                     .unwrap();
-                    let rules = s.into_iter().map(|samples| MesScore { samples }).collect();
+                    let rules = s.into_iter().map(MesScore::new).collect();
                     select_per_group(&gp, rules, VarianceMode::Noisy, xm.as_ref(), &cfg, &mut rng)
                 }
             }

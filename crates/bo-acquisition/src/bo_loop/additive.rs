@@ -175,9 +175,7 @@ pub(super) fn select(
                 .map(|m| {
                     let cdf = per_group_cdf(m, rng)?;
                     let noise = model.component_noise_var(m)?;
-                    Ok(MesScore {
-                        samples: sampler.sample(&cdf, noise, k, rng)?,
-                    })
+                    Ok(MesScore::new(sampler.sample(&cdf, noise, k, rng)?))
                 })
                 .collect::<Result<Vec<_>>>()?;
             select_per_group(model, rules, mode, x_obs.as_ref(), &cfg.optimizer, rng)
@@ -187,7 +185,7 @@ pub(super) fn select(
                 .rff
                 .sample(model, k, rng)?
                 .into_iter()
-                .map(|samples| MesScore { samples })
+                .map(MesScore::new)
                 .collect();
             select_per_group(model, rules, mode, x_obs.as_ref(), &cfg.optimizer, rng)
         }

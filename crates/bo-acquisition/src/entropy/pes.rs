@@ -21,13 +21,17 @@
 //!    `s = v*' + v' − 2c'`.
 //!
 //! [`PesConfig::hessian`] = `false` drops the Hessian conditions (then `z = f(x*)` alone and
-//! the EP of step 2 is one exact moment match). Gradients in `x` are central finite
-//! differences, not analytic.
+//! the EP of step 2 is one exact moment match). The gradient in `x` is analytic: everything
+//! fixed by `D` and `x*` (the Cholesky factor of the conditions, `μ₀`, `Σ₀`, the EP moments)
+//! is held, and only the cross-covariances of `f(x)` with the conditions and with `z` move
+//! with `x` (reverse mode, one extra back substitution per `x*`; `Pes::value_grad`).
 
 use crate::acquisition::Acquisition;
 use crate::error::{ensure, AcqError, Result};
 use crate::max_value::{RffMaxSampler, SampleContext};
-use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
+use faer::linalg::triangular_solve::{
+    solve_lower_triangular_in_place, solve_upper_triangular_in_place,
+};
 use faer::{Mat, MatRef, Par};
 use gp_core::stats::inv_mills;
 use gp_core::{cholesky_with_jitter, ExactGp, JitterPolicy, Kernel, SeArd, Surrogate};
@@ -52,8 +56,6 @@ pub struct PesConfig {
     /// How each `x*` is drawn: an RFF posterior sample (1000 features) maximised by the §6.2
     /// optimiser seeded with the observed inputs.
     pub sampler: RffMaxSampler,
-    /// Central finite-difference step for `∇α` (unit-cube units, 1e-6).
-    pub fd_step: f64,
     /// Condition on the Hessian at `x*` being diagonal (off-diagonal entries = 0) and negative
     /// (EP factors on the diagonal), as the paper does (true).
     #[serde(default = "yes")]
@@ -61,12 +63,10 @@ pub struct PesConfig {
 }
 
 impl Default for PesConfig {
-    /// 1000 random features per `x*` sample, the §6.2 optimiser, step 1e-6, Hessian
-    /// conditions on.
+    /// 1000 random features per `x*` sample, the §6.2 optimiser, Hessian conditions on.
     fn default() -> Self {
         Self {
             sampler: RffMaxSampler::default(),
-            fd_step: 1e-6,
             hessian: true,
         }
     }
@@ -112,6 +112,8 @@ struct StarPosterior {
 #[derive(Debug, Clone)]
 struct PesMember<'a> {
     gp: &'a ExactGp<SeArd>,
+    /// The observed inputs, row-major (`n × d`), for [`data_cross`].
+    rows: Vec<f64>,
     stars: Vec<StarPosterior>,
 }
 
@@ -121,7 +123,6 @@ struct PesMember<'a> {
 #[derive(Debug, Clone)]
 pub struct Pes<'a> {
     members: Vec<PesMember<'a>>,
-    fd_step: f64,
 }
 
 /// The index pairs `p < q` of the off-diagonal Hessian conditions (none without Hessian).
@@ -402,6 +403,44 @@ pub fn truncated_below_star_var(m: f64, v: f64, m_star: f64, v_star: f64, c: f64
     (v - beta * (beta + alpha) * (v - c) * (v - c) / s).max(0.0)
 }
 
+/// Partials `(∂/∂m, ∂/∂v, ∂/∂c)` of [`truncated_below_star_var`] (all zero where it is
+/// clamped at 0). With `φ = β(β + α)`, `A = v − c` and `T = φA²/s` the value is `v − T`;
+/// `dβ/dα = −φ`, so `dφ/dα = β − φ(2β + α)`, and `∂α/∂m = −1/√s`, `∂α/∂s = −α/(2s)`,
+/// `∂s/∂v = 1`, `∂s/∂c = −2` (`s` at its floor: `∂s/∂v` = the floor's factor, `∂s/∂c = 0`).
+pub(super) fn truncated_below_star_var_partials(
+    m: f64,
+    v: f64,
+    m_star: f64,
+    v_star: f64,
+    c: f64,
+) -> [f64; 3] {
+    let s_raw = v + v_star - 2.0 * c;
+    let floor = VAR_FLOOR * (v + v_star).max(f64::MIN_POSITIVE);
+    let (s, ds_dv, ds_dc) = if s_raw >= floor {
+        (s_raw, 1.0, -2.0)
+    } else if v + v_star > f64::MIN_POSITIVE {
+        (floor, VAR_FLOOR, 0.0)
+    } else {
+        (floor, 0.0, 0.0)
+    };
+    let rs = s.sqrt();
+    let alpha = (m_star - m) / rs;
+    let beta = inv_mills(alpha);
+    let phi = beta * (beta + alpha);
+    let a = v - c;
+    if v - phi * a * a / s <= 0.0 {
+        return [0.0; 3];
+    }
+    let dphi = beta - phi * (2.0 * beta + alpha);
+    // ∂T/∂s through α and directly.
+    let t_s = -dphi * a * a * alpha / (2.0 * s * s) - phi * a * a / (s * s);
+    [
+        dphi * a * a / (s * rs),
+        1.0 - 2.0 * phi * a / s - t_s * ds_dv,
+        2.0 * phi * a / s - t_s * ds_dc,
+    ]
+}
+
 /// Per query point: moments of `f(x)` for one `x*` (model units).
 struct TestMoments {
     /// Mean and variance after the exact conditions (step 1).
@@ -411,23 +450,31 @@ struct TestMoments {
     mean: Vec<f64>,
     var: Vec<f64>,
     cov: Vec<f64>,
+    /// `L⁻¹ Cov(A, f(x))` (`na × m`, the columns the moments above are reductions of).
+    w: Mat<f64>,
+    /// `Cov(z, f(x)) − Uᵀ w` (`nz × m`): `Cov(f(x), z)` after step 1.
+    cz: Mat<f64>,
 }
 
-/// `K(X, xs)` (`n × m`), shared by all `x*` of a member.
-fn data_cross(gp: &ExactGp<SeArd>, xs: MatRef<'_, f64>) -> Mat<f64> {
+/// The rows of `gp`'s inputs, row-major (`n × d`).
+fn input_rows(gp: &ExactGp<SeArd>) -> Vec<f64> {
+    let x = gp.x();
+    (0..gp.n())
+        .flat_map(|i| (0..gp.dim()).map(move |j| x[(i, j)]))
+        .collect()
+}
+
+/// `K(X, xs)` (`n × m`), shared by all `x*` of a member; `rows` = [`input_rows`].
+fn data_cross(gp: &ExactGp<SeArd>, rows: &[f64], xs: MatRef<'_, f64>) -> Mat<f64> {
     let kernel = gp.kernel();
     let (n, d) = (gp.n(), gp.dim());
-    let x = gp.x();
-    let rows: Vec<Vec<f64>> = (0..n)
-        .map(|i| (0..d).map(|j| x[(i, j)]).collect())
-        .collect();
     let mut out = Mat::zeros(n, xs.nrows());
     let mut xi = vec![0.0; d];
     for c in 0..xs.nrows() {
         for (j, v) in xi.iter_mut().enumerate() {
             *v = xs[(c, j)];
         }
-        for (i, row) in rows.iter().enumerate() {
+        for (i, row) in rows.chunks_exact(d.max(1)).take(n).enumerate() {
             out[(i, c)] = kernel.eval(row, &xi);
         }
     }
@@ -484,6 +531,8 @@ fn test_moments(
         mean: Vec::with_capacity(m),
         var: Vec::with_capacity(m),
         cov: Vec::with_capacity(m),
+        w: Mat::zeros(0, 0),
+        cz: Mat::zeros(0, 0),
     };
     let mut cz = vec![0.0; nz];
     for c in 0..m {
@@ -512,8 +561,134 @@ fn test_moments(
         out.mean.push(mean + dot(&star.g));
         out.var.push((var + quad).max(0.0));
         out.cov.push(dot(&star.h));
+        for (p, &z) in cz.iter().enumerate() {
+            kz[(p, c)] = z;
+        }
     }
+    out.w = cross;
+    out.cz = kz;
     out
+}
+
+/// `∂K(X, x)/∂x` (row-major `n × d`) from `kx = K(X, x)` ([`data_cross`] of the one row
+/// `x`): SE-ARD, `∂k(x, x_i)/∂x_j = −k(x, x_i)(x_j − x_ij)/ℓ_j²`.
+fn data_cross_grad(gp: &ExactGp<SeArd>, kx: MatRef<'_, f64>, x: &[f64]) -> Vec<f64> {
+    let (n, d) = (gp.n(), gp.dim());
+    let ls = &gp.kernel().lengthscales;
+    let xd = gp.x();
+    let mut jac = vec![0.0; n * d];
+    for i in 0..n {
+        for j in 0..d {
+            jac[i * d + j] = -kx[(i, 0)] * (x[j] - xd[(i, j)]) / (ls[j] * ls[j]);
+        }
+    }
+    jac
+}
+
+/// `b ← L⁻ᵀ b` for the lower-triangular `L` (`n × n`, column-major): back substitution,
+/// `b_i ← (b_i − Σ_{j>i} L_ji b_j)/L_ii`, over the contiguous columns of `L` (one
+/// right-hand side: per PES gradient about 10 % fewer instructions than faer's blocked solver
+/// at `n ≈ 50`, 3 % more at `n ≈ 200`).
+fn solve_transposed_in_place(l: &Mat<f64>, b: &mut [f64]) {
+    let n = b.len();
+    debug_assert!(l.nrows() == n && l.ncols() == n);
+    for i in (0..n).rev() {
+        let col = l.col_as_slice(i);
+        let s: f64 = col[i + 1..n]
+            .iter()
+            .zip(&b[i + 1..])
+            .map(|(a, x)| a * x)
+            .sum();
+        b[i] = (b[i] - s) / col[i];
+    }
+}
+
+/// `v_j(x)` at the one row `x` of `xs` (the bits of [`constrained_vars`]) and its gradient
+/// `∂v_j/∂x` into `dv`, in reverse mode through the three steps of the module docs. Only the
+/// cross-covariances `c = Cov(A, f(x))` and `k_z = Cov(z, f(x))` depend on `x` (`L`, `r`,
+/// `U`, `g`, `D`, `h` and the moments of `f(x*)` are fixed by `D` and `x*`): with
+/// `w = L⁻¹c`, `m_a = wᵀr`, `v_a = s² − wᵀw`, `c_z = k_z − Uᵀw`, the moments are
+/// `m = m_a + c_zᵀg`, `v = v_a + c_zᵀDc_z`, `c' = c_zᵀh`; the partials of
+/// [`truncated_below_star_var`] in `(m, v, c')` give `∂v_j/∂c_z` and `∂v_j/∂w`, and
+/// `∂v_j/∂c = L⁻ᵀ ∂v_j/∂w` (one back substitution). `kx = K(X, x)`, `jac` from
+/// [`data_cross_grad`]; `∂c/∂x` of the derivative rows and `∂k_z/∂x` follow from
+/// [`point_covs`]: each entry is `k(x, x*)·φ(r)` with `r_p = (x_p − x*_p)/ℓ_p²`, so
+/// `∂_j = −k r_j φ + k ∂φ/∂r_j / ℓ_j²`.
+fn constrained_var_grad(
+    gp: &ExactGp<SeArd>,
+    star: &StarPosterior,
+    kx: MatRef<'_, f64>,
+    jac: &[f64],
+    xs: MatRef<'_, f64>,
+    dv: &mut [f64],
+) -> f64 {
+    let kernel = gp.kernel();
+    let (n, d) = (gp.n(), gp.dim());
+    let na = star.r.len();
+    let nz = star.g.len();
+    let hessian = nz > 1;
+    let t = test_moments(gp, star, kx, xs);
+    let (m_star, v_star) = (star.moments.mean[0], star.moments.cov[0].max(0.0));
+    let (mean, var, cov) = (t.mean[0], t.var[0], t.cov[0]);
+    let value = truncated_below_star_var(mean, var, m_star, v_star, cov);
+    let [f_mean, f_var, f_cov] = truncated_below_star_var_partials(mean, var, m_star, v_star, cov);
+    // The clamps `v = max(v_a + quad, 0)` and `v_a = max(s² − wᵀw, 0)`.
+    let f_var = if var > 0.0 { f_var } else { 0.0 };
+    let f_va = if t.v_a[0] > 0.0 { f_var } else { 0.0 };
+    let cz = t.cz.col(0);
+    // ∂v_j/∂c_z = f_m g + f_v (D + Dᵀ) c_z + f_c h.
+    let fz: Vec<f64> = (0..nz)
+        .map(|p| {
+            let dcz: f64 = (0..nz)
+                .map(|q| (star.dmat[(p, q)] + star.dmat[(q, p)]) * cz[q])
+                .sum();
+            f_mean * star.g[p] + f_var * dcz + f_cov * star.h[p]
+        })
+        .collect();
+    // ∂v_j/∂w = f_m r − 2 f_va w − U ∂v_j/∂c_z, then ∂v_j/∂c = L⁻ᵀ ∂v_j/∂w.
+    let w = t.w.col(0);
+    let mut cbar: Vec<f64> = (0..na)
+        .map(|i| {
+            let uz: f64 = (0..nz).map(|p| star.u[(i, p)] * fz[p]).sum();
+            f_mean * star.r[i] - 2.0 * f_va * w[i] - uz
+        })
+        .collect();
+    solve_transposed_in_place(&star.chol, &mut cbar);
+    dv.fill(0.0);
+    for i in 0..n {
+        let ci = cbar[i];
+        for (g, &jv) in dv.iter_mut().zip(&jac[i * d..(i + 1) * d]) {
+            *g += ci * jv;
+        }
+    }
+    // The rows of ∇f(x*), the off-diagonal Hessian and z.
+    let x: Vec<f64> = (0..d).map(|j| xs[(0, j)]).collect();
+    let k = kernel.eval(&x, &star.x_star);
+    let il2: Vec<f64> = kernel.lengthscales.iter().map(|l| 1.0 / (l * l)).collect();
+    let r: Vec<f64> = (0..d).map(|p| (x[p] - star.x_star[p]) * il2[p]).collect();
+    let pairs = off_pairs(d, hessian);
+    // Σ_e c̄_e φ_e(r) over all entries, and ∂/∂r_j of the same sum.
+    let mut phi_sum = fz[0];
+    let mut dphi: Vec<f64> = (0..d).map(|p| cbar[n + p]).collect();
+    for p in 0..d {
+        phi_sum += cbar[n + p] * r[p];
+    }
+    for (e, &(p, q)) in pairs.iter().enumerate() {
+        let cb = cbar[n + d + e];
+        phi_sum += cb * r[p] * r[q];
+        dphi[p] += cb * r[q];
+        dphi[q] += cb * r[p];
+    }
+    if hessian {
+        for p in 0..d {
+            phi_sum += fz[1 + p] * (r[p] * r[p] - il2[p]);
+            dphi[p] += 2.0 * fz[1 + p] * r[p];
+        }
+    }
+    for j in 0..d {
+        dv[j] += k * (il2[j] * dphi[j] - r[j] * phi_sum);
+    }
+    value
 }
 
 /// `v_j(x)` at every row of `xs`: the three PES steps of the module docs (model units).
@@ -550,11 +725,6 @@ impl<'a> Pes<'a> {
             });
         }
         crate::error::ensure_finite("PES incumbent y_max", y_max)?;
-        ensure(
-            cfg.fd_step > 0.0 && cfg.fd_step.is_finite(),
-            "PesConfig::fd_step",
-            || format!("{} must be positive and finite", cfg.fd_step),
-        )?;
         let d = members[0].dim();
         let mut out = Vec::with_capacity(members.len());
         for (gp, stars) in members.iter().zip(x_stars) {
@@ -585,12 +755,13 @@ impl<'a> Pes<'a> {
                 .into_par_iter()
                 .map(|xs| StarPosterior::new(gp, xs, y_max_model, cfg.hessian))
                 .collect::<Result<Vec<_>>>()?;
-            out.push(PesMember { gp, stars });
+            out.push(PesMember {
+                gp,
+                rows: input_rows(gp),
+                stars,
+            });
         }
-        Ok(Self {
-            members: out,
-            fd_step: cfg.fd_step,
-        })
+        Ok(Self { members: out })
     }
 
     /// Draws `k ≥ 1` argmax samples `x*` of `gp` (ch. 6 §2.7 [X]): per sample a fresh RFF
@@ -648,7 +819,7 @@ impl<'a> Pes<'a> {
         self.check_cols(x.len())?;
         let mem = &self.members[i];
         let xs = Mat::from_fn(1, x.len(), |_, c| x[c]);
-        let kx = data_cross(mem.gp, xs.as_ref());
+        let kx = data_cross(mem.gp, &mem.rows, xs.as_ref());
         Ok(constrained_vars(mem.gp, &mem.stars[j], kx.as_ref(), xs.as_ref())[0])
     }
 
@@ -656,7 +827,7 @@ impl<'a> Pes<'a> {
         self.check_cols(x.len())?;
         let mem = &self.members[i];
         let xs = Mat::from_fn(1, x.len(), |_, c| x[c]);
-        let kx = data_cross(mem.gp, xs.as_ref());
+        let kx = data_cross(mem.gp, &mem.rows, xs.as_ref());
         Ok(test_moments(
             mem.gp,
             &mem.stars[j],
@@ -689,31 +860,75 @@ impl Acquisition for Pes<'_> {
         Ok(self.values_many(xs.as_ref())?[0])
     }
 
-    /// Central finite differences of [`Acquisition::value`] (step `fd_step`).
+    /// The analytic gradient (chain rule of [`Acquisition::values_many`]'s formula, PES of
+    /// ch. 6 §2.7): per member `½ ∂v_f/(v_f + σ²) − (1/K) Σ_j ½ ∂v_j/(v_j + σ²)` in model
+    /// units (`v_f = v_latent/scale²`), with `∂v_f = −2 (K_y⁻¹k(x))ᵀ ∂k(x)/∂x` (`K_y = LLᵀ`,
+    /// the GP's factor) and each `∂v_j` in reverse mode through the three steps of the module
+    /// docs. The value has the bits of [`Acquisition::value`]; the `x*` samples run in
+    /// parallel and are summed in sample order (thread-count independent).
     fn value_grad(&self, x: &[f64], grad: &mut [f64]) -> Result<f64> {
         self.check_cols(x.len())?;
         self.check_cols(grad.len())?;
         let d = x.len();
-        let h = self.fd_step;
-        let pts = Mat::from_fn(2 * d + 1, d, |r, c| {
-            let shift = if r == 2 * d {
-                0.0
-            } else if r / 2 == c {
-                if r % 2 == 0 {
-                    h
-                } else {
-                    -h
+        let xs = Mat::from_fn(1, d, |_, c| x[c]);
+        let mut out = 0.0;
+        grad.fill(0.0);
+        let w = 1.0 / self.members.len() as f64;
+        let mut dvf = vec![0.0; d];
+        for mem in &self.members {
+            let noise = mem.gp.model_noise_var();
+            let s = mem.gp.scaling().scale;
+            let n = mem.gp.n();
+            let (_, latent) = mem.gp.predict_many(xs.as_ref())?;
+            let kx = data_cross(mem.gp, &mem.rows, xs.as_ref());
+            let jac = data_cross_grad(mem.gp, kx.as_ref(), x);
+            // ∂v_f/∂x with b = L⁻ᵀL⁻¹k(x).
+            let mut b = kx.clone();
+            solve_lower_triangular_in_place(mem.gp.chol(), b.as_mut(), Par::Seq);
+            solve_upper_triangular_in_place(mem.gp.chol().transpose(), b.as_mut(), Par::Seq);
+            dvf.fill(0.0);
+            for i in 0..n {
+                let bi = -2.0 * b[(i, 0)];
+                for (g, &jv) in dvf.iter_mut().zip(&jac[i * d..(i + 1) * d]) {
+                    *g += bi * jv;
                 }
+            }
+            let terms: Vec<(f64, Vec<f64>)> = mem
+                .stars
+                .par_iter()
+                .map(|star| {
+                    let mut dv = vec![0.0; d];
+                    let v =
+                        constrained_var_grad(mem.gp, star, kx.as_ref(), &jac, xs.as_ref(), &mut dv);
+                    let scale = 0.5 / (v + noise);
+                    for g in &mut dv {
+                        *g *= scale;
+                    }
+                    (0.5 * (v + noise).ln(), dv)
+                })
+                .collect();
+            let k = mem.stars.len() as f64;
+            let (mut total, mut gtotal) = (0.0, vec![0.0; d]);
+            for (t, dv) in &terms {
+                total += t;
+                for (a, b) in gtotal.iter_mut().zip(dv) {
+                    *a += b;
+                }
+            }
+            let lat = latent[0];
+            let v_model = lat / (s * s);
+            out += w * (0.5 * (v_model + noise).ln() - total / k);
+            // v_f is clamped at 0 where the latent variance is.
+            let f_vf = if lat > 0.0 {
+                0.5 / (v_model + noise)
             } else {
                 0.0
             };
-            x[c] + shift
-        });
-        let v = self.values_many(pts.as_ref())?;
-        for (c, g) in grad.iter_mut().enumerate() {
-            *g = (v[2 * c] - v[2 * c + 1]) / (2.0 * h);
+            for ((g, &dv), &gt) in grad.iter_mut().zip(&dvf).zip(&gtotal) {
+                *g += w * (f_vf * dv - gt / k);
+            }
         }
-        Ok(v[2 * d])
+        Ok(out)
     }
 
     /// The `x*` samples of a member in parallel (rayon); their terms are summed in sample
@@ -727,7 +942,7 @@ impl Acquisition for Pes<'_> {
             let noise = mem.gp.model_noise_var();
             let s = mem.gp.scaling().scale;
             let (_, latent) = mem.gp.predict_many(xs)?;
-            let kx = data_cross(mem.gp, xs);
+            let kx = data_cross(mem.gp, &mem.rows, xs);
             let terms: Vec<Vec<f64>> = mem
                 .stars
                 .par_iter()

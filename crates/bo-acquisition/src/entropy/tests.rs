@@ -154,7 +154,7 @@ fn pes_is_nonnegative_and_prefers_the_promising_side() {
         );
     }
     assert!(v[60] < 0.5 * a, "PES at the data {} vs {a}", v[60]);
-    // The finite-difference gradient matches a coarser difference quotient.
+    // The analytic gradient matches a coarser difference quotient.
     let mut g = [0.0];
     let val = pes.value_grad(&[0.45], &mut g).unwrap();
     let coarse = (pes.value(&[0.451]).unwrap() - pes.value(&[0.449]).unwrap()) / 0.002;
@@ -469,4 +469,202 @@ fn hessian_off_diagonal_is_zero_and_diagonal_negative_in_2d() {
         );
     }
     assert!(second_difference(&ep_mean, &x_star, 0, 1, h).abs() < 1e-4 * without.abs());
+}
+
+/// The partials of the test-point truncation (`truncated_below_star_var`) against central
+/// differences of the function itself, where `f(x*)` is well above, near and below `f(x)`
+/// (α from about −4 to 5) and where the pair is nearly perfectly correlated.
+#[test]
+fn truncation_partials_match_central_differences() {
+    let cases = [
+        (0.2, 1.0, 0.5, 0.6, 0.3),
+        (1.5, 0.4, 0.2, 0.5, -0.1),
+        (-1.0, 0.3, 2.0, 0.2, 0.05),
+        (0.0, 0.8, 0.1, 0.79, 0.78),
+        (0.9, 2.0, -0.5, 0.1, 0.2),
+    ];
+    for (m, v, ms, vs, c) in cases {
+        let f = |a: [f64; 3]| truncated_below_star_var(a[0], a[1], ms, vs, a[2]);
+        let p = super::pes::truncated_below_star_var_partials(m, v, ms, vs, c);
+        assert!(f([m, v, c]) > 0.0);
+        for (i, &pi) in p.iter().enumerate() {
+            let h = 1e-6;
+            let (mut up, mut down) = ([m, v, c], [m, v, c]);
+            up[i] += h;
+            down[i] -= h;
+            let fd = (f(up) - f(down)) / (2.0 * h);
+            assert!(
+                (pi - fd).abs() <= 1e-6 * fd.abs().max(1.0),
+                "case {:?}, partial {i}: {pi} vs central difference {fd}",
+                (m, v, ms, vs, c)
+            );
+        }
+    }
+}
+
+/// A GP on `n` uniform points of a smooth `d`-dimensional function, standardised (so the
+/// output scale differs from 1), with SE-ARD lengthscales `ell`.
+fn gp_nd(n: usize, ell: &[f64], noise: f64, seed: u64) -> ExactGp<SeArd> {
+    let d = ell.len();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let x = Mat::from_fn(n, d, |_, _| rng.random::<f64>());
+    let y: Vec<f64> = (0..n)
+        .map(|i| {
+            (0..d)
+                .map(|j| (3.0 * x[(i, j)] + j as f64).sin() * (1.0 + 0.3 * j as f64))
+                .sum::<f64>()
+                * 4.0
+                + 2.0
+        })
+        .collect();
+    ExactGp::fit(
+        SeArd::new(1.3, ell.to_vec()).unwrap(),
+        x.as_ref(),
+        &y,
+        noise,
+        FitOptions::standardized(),
+    )
+    .unwrap()
+}
+
+/// `k` argmax samples of `gp` (small RFF samples, cheap optimiser).
+fn x_stars(gp: &ExactGp<SeArd>, k: usize, seed: u64) -> Vec<Vec<f64>> {
+    let d = gp.dim();
+    let x_obs = Mat::from_fn(gp.n(), d, |i, j| gp.x()[(i, j)]);
+    let cands = Mat::zeros(0, d);
+    let bounds = vec![(0.0, 1.0); d];
+    let y_max = gp.y().iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let ctx = SampleContext {
+        candidates: cands.as_ref(),
+        y_max,
+        x_obs: x_obs.as_ref(),
+        bounds: &bounds,
+        mode: VarianceMode::Noisy,
+    };
+    let cfg = small_sampler_cfg(true);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    Pes::sample_x_stars(gp, &ctx, k, &cfg, &mut rng).unwrap()
+}
+
+fn small_sampler_cfg(hessian: bool) -> PesConfig {
+    PesConfig {
+        sampler: crate::max_value::RffMaxSampler {
+            n_features: 300,
+            optimizer: crate::optimize::AcqOptimizerConfig {
+                n_random: 200,
+                max_evals: 30,
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+        hessian,
+    }
+}
+
+/// One gradient-test set-up: ensemble members, the x* samples per member, `y_max`, Hessian
+/// conditions.
+type Setup = (Vec<ExactGp<SeArd>>, Vec<Vec<Vec<f64>>>, f64, bool);
+
+/// The set-ups of the gradient tests.
+/// d = 1 (one member, K = 4), d = 3 (two members with different hyperparameters, K = 3 and
+/// 2, output scaling ≠ 1), d = 6 (one member, K = 2; with and without Hessian conditions).
+fn gradient_setups() -> Vec<Setup> {
+    let g1 = gap_gp();
+    let s1 = x_stars(&g1, 4, 21);
+    let g3a = gp_nd(14, &[0.25, 0.35, 0.5], 1e-3, 3);
+    let g3b = gp_nd(14, &[0.4, 0.2, 0.3], 1e-2, 3);
+    let s3 = vec![x_stars(&g3a, 3, 22), x_stars(&g3b, 2, 23)];
+    let g6 = gp_nd(25, &[0.5, 0.7, 0.6, 0.9, 0.8, 0.55], 1e-3, 6);
+    let s6 = x_stars(&g6, 2, 24);
+    let y_max = |g: &ExactGp<SeArd>| g.y().iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let (y1, y3, y6) = (y_max(&g1), y_max(&g3a), y_max(&g6));
+    vec![
+        (vec![g1], vec![s1], y1, true),
+        (vec![g3a, g3b], s3, y3, true),
+        (vec![g6.clone()], vec![s6.clone()], y6, true),
+        (vec![g6], vec![s6], y6, false),
+    ]
+}
+
+/// `Pes::value_grad` is the analytic gradient of `Pes::value`: against central differences
+/// (step 1e-6) at random points of each set-up, relative error ≤ 1e-5 of the gradient's
+/// size; the value it returns has the bits of `value`.
+#[test]
+fn pes_analytic_gradient_matches_central_differences() {
+    let mut rng = ChaCha8Rng::seed_from_u64(31);
+    for (gps, stars, y_max, hessian) in gradient_setups() {
+        let refs: Vec<&ExactGp<SeArd>> = gps.iter().collect();
+        let d = gps[0].dim();
+        let pes = Pes::new(&refs, stars, y_max, &small_sampler_cfg(hessian)).unwrap();
+        let mut g = vec![0.0; d];
+        for _ in 0..6 {
+            let x: Vec<f64> = (0..d).map(|_| 0.05 + 0.9 * rng.random::<f64>()).collect();
+            let v = pes.value_grad(&x, &mut g).unwrap();
+            assert_eq!(v.to_bits(), pes.value(&x).unwrap().to_bits(), "x {x:?}");
+            let h = 1e-6;
+            let fd: Vec<f64> = (0..d)
+                .map(|j| {
+                    let (mut up, mut down) = (x.clone(), x.clone());
+                    up[j] += h;
+                    down[j] -= h;
+                    (pes.value(&up).unwrap() - pes.value(&down).unwrap()) / (2.0 * h)
+                })
+                .collect();
+            let size = fd.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+            assert!(size > 1e-3, "d = {d}, x {x:?}: flat PES, gradient {fd:?}");
+            for j in 0..d {
+                assert!(
+                    (g[j] - fd[j]).abs() <= 1e-5 * size,
+                    "d = {d}, Hessian {hessian}, x {x:?}, ∂{j}: analytic {} vs central \
+                     difference {} (analytic {g:?}, differences {fd:?})",
+                    g[j],
+                    fd[j]
+                );
+            }
+        }
+    }
+}
+
+/// The value and gradient of PES do not depend on the number of rayon threads (the `x*`
+/// samples run in parallel and are summed in sample order).
+#[test]
+fn pes_value_grad_is_thread_count_independent() {
+    let gp = gp_nd(14, &[0.25, 0.35, 0.5], 1e-3, 3);
+    let stars = x_stars(&gp, 7, 41);
+    let y_max = gp.y().iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let pes = Pes::new(&[&gp], vec![stars], y_max, &small_sampler_cfg(true)).unwrap();
+    let x = [0.3, 0.6, 0.45];
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut g = vec![0.0; 3];
+            let v = pes.value_grad(&x, &mut g).unwrap();
+            let mut bits = vec![v.to_bits()];
+            bits.extend(g.iter().map(|a| a.to_bits()));
+            bits
+        })
+    };
+    let one = run(1);
+    assert_eq!(one, run(3));
+    assert_eq!(one, run(4));
+}
+
+/// A saved `PesConfig` from before the analytic gradient (with its `fd_step`) still parses,
+/// to the same settings.
+#[test]
+fn pes_config_with_the_old_fd_step_still_parses() {
+    let cfg = PesConfig {
+        hessian: false,
+        ..PesConfig::default()
+    };
+    let mut value = serde_json::to_value(cfg).unwrap();
+    value
+        .as_object_mut()
+        .unwrap()
+        .insert("fd_step".into(), serde_json::json!(1e-6));
+    let back: PesConfig = serde_json::from_value(value).unwrap();
+    assert_eq!(back, cfg);
 }

@@ -217,7 +217,8 @@ fn sample_sets(seed: u64) -> Vec<(Vec<f64>, f64, f64)> {
     use rand::{Rng, SeedableRng};
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut sets = Vec::new();
-    for &k in &[1usize, 3, 4, 5, 10, 63, 64, 65, 100, 131] {
+    // (300 > MAX_SORTED: the blocked path.)
+    for &k in &[1usize, 3, 4, 5, 10, 63, 64, 65, 100, 131, 300] {
         for _ in 0..40 {
             let mean = 4.0 * rng.random::<f64>() - 2.0;
             let sd = 10f64.powf(-3.0 + 4.0 * rng.random::<f64>());
@@ -261,7 +262,9 @@ fn batched_mes_sums_equal_the_scalar_sums_bit_for_bit() {
         // The scalar value of MesScore before this batching: one fast_mes_g per sample,
         // summed in order.
         let reference: f64 = ys.iter().map(|&y| fast_mes_g((y - mean) * inv_sd)).sum();
-        let batched = mes_g_sum(&ys, mean, inv_sd);
+        let order = SampleOrder::new(&ys);
+        assert!(order.is_order_of(&ys));
+        let batched = mes_g_sum(&ys, &order, mean, inv_sd);
         assert_eq!(
             batched.to_bits(),
             reference.to_bits(),
@@ -277,7 +280,7 @@ fn batched_mes_sums_equal_the_scalar_sums_bit_for_bit() {
             dm -= gp / sd;
             ds -= gp * gamma / sd;
         }
-        let (bv, bdm, bds) = mes_score_sums(&ys, mean, sd);
+        let (bv, bdm, bds) = mes_score_sums(&ys, &order, mean, sd);
         for (what, a, b) in [("value", bv, v), ("∂μ", bdm, dm), ("∂σ", bds, ds)] {
             assert_eq!(
                 a.to_bits(),
@@ -326,6 +329,42 @@ fn batched_mes_sums_equal_the_scalar_sums_bit_for_bit() {
     }
 }
 
+/// `SampleOrder` is the increasing order of the samples with their ranks (checked against a
+/// brute-force count), `is_order_of` (the sums' debug check) rejects the order of another
+/// set, and every set above `MAX_SORTED` samples takes the blocked path.
+#[test]
+fn sample_order_is_the_sorted_order_with_ranks() {
+    for (ys, _, _) in sample_sets(73) {
+        let order = SampleOrder::new(&ys);
+        assert!(order.is_order_of(&ys));
+        let equal = ys.iter().all(|y| y.to_bits() == ys[0].to_bits());
+        assert_eq!(order.all_equal, equal);
+        if ys.len() > MAX_SORTED {
+            assert!(order.sorted_path().is_none());
+            continue;
+        }
+        let (sorted, rank) = order.sorted_path().expect("sorted path");
+        for (j, y) in ys.iter().enumerate() {
+            // Rank = number of samples before y in the total order (ties by index).
+            let before = ys
+                .iter()
+                .enumerate()
+                .filter(|&(i, z)| z.total_cmp(y).is_lt() || (z.total_cmp(y).is_eq() && i < j))
+                .count();
+            assert_eq!(rank[j] as usize, before, "K = {}", ys.len());
+            assert_eq!(sorted[before].to_bits(), y.to_bits());
+        }
+        if ys.len() > 1 && !equal {
+            let mut other = ys.clone();
+            other.swap(0, ys.len() - 1);
+            if other[0].to_bits() != ys[0].to_bits() {
+                assert!(!order.is_order_of(&other));
+            }
+            assert!(!order.is_order_of(&ys[1..]));
+        }
+    }
+}
+
 #[test]
 fn batched_mes_sum_matches_the_exact_g() {
     // Independently of the table's polynomials: the sum against the references it
@@ -346,7 +385,8 @@ fn batched_mes_sum_matches_the_exact_g() {
         }
         let inv_sd = 1.0 / sd;
         let exact: f64 = ys.iter().map(|&y| exact_g((y - mean) * inv_sd)).sum();
-        let batched = mes_g_sum(&ys, mean, inv_sd);
+        let order = SampleOrder::new(&ys);
+        let batched = mes_g_sum(&ys, &order, mean, inv_sd);
         assert!(
             (batched - exact).abs() <= 1e-13 * exact.abs() + 1e-300,
             "{batched} vs exact {exact} (K = {})",
@@ -366,7 +406,7 @@ fn batched_mes_sum_matches_the_exact_g() {
                 -gp / sd
             })
             .sum();
-        let dm = mes_score_sums(&ys, mean, sd).1;
+        let dm = mes_score_sums(&ys, &order, mean, sd).1;
         assert!(
             (dm - exact_dm).abs() <= 1e-13 * exact_dm.abs() + 1e-300,
             "∂μ sum {dm} vs {exact_dm}"

@@ -23,9 +23,7 @@ fn print_kernel_timings() {
     let samples: Vec<f64> = (0..100)
         .map(|_| 3.0 - 0.4 * (-rng.random::<f64>().max(1e-300).ln()).ln())
         .collect();
-    let rule = MesScore {
-        samples: samples.clone(),
-    };
+    let rule = MesScore::new(samples.clone());
     let m = 1000;
     let means: Vec<f64> = (0..m).map(|_| rng.random::<f64>()).collect();
     let sds: Vec<f64> = (0..m).map(|_| 0.3 + 2.0 * rng.random::<f64>()).collect();
