@@ -32,6 +32,7 @@
 use crate::datasets::{self, Dataset, DatasetError};
 use bo_acquisition::objective::{check_input, EvalError, Objective};
 use candle_core::{DType, Device, Tensor};
+use faer::linalg::solvers::Solve;
 use faer::{Mat, Side};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -619,6 +620,9 @@ pub enum StopReason {
     MuMax,
     /// The gradient norm fell below `min_grad`.
     MinGrad,
+    /// The Jacobian or the residuals stopped being finite (an overflowing network): the best
+    /// network so far is kept, as MATLAB's `trainlm` ends on a NaN performance.
+    NonFinite,
 }
 
 /// What a training run reports.
@@ -663,6 +667,63 @@ fn class_error(net: &Mlp, x: &Tensor, t: &[f64]) -> Result<f64> {
         .filter(|(i, r)| argmax(r) != argmax(&t[i * k..(i + 1) * k]))
         .count();
     Ok(wrong as f64 / out.len() as f64)
+}
+
+/// Solves the damped normal equations `(G + μI) w = r` of one Levenberg–Marquardt epoch for
+/// every `μ` retry: through one symmetric eigendecomposition `G = U Λ Uᵀ` (then each retry is
+/// `U (Uᵀr ⊘ (λ + μ))`), or, where the eigensolver does not converge, through one Cholesky
+/// factorisation of `G + μI` per retry.
+pub(crate) enum DampedSolver {
+    /// `U`, `max(λ, 0)` and `Uᵀ r`.
+    Eigen {
+        u: Mat<f64>,
+        lam: Vec<f64>,
+        proj: Mat<f64>,
+    },
+    /// `G` and `r`.
+    Direct { gram: Mat<f64>, rhs: Mat<f64> },
+}
+
+impl DampedSolver {
+    /// `None` when `G` or `r` holds a non-finite entry.
+    pub(crate) fn new(gram: Mat<f64>, rhs: &Mat<f64>) -> Option<Self> {
+        let finite =
+            |m: &Mat<f64>| (0..m.ncols()).all(|c| (0..m.nrows()).all(|r| m[(r, c)].is_finite()));
+        if !finite(&gram) || !finite(rhs) {
+            return None;
+        }
+        Some(match gram.self_adjoint_eigen(Side::Lower) {
+            Ok(evd) => {
+                let u = evd.U().to_owned();
+                let s_diag = evd.S().column_vector();
+                let lam = (0..u.ncols()).map(|i| s_diag[i].max(0.0)).collect();
+                let proj = u.transpose() * rhs;
+                Self::Eigen { u, lam, proj }
+            }
+            Err(_) => Self::Direct {
+                gram,
+                rhs: rhs.clone(),
+            },
+        })
+    }
+
+    /// `(G + μI)⁻¹ r`; `None` if the direct path's `G + μI` is not numerically positive
+    /// definite (the caller raises `μ`).
+    pub(crate) fn solve(&self, mu: f64) -> Option<Mat<f64>> {
+        match self {
+            Self::Eigen { u, lam, proj } => {
+                let scaled = Mat::from_fn(lam.len(), 1, |i, _| proj[(i, 0)] / (lam[i] + mu));
+                Some(u * &scaled)
+            }
+            Self::Direct { gram, rhs } => {
+                let n = gram.nrows();
+                let damped =
+                    Mat::from_fn(n, n, |r, c| gram[(r, c)] + if r == c { mu } else { 0.0 });
+                let llt = damped.llt(Side::Lower).ok()?;
+                Some(llt.solve(rhs))
+            }
+        }
+    }
 }
 
 /// Trains `net` on `data` by Levenberg–Marquardt with early stopping on the validation MSE
@@ -719,41 +780,36 @@ pub fn train_lm(
         if gnorm < cfg.min_grad {
             break StopReason::MinGrad;
         }
-        // Smaller Gram matrix and its eigendecomposition.
+        // Smaller Gram matrix, and the damped solver for it.
         let primal = np <= rows;
         let gram = if primal {
             j.transpose() * &j
         } else {
             &j * j.transpose()
         };
-        let evd = gram
-            .self_adjoint_eigen(Side::Lower)
-            .map_err(|err| NnError::Solve(format!("{err:?}")))?;
-        let u = evd.U();
-        let s_diag = evd.S().column_vector();
-        let lam: Vec<f64> = (0..u.ncols()).map(|i| s_diag[i].max(0.0)).collect();
-        // Projection of the right-hand side (Jᵀe in primal form, e in dual form) on U.
         let rhs = if primal { &g } else { &ecol };
-        let proj = u.transpose() * rhs;
+        let Some(solver) = DampedSolver::new(gram, rhs) else {
+            break StopReason::NonFinite;
+        };
         let mut accepted = false;
         while mu <= cfg.mu_max {
-            let scaled = Mat::from_fn(lam.len(), 1, |i, _| proj[(i, 0)] / (lam[i] + mu));
-            let w = u * &scaled;
-            let step = if primal { w } else { j.transpose() * &w };
-            let mut trial = net.clone();
-            for (p, s) in trial.params.iter_mut().zip(0..np) {
-                *p -= step[(s, 0)];
-            }
-            if trial.params.iter().all(|p| p.is_finite()) {
-                let e2 = residuals(&trial, data, &xt, &data.t_train)?;
-                let perf2 = mse(&e2);
-                if perf2 < perf {
-                    net = trial;
-                    e = e2;
-                    perf = perf2;
-                    mu *= hyper.mu_dec;
-                    accepted = true;
-                    break;
+            if let Some(w) = solver.solve(mu) {
+                let step = if primal { w } else { j.transpose() * &w };
+                let mut trial = net.clone();
+                for (p, s) in trial.params.iter_mut().zip(0..np) {
+                    *p -= step[(s, 0)];
+                }
+                if trial.params.iter().all(|p| p.is_finite()) {
+                    let e2 = residuals(&trial, data, &xt, &data.t_train)?;
+                    let perf2 = mse(&e2);
+                    if perf2 < perf {
+                        net = trial;
+                        e = e2;
+                        perf = perf2;
+                        mu *= hyper.mu_dec;
+                        accepted = true;
+                        break;
+                    }
                 }
             }
             mu *= hyper.mu_inc;

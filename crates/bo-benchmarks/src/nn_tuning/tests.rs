@@ -207,3 +207,40 @@ fn a_score_is_deterministic_for_a_seed() {
         a.eval(&[6.0, 0.05, 0.3, 5.0]).unwrap().to_bits()
     );
 }
+
+/// The damped LM solve: the eigendecomposition path and the Cholesky fallback (used when the
+/// eigensolver does not converge) both solve `(G + μI) w = r` (checked by the residual) on a
+/// random rank-deficient Gram `JᵀJ`, and a Gram with a non-finite entry is refused (training
+/// then stops with `StopReason::NonFinite`).
+#[test]
+fn damped_solver_paths_solve_the_damped_normal_equations() {
+    use super::DampedSolver;
+    use faer::Mat;
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let (rows, np) = (6, 9); // rank 6 < 9
+    let j = Mat::from_fn(rows, np, |_, _| rng.random::<f64>() * 2.0 - 1.0);
+    let gram = j.transpose() * &j;
+    let rhs = Mat::from_fn(np, 1, |_, _| rng.random::<f64>() - 0.5);
+    let eig = DampedSolver::new(gram.clone(), &rhs).expect("finite");
+    assert!(matches!(eig, DampedSolver::Eigen { .. }));
+    let direct = DampedSolver::Direct {
+        gram: gram.clone(),
+        rhs: rhs.clone(),
+    };
+    for mu in [1e-6, 1e-2, 1.0, 1e3] {
+        for solver in [&eig, &direct] {
+            let w = solver.solve(mu).expect("positive definite");
+            let lhs = &gram * &w;
+            for r in 0..np {
+                let res = lhs[(r, 0)] + mu * w[(r, 0)] - rhs[(r, 0)];
+                assert!(res.abs() < 1e-8, "mu {mu}: residual {res} at row {r}");
+            }
+        }
+    }
+    let mut bad = gram.clone();
+    bad[(2, 3)] = f64::NAN;
+    assert!(DampedSolver::new(bad, &rhs).is_none());
+    let mut bad_rhs = rhs.clone();
+    bad_rhs[(0, 0)] = f64::INFINITY;
+    assert!(DampedSolver::new(gram, &bad_rhs).is_none());
+}
