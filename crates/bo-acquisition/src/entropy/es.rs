@@ -183,8 +183,9 @@ impl<'a, K: Kernel> Es<'a, K> {
     }
 
     fn assemble(members: Vec<EsMember<'a, K>>, cfg: &EsConfig) -> Result<Self> {
-        ensure(cfg.n_y >= 1 && cfg.fd_step > 0.0, "EsConfig", || {
-            format!("need n_y ≥ 1 and fd_step > 0; got {cfg:?}")
+        let step_ok = cfg.fd_step > 0.0 && cfg.fd_step.is_finite();
+        ensure(cfg.n_y >= 1 && step_ok, "EsConfig", || {
+            format!("need n_y ≥ 1 and a finite fd_step > 0; got {cfg:?}")
         })?;
         let q = cfg.n_y as f64;
         let nodes = (0..cfg.n_y)

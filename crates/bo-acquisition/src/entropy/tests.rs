@@ -668,3 +668,22 @@ fn pes_config_with_the_old_fd_step_still_parses() {
     let back: PesConfig = serde_json::from_value(value).unwrap();
     assert_eq!(back, cfg);
 }
+
+/// ES refuses a finite-difference step that is zero, negative, infinite or NaN (its gradient
+/// would be NaN or zero everywhere), naming the field.
+#[test]
+fn es_rejects_a_bad_fd_step() {
+    let gp = gp_1d(&[0.2, 0.8], &[0.1, 0.4], 0.2, 0.01);
+    let reps = Mat::from_fn(4, 1, |i, _| (i as f64 + 0.5) / 4.0);
+    for step in [0.0, -1e-6, f64::INFINITY, f64::NAN] {
+        let cfg = EsConfig {
+            fd_step: step,
+            ..Default::default()
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let e = Es::with_representers(&[&gp], reps.as_ref(), &cfg, &mut rng)
+            .err()
+            .unwrap_or_else(|| panic!("fd_step {step} accepted"));
+        assert!(e.to_string().contains("fd_step"), "{e}");
+    }
+}
