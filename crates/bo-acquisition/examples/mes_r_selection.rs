@@ -15,9 +15,9 @@ mod support;
 use bo_acquisition::acquisition::{mes, Ensemble};
 use bo_acquisition::max_value::{MaxValueSampler, SampleContext};
 use bo_acquisition::optimize::maximize;
-use bo_acquisition::{BoConfig, BoOptimizer, HyperRegime, Method, ProblemSpec};
+use bo_acquisition::{BoOptimizer, Method, ProblemSpec};
 use faer::Mat;
-use gp_core::{ExactGp, FitOptions, SeArd, Surrogate};
+use gp_core::Surrogate;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::time::Instant;
@@ -60,14 +60,7 @@ fn main() {
     let y_max = y.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let mut rows = Vec::new();
     for &k in &ks {
-        let mut cfg = BoConfig::new(Method::MesRff { k }, d);
-        cfg.kernel = SeArd::isotropic(5.0, 0.0625, d).expect("kernel");
-        cfg.noise_var = 1e-4;
-        cfg.regime = HyperRegime::Fixed;
-        cfg.n_init = 1;
-        cfg.n_candidates = m;
-        cfg.optimizer.n_random = m;
-        cfg.rff.optimizer.n_random = m;
+        let cfg = support::e1_config(Method::MesRff { k }, m);
         let spec = ProblemSpec {
             name: "e1-like".into(),
             bounds: unit.clone(),
@@ -76,14 +69,7 @@ fn main() {
         for (p, &v) in pts.iter().zip(&y) {
             opt.tell(p, v).expect("tell");
         }
-        let gp = ExactGp::fit(
-            cfg.kernel.clone(),
-            x.as_ref(),
-            &y,
-            cfg.noise_var,
-            FitOptions::default(),
-        )
-        .expect("fit");
+        let gp = support::stage_fit(&cfg, x.as_ref(), &y);
         let empty = Mat::<f64>::zeros(0, d);
         let ctx = SampleContext {
             candidates: empty.as_ref(),

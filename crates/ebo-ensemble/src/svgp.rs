@@ -111,9 +111,11 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
-/// `κ_L(a, b)`, adding `w · ∂κ_L(a, b)/∂ln k_d` into `rate_grad[d]` and `w · ∂κ_L(a, b)/∂a_d`
-/// into `input_grad[d]` (the inducing-input gradient) for every `d`, when given. The L1 form is
-/// not differentiable in `a` where `a_d = b_d`; it takes the subgradient 0 there, as the L2 form
+/// `κ_L(a, b)`, adding `w · ∂κ_L(a, b)/∂ln k_d` into `rate_grad[d]`, `w · ∂κ_L(a, b)/∂a_d`
+/// into `input_grad_a[d]` and `w · ∂κ_L(a, b)/∂b_d = −w · ∂κ_L(a, b)/∂a_d` (the kernel depends on
+/// `a − b` only) into `input_grad_b[d]` for every `d`, each when given (the inducing-input
+/// gradient; `b` is the second inducing input of a `K_mm` pair). The L1 form is not
+/// differentiable in `a` where `a_d = b_d`; it takes the subgradient 0 there, as the L2 form
 /// does at `a = b` within a group.
 fn kernel_grads(
     k: &AdditiveLaplace,
@@ -121,7 +123,8 @@ fn kernel_grads(
     b: &[f64],
     w: f64,
     mut rate_grad: Option<&mut [f64]>,
-    mut input_grad: Option<&mut [f64]>,
+    mut input_grad_a: Option<&mut [f64]>,
+    mut input_grad_b: Option<&mut [f64]>,
 ) -> f64 {
     let kg = k.groups.len() as f64;
     let mut value = 0.0;
@@ -136,9 +139,13 @@ fn kernel_grads(
                     if let Some(gr) = rate_grad.as_deref_mut() {
                         gr[d] -= w * c * k.rates[d] * diff.abs();
                     }
-                    if let Some(gi) = input_grad.as_deref_mut() {
-                        if diff != 0.0 {
-                            gi[d] -= w * c * k.rates[d] * diff.signum();
+                    if diff != 0.0 {
+                        let t = w * c * k.rates[d] * diff.signum();
+                        if let Some(ga) = input_grad_a.as_deref_mut() {
+                            ga[d] -= t;
+                        }
+                        if let Some(gb) = input_grad_b.as_deref_mut() {
+                            gb[d] += t;
                         }
                     }
                 }
@@ -157,8 +164,12 @@ fn kernel_grads(
                         if let Some(gr) = rate_grad.as_deref_mut() {
                             gr[d] -= w * c * (k.rates[d] * diff).powi(2) / r;
                         }
-                        if let Some(gi) = input_grad.as_deref_mut() {
-                            gi[d] -= w * c * k.rates[d] * k.rates[d] * diff / r;
+                        let t = w * c * k.rates[d] * k.rates[d] * diff / r;
+                        if let Some(ga) = input_grad_a.as_deref_mut() {
+                            ga[d] -= t;
+                        }
+                        if let Some(gb) = input_grad_b.as_deref_mut() {
+                            gb[d] += t;
                         }
                     }
                 }
@@ -524,7 +535,8 @@ impl Svgp {
             for j in 0..m {
                 let w = g_mb[(j, i)] * self.signal_var;
                 let row = gz.as_deref_mut().map(|g| &mut g[j * d..(j + 1) * d]);
-                gs += w * kernel_grads(&self.kernel, &self.z[j], xb[i], w, Some(&mut gr), row);
+                gs +=
+                    w * kernel_grads(&self.kernel, &self.z[j], xb[i], w, Some(&mut gr), row, None);
             }
         }
         // ∂K is symmetric with a constant diagonal: pairs j < l count G_jl + G_lj.
@@ -532,19 +544,16 @@ impl Svgp {
             gs += g_mm[(j, j)] * self.signal_var * (1.0 + JITTER);
             for l in j + 1..m {
                 let w = (g_mm[(j, l)] + g_mm[(l, j)]) * self.signal_var;
+                // Rows j < l of the inducing gradient, from one kernel evaluation.
+                let (row_j, row_l) = match gz.as_deref_mut() {
+                    Some(g) => {
+                        let (lo, hi) = g.split_at_mut(l * d);
+                        (Some(&mut lo[j * d..(j + 1) * d]), Some(&mut hi[..d]))
+                    }
+                    None => (None, None),
+                };
                 let (zj, zl) = (&self.z[j], &self.z[l]);
-                let row_j = gz.as_deref_mut().map(|g| &mut g[j * d..(j + 1) * d]);
-                gs += w * kernel_grads(&self.kernel, zj, zl, w, Some(&mut gr), row_j);
-                if let Some(g) = gz.as_deref_mut() {
-                    kernel_grads(
-                        &self.kernel,
-                        zl,
-                        zj,
-                        w,
-                        None,
-                        Some(&mut g[l * d..(l + 1) * d]),
-                    );
-                }
+                gs += w * kernel_grads(&self.kernel, zj, zl, w, Some(&mut gr), row_j, row_l);
             }
         }
         grad[..d].copy_from_slice(&gr);

@@ -284,7 +284,9 @@ impl SampleOrder {
     }
 
     /// Whether this is the order of `ys` (same length; every `sorted[rank[j]]` has the bits of
-    /// `ys[j]`), for debug assertions.
+    /// `ys[j]`), for tests: [`super::MesScore`] builds its order from its own samples once,
+    /// so the sums need not re-check it on every call.
+    #[cfg(test)]
     pub(crate) fn is_order_of(&self, ys: &[f64]) -> bool {
         let equal = ys
             .split_first()
@@ -319,7 +321,6 @@ impl SampleOrder {
 /// ch. 6 §2.5), with the table evaluations four samples at a time where the CPU has AVX2;
 /// `order` = [`SampleOrder::new`]`(ys)`, prepared once per sample set.
 pub(crate) fn mes_g_sum(ys: &[f64], order: &SampleOrder, mean: f64, inv_sd: f64) -> f64 {
-    debug_assert!(order.is_order_of(ys));
     let mut total = -0.0;
     if order.all_equal {
         // All samples equal (the degenerate Gumbel fit of §2.6(c), step 1): one
@@ -363,7 +364,6 @@ pub(crate) fn mes_score_sums(
     mean: f64,
     sd: f64,
 ) -> (f64, f64, f64) {
-    debug_assert!(order.is_order_of(ys));
     let (mut value, mut d_mean, mut d_sd) = (0.0, 0.0, 0.0);
     if let Some((sorted, rank)) = order.sorted_path() {
         let n = sorted.len();
