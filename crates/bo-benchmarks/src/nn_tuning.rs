@@ -672,7 +672,10 @@ fn class_error(net: &Mlp, x: &Tensor, t: &[f64]) -> Result<f64> {
 /// Solves the damped normal equations `(G + μI) w = r` of one Levenberg–Marquardt epoch for
 /// every `μ` retry: through one symmetric eigendecomposition `G = U Λ Uᵀ` (then each retry is
 /// `U (Uᵀr ⊘ (λ + μ))`), or, where the eigensolver does not converge, through one Cholesky
-/// factorisation of `G + μI` per retry.
+/// factorisation of `G + μI` per retry. A training whose eigensolver failed once goes
+/// straight to the Cholesky path for its remaining epochs (`try_eigen = false`): the failing
+/// eigensolver runs to its iteration limit before it gives up, and the next epoch's Gram
+/// matrix is close to this one.
 pub(crate) enum DampedSolver {
     /// `U`, `max(λ, 0)` and `Uᵀ r`.
     Eigen {
@@ -685,22 +688,27 @@ pub(crate) enum DampedSolver {
 }
 
 impl DampedSolver {
-    /// `None` when `G` or `r` holds a non-finite entry.
-    pub(crate) fn new(gram: Mat<f64>, rhs: &Mat<f64>) -> Option<Self> {
+    /// `None` when `G` or `r` holds a non-finite entry; the eigen path only when `try_eigen`.
+    pub(crate) fn new(gram: Mat<f64>, rhs: &Mat<f64>, try_eigen: bool) -> Option<Self> {
         let finite =
             |m: &Mat<f64>| (0..m.ncols()).all(|c| (0..m.nrows()).all(|r| m[(r, c)].is_finite()));
         if !finite(&gram) || !finite(rhs) {
             return None;
         }
-        Some(match gram.self_adjoint_eigen(Side::Lower) {
-            Ok(evd) => {
+        let evd = if try_eigen {
+            gram.self_adjoint_eigen(Side::Lower).ok()
+        } else {
+            None
+        };
+        Some(match evd {
+            Some(evd) => {
                 let u = evd.U().to_owned();
                 let s_diag = evd.S().column_vector();
                 let lam = (0..u.ncols()).map(|i| s_diag[i].max(0.0)).collect();
                 let proj = u.transpose() * rhs;
                 Self::Eigen { u, lam, proj }
             }
-            Err(_) => Self::Direct {
+            None => Self::Direct {
                 gram,
                 rhs: rhs.clone(),
             },
@@ -765,6 +773,7 @@ pub fn train_lm(
     let mut mu = hyper.mu;
     let mut epochs = 0;
     let np = net.params.len();
+    let mut try_eigen = true;
     let stop = loop {
         if epochs >= cfg.max_epochs {
             break StopReason::MaxEpochs;
@@ -788,9 +797,10 @@ pub fn train_lm(
             &j * j.transpose()
         };
         let rhs = if primal { &g } else { &ecol };
-        let Some(solver) = DampedSolver::new(gram, rhs) else {
+        let Some(solver) = DampedSolver::new(gram, rhs, try_eigen) else {
             break StopReason::NonFinite;
         };
+        try_eigen = matches!(solver, DampedSolver::Eigen { .. });
         let mut accepted = false;
         while mu <= cfg.mu_max {
             if let Some(w) = solver.solve(mu) {

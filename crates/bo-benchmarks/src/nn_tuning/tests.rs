@@ -209,7 +209,7 @@ fn a_score_is_deterministic_for_a_seed() {
 }
 
 /// The damped LM solve: the eigendecomposition path and the Cholesky fallback (used when the
-/// eigensolver does not converge) both solve `(G + μI) w = r` (checked by the residual) on a
+/// eigensolver does not converge, and for the rest of that training) both solve `(G + μI) w = r` (checked by the residual) on a
 /// random rank-deficient Gram `JᵀJ`, and a Gram with a non-finite entry is refused (training
 /// then stops with `StopReason::NonFinite`).
 #[test]
@@ -221,12 +221,11 @@ fn damped_solver_paths_solve_the_damped_normal_equations() {
     let j = Mat::from_fn(rows, np, |_, _| rng.random::<f64>() * 2.0 - 1.0);
     let gram = j.transpose() * &j;
     let rhs = Mat::from_fn(np, 1, |_, _| rng.random::<f64>() - 0.5);
-    let eig = DampedSolver::new(gram.clone(), &rhs).expect("finite");
+    let eig = DampedSolver::new(gram.clone(), &rhs, true).expect("finite");
     assert!(matches!(eig, DampedSolver::Eigen { .. }));
-    let direct = DampedSolver::Direct {
-        gram: gram.clone(),
-        rhs: rhs.clone(),
-    };
+    // After a failed eigensolve the training asks for the Cholesky path directly.
+    let direct = DampedSolver::new(gram.clone(), &rhs, false).expect("finite");
+    assert!(matches!(direct, DampedSolver::Direct { .. }));
     for mu in [1e-6, 1e-2, 1.0, 1e3] {
         for solver in [&eig, &direct] {
             let w = solver.solve(mu).expect("positive definite");
@@ -239,8 +238,9 @@ fn damped_solver_paths_solve_the_damped_normal_equations() {
     }
     let mut bad = gram.clone();
     bad[(2, 3)] = f64::NAN;
-    assert!(DampedSolver::new(bad, &rhs).is_none());
+    assert!(DampedSolver::new(bad.clone(), &rhs, true).is_none());
+    assert!(DampedSolver::new(bad, &rhs, false).is_none());
     let mut bad_rhs = rhs.clone();
     bad_rhs[(0, 0)] = f64::INFINITY;
-    assert!(DampedSolver::new(gram, &bad_rhs).is_none());
+    assert!(DampedSolver::new(gram, &bad_rhs, true).is_none());
 }
