@@ -102,7 +102,7 @@ fn main() {
         println!("RFF sample values_many: {per:.2} ns CPU ({wall:.2} ns wall) per point·feature");
         let (w, c) = (Instant::now(), support::cpu_ns());
         for f in fns.iter().take(reps) {
-            std::hint::black_box(f.sample.value_many(cands.as_ref()).expect("values"));
+            std::hint::black_box(f.sample().value_many(cands.as_ref()).expect("values"));
         }
         let per = (support::cpu_ns() - c) as f64 / (reps * m * 1000) as f64;
         let wall = w.elapsed().as_secs_f64() * 1e9 / (reps * m * 1000) as f64;

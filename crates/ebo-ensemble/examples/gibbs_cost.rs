@@ -76,11 +76,9 @@ fn main() {
             .collect();
         let cpu: f64 = per.iter().sum();
         let flop = (n as f64).powi(3) / 3.0;
-        println!(
-            "n={n}: {s:.3}s, {:.0} Cholesky-equivalents (at n³/3 flops and 12 GFLOP/s), s/n³ = {:.3e}",
-            s * 12e9 / flop,
-            s / (n as f64).powi(3),
-        );
+        // The achieved rate comes from the counted Cholesky work on the next line, not from
+        // an assumed machine rate.
+        println!("n={n}: {s:.3}s wall, s/n³ = {:.3e}", s / (n as f64).powi(3));
         println!(
             "    thread CPU s {:?}, Σ {cpu:.3}s; Cholesky work {:.1} GFLOP = {:.0} factorisations: {:.2} GFLOP/s \
              per CPU second, {:.2} per wall second",

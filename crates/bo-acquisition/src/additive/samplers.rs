@@ -205,19 +205,23 @@ impl Acquisition for ComponentSampleFn<'_> {
     }
 
     fn value(&self, x_sub: &[f64]) -> Result<f64> {
-        Ok(self.f.scaling.scale * self.f.sample.component_value(self.m, &self.embed(x_sub))?)
+        Ok(self.f.scaling().scale
+            * self
+                .f
+                .sample()
+                .component_value(self.m, &self.embed(x_sub))?)
     }
 
     fn value_grad(&self, x_sub: &[f64], grad: &mut [f64]) -> Result<f64> {
         let mut full = vec![0.0; self.d];
         let v = self
             .f
-            .sample
+            .sample()
             .component_value_grad(self.m, &self.embed(x_sub), &mut full)?;
         for (g, &j) in grad.iter_mut().zip(self.group) {
-            *g = self.f.scaling.scale * full[j];
+            *g = self.f.scaling().scale * full[j];
         }
-        Ok(self.f.scaling.scale * v)
+        Ok(self.f.scaling().scale * v)
     }
 
     fn values_many(&self, xs: MatRef<'_, f64>) -> Result<Vec<f64>> {
@@ -227,8 +231,11 @@ impl Acquisition for ComponentSampleFn<'_> {
                 full[(i, j)] = xs[(i, c)];
             }
         }
-        let v = self.f.sample.component_value_many(self.m, full.as_ref())?;
-        Ok(v.into_iter().map(|y| self.f.scaling.scale * y).collect())
+        let v = self
+            .f
+            .sample()
+            .component_value_many(self.m, full.as_ref())?;
+        Ok(v.into_iter().map(|y| self.f.scaling().scale * y).collect())
     }
 }
 
@@ -278,10 +285,7 @@ impl AddRffSampler {
                 exact.model_noise_var(),
                 RffForm::Auto,
             )?;
-            let f = RffSampleFn {
-                sample: post.sample(rng),
-                scaling,
-            };
+            let f = RffSampleFn::new(post.sample(rng), scaling);
             for (m, group) in groups.iter().enumerate() {
                 let sub = project_rows(exact.x(), group);
                 let seeds: Vec<Vec<f64>> = (0..sub.nrows())

@@ -26,17 +26,40 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone)]
 pub struct RffSampleFn {
     /// The sample in model units.
-    pub sample: RffSample,
+    sample: RffSample,
     /// The GP's output scaling (identity unless standardising).
-    pub scaling: OutputScaling,
+    scaling: OutputScaling,
+    /// The feature map in the evaluators' layout, built once: the L-BFGS stage calls
+    /// `value_grad` hundreds of times per sample.
+    blocks: Vec<Block>,
 }
 
 impl RffSampleFn {
+    /// The sample `sample` (model units) reported in the units `scaling` maps to.
+    pub fn new(sample: RffSample, scaling: OutputScaling) -> Self {
+        let blocks = Self::blocks(&sample);
+        Self {
+            sample,
+            scaling,
+            blocks,
+        }
+    }
+
+    /// The sample in model units.
+    pub fn sample(&self) -> &RffSample {
+        &self.sample
+    }
+
+    /// The GP's output scaling (identity unless standardising).
+    pub fn scaling(&self) -> &OutputScaling {
+        &self.scaling
+    }
+
     /// The blocks of the feature map as `(dims, ω columns, phases, amp·a)`, the layout the
-    /// batched evaluators below loop over (one copy of `D × d` numbers per call).
-    fn blocks(&self) -> Vec<Block> {
-        let feats = self.sample.features();
-        let w = self.sample.weights();
+    /// batched evaluators below loop over.
+    fn blocks(sample: &RffSample) -> Vec<Block> {
+        let feats = sample.features();
+        let w = sample.weights();
         (0..feats.n_groups())
             .map(|m| {
                 let omega = feats.frequencies(m);
@@ -56,6 +79,7 @@ impl RffSampleFn {
 }
 
 /// One group's features `amp·a_i cos(ω_iᵀx_A + c_i)`, column-wise (see [`RffSampleFn::blocks`]).
+#[derive(Debug, Clone)]
 struct Block {
     dims: Vec<usize>,
     omega: Vec<Vec<f64>>,
@@ -128,7 +152,7 @@ impl Acquisition for RffSampleFn {
 
     fn value(&self, x: &[f64]) -> Result<f64> {
         check_point(x, self.dim())?;
-        let v = eval_point(&self.blocks(), x, None);
+        let v = eval_point(&self.blocks, x, None);
         Ok(self.scaling.mean + self.scaling.scale * v)
     }
 
@@ -137,7 +161,7 @@ impl Acquisition for RffSampleFn {
         check_point(x, self.dim())?;
         check_point(grad, self.dim())?;
         grad.fill(0.0);
-        let v = eval_point(&self.blocks(), x, Some(grad));
+        let v = eval_point(&self.blocks, x, Some(grad));
         for g in grad.iter_mut() {
             *g *= self.scaling.scale;
         }
@@ -154,17 +178,17 @@ impl Acquisition for RffSampleFn {
                 got: xs.ncols(),
             });
         }
-        let blocks = self.blocks();
+        let blocks = &self.blocks;
         let mut out = Vec::with_capacity(xs.nrows());
         #[cfg(target_arch = "x86_64")]
         if trig::has_avx2() {
             // SAFETY: AVX2 is available on this CPU (checked at run time).
-            unsafe { rows_avx2(&blocks, xs, &mut out) };
+            unsafe { rows_avx2(blocks, xs, &mut out) };
         } else {
-            rows(&blocks, xs, &mut out);
+            rows(blocks, xs, &mut out);
         }
         #[cfg(not(target_arch = "x86_64"))]
-        rows(&blocks, xs, &mut out);
+        rows(blocks, xs, &mut out);
         Ok(out
             .into_iter()
             .map(|v| self.scaling.mean + self.scaling.scale * v)
@@ -263,10 +287,7 @@ impl RffMaxSampler {
         let scaling = gp.scaling();
         let y_model: Vec<f64> = gp.y().iter().map(|&y| scaling.to_model(y)).collect();
         let post = RffPosterior::new(features, gp.x(), &y_model, gp.model_noise_var(), self.form)?;
-        Ok(RffSampleFn {
-            sample: post.sample(rng),
-            scaling,
-        })
+        Ok(RffSampleFn::new(post.sample(rng), scaling))
     }
 
     /// `k ≥ 1` posterior function samples maximised (§2.6(d)): location and value of each

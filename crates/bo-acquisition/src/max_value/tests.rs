@@ -369,25 +369,25 @@ struct GpCoreSample(RffSampleFn);
 
 impl crate::acquisition::Acquisition for GpCoreSample {
     fn dim(&self) -> usize {
-        self.0.sample.dim()
+        self.0.sample().dim()
     }
     fn value(&self, x: &[f64]) -> crate::error::Result<f64> {
-        let s = &self.0.scaling;
-        Ok(s.mean + s.scale * self.0.sample.value(x)?)
+        let s = self.0.scaling();
+        Ok(s.mean + s.scale * self.0.sample().value(x)?)
     }
     fn value_grad(&self, x: &[f64], grad: &mut [f64]) -> crate::error::Result<f64> {
-        let s = &self.0.scaling;
-        let v = self.0.sample.value_grad(x, grad)?;
+        let s = self.0.scaling();
+        let v = self.0.sample().value_grad(x, grad)?;
         for g in grad.iter_mut() {
             *g *= s.scale;
         }
         Ok(s.mean + s.scale * v)
     }
     fn values_many(&self, xs: faer::MatRef<'_, f64>) -> crate::error::Result<Vec<f64>> {
-        let s = &self.0.scaling;
+        let s = self.0.scaling();
         Ok(self
             .0
-            .sample
+            .sample()
             .value_many(xs)?
             .into_iter()
             .map(|v| s.mean + s.scale * v)
@@ -425,10 +425,7 @@ fn rff_sample_evaluator_matches_gp_core() {
         &mut rng,
     )
     .unwrap();
-    let additive = RffSampleFn {
-        sample: gp_core::RffSample::prior(feats, &mut rng),
-        scaling: f.scaling,
-    };
+    let additive = RffSampleFn::new(gp_core::RffSample::prior(feats, &mut rng), *f.scaling());
     for (f, d) in [(f, 3), (additive, 4)] {
         let xs = cands(4, 257, d);
         let fast = f.values_many(xs.as_ref()).unwrap();

@@ -11,6 +11,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::path::Path;
 
+use super::jobs::{schedule, Fingerprint, JobCounts, JobFiles, JobRecord, JobStore, Origin};
+
 pub use crate::reproduce::table::{csv_table, md_table, mean_sd, pm, JsonlSink, RunTag};
 use std::time::Instant;
 
@@ -134,8 +136,9 @@ pub fn bo_config(
 }
 
 /// The trace of one BO run: noise-free values of the queried points and of the
-/// recommendations, and the selection times (§6.4).
-#[derive(Debug, Clone, Default)]
+/// recommendations, and the selection times (§6.4). Serialised in a job's checkpoint
+/// ([`super::jobs::JobRecord`]).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Trace {
     /// Best noise-free value of the initial design.
     pub best_init: f64,
@@ -190,10 +193,29 @@ impl Trace {
     }
 }
 
+/// The checkpointing side of [`run_bo`]: where the job's files go, the record to continue
+/// (a fresh one, or the one loaded with the optimiser state of a resumed job).
+pub struct JobIo<'a> {
+    /// The job folder (build id, test hook).
+    pub store: &'a JobStore,
+    /// The job's files.
+    pub files: JobFiles,
+    /// The record so far ([`JobRecord::fresh`] for a new job).
+    pub record: JobRecord,
+    /// The optimiser state of a resumed job (`None`: start from the initial design).
+    pub state: Option<BoState>,
+}
+
 /// One BO run of `budget.iterations` iterations after telling the shared initial design
 /// `init` (objective units). Observations are `eval_noisy` with a noise stream that depends on
 /// `(noise_seed, t)` only, so every method sees the same noise at the same iteration; for a
 /// `noise_free` objective the observation is also the noise-free value (evaluated once).
+///
+/// After every iteration the optimiser state and the record (trace, JSONL lines, observation
+/// count) are written to the job's files; a resumed job (`job.state`) continues after the
+/// record's last iteration, so its trace and lines equal an uninterrupted run's (the times of
+/// each iteration are those of the process that ran it). The last save marks the record
+/// complete. Returns the record as far as it got, with the error that stopped it, if any.
 #[allow(clippy::too_many_arguments)]
 pub fn run_bo(
     obj: &dyn Objective,
@@ -204,53 +226,104 @@ pub fn run_bo(
     noise_free: bool,
     tag: &RunTag<'_>,
     log: &JsonlSink,
-) -> anyhow::Result<Trace> {
-    let mut opt = BoOptimizer::new(ProblemSpec::of(obj), config)?;
-    let observe = |x: &[f64], t: usize| -> anyhow::Result<(f64, f64)> {
-        if noise_free {
-            let y = obj.eval(x)?;
-            Ok((y, y))
-        } else {
-            let mut rng = ChaCha8Rng::seed_from_u64(noise_seed);
-            rng.set_stream(t as u64);
-            Ok((obj.eval_noisy(x, &mut rng)?, obj.eval(x)?))
-        }
-    };
-    let mut trace = Trace {
-        best_init: f64::NEG_INFINITY,
-        ..Default::default()
-    };
-    for (i, x) in init.iter().enumerate() {
-        let (y, f) = observe(x, i)?;
-        trace.best_init = trace.best_init.max(f);
-        opt.tell(x, y)?;
-    }
-    for t in 1..=budget.iterations {
-        let start = Instant::now();
-        let x = opt.ask()?;
-        let select = start.elapsed().as_secs_f64();
-        let (y, f) = observe(&x, init.len() + t)?;
-        let start = Instant::now();
-        opt.tell(&x, y)?;
-        let update = start.elapsed().as_secs_f64();
-        let rec_f = if t % budget.rec_every == 0 || t == budget.iterations {
-            match opt.recommendation() {
-                Some(r) => Some(obj.eval(&r)?),
-                None => None,
+    job: JobIo<'_>,
+) -> (anyhow::Result<()>, JobRecord) {
+    let JobIo {
+        store,
+        files,
+        mut record,
+        state,
+    } = job;
+    let result = (|| -> anyhow::Result<()> {
+        let observe = |x: &[f64], t: usize| -> anyhow::Result<(f64, f64)> {
+            if noise_free {
+                let y = obj.eval(x)?;
+                Ok((y, y))
+            } else {
+                let mut rng = ChaCha8Rng::seed_from_u64(noise_seed);
+                rng.set_stream(t as u64);
+                Ok((obj.eval_noisy(x, &mut rng)?, obj.eval(x)?))
             }
-        } else {
-            None
         };
-        trace.f_x.push(f);
-        trace.f_rec.push(rec_f);
-        trace.select_s.push(select);
-        trace.update_s.push(update);
-        log.write(&serde_json::json!({
-            "problem": tag.problem, "method": tag.method, "repeat": tag.repeat, "t": t,
-            "x": x, "y": y, "f_x": f, "f_rec": rec_f, "select_s": select, "update_s": update,
-        }))?;
-    }
-    Ok(trace)
+        let mut opt = match state {
+            Some(state) => {
+                let opt = BoOptimizer::from_state(state, &ProblemSpec::of(obj))
+                    .with_context(|| format!("resuming {}", files.optimizer.display()))?;
+                anyhow::ensure!(
+                    opt.n_obs() == init.len() + record.trace.f_x.len()
+                        && record.trace.f_x.len() == record.log.len(),
+                    "{}: {} observations for {} initial points and {} iterations ({} log \
+                     lines): delete it and {} to rerun the job",
+                    files.run.display(),
+                    opt.n_obs(),
+                    init.len(),
+                    record.trace.f_x.len(),
+                    record.log.len(),
+                    files.optimizer.display()
+                );
+                opt
+            }
+            None => {
+                let mut opt = BoOptimizer::new(ProblemSpec::of(obj), config)?;
+                record.trace = Trace {
+                    best_init: f64::NEG_INFINITY,
+                    ..Default::default()
+                };
+                record.log.clear();
+                for (i, x) in init.iter().enumerate() {
+                    let (y, f) = observe(x, i)?;
+                    record.trace.best_init = record.trace.best_init.max(f);
+                    opt.tell(x, y)?;
+                }
+                opt
+            }
+        };
+        let done = record.trace.f_x.len();
+        if done < budget.iterations && !record.builds.contains(&store.build) {
+            record.builds.push(store.build.clone());
+        }
+        for t in done + 1..=budget.iterations {
+            if let Some(k) = store.stop_after.filter(|&k| t > k) {
+                anyhow::bail!("stopped after {k} iterations (interruption test hook)");
+            }
+            let start = Instant::now();
+            let x = opt.ask()?;
+            let select = start.elapsed().as_secs_f64();
+            let (y, f) = observe(&x, init.len() + t)?;
+            let start = Instant::now();
+            opt.tell(&x, y)?;
+            let update = start.elapsed().as_secs_f64();
+            let rec_f = if t % budget.rec_every == 0 || t == budget.iterations {
+                match opt.recommendation() {
+                    Some(r) => Some(obj.eval(&r)?),
+                    None => None,
+                }
+            } else {
+                None
+            };
+            record.trace.f_x.push(f);
+            record.trace.f_rec.push(rec_f);
+            record.trace.select_s.push(select);
+            record.trace.update_s.push(update);
+            let line = serde_json::json!({
+                "problem": tag.problem, "method": tag.method, "repeat": tag.repeat, "t": t,
+                "x": x, "y": y, "f_x": f, "f_rec": rec_f, "select_s": select, "update_s": update,
+            });
+            log.write(&line)?;
+            record.log.push(line);
+            record.n_obs = opt.n_obs();
+            record.complete = t == budget.iterations;
+            store.save(&files, opt.state(), &record)?;
+        }
+        if !record.complete {
+            // Nothing was left to run (e.g. T = 0): the job is complete as it stands.
+            record.n_obs = opt.n_obs();
+            record.complete = true;
+            store.save(&files, opt.state(), &record)?;
+        }
+        Ok(())
+    })();
+    (result, record)
 }
 
 /// Per-iteration mean and SD over runs of equal length.
@@ -404,8 +477,6 @@ pub fn unit_design(
 pub type RunResult = Result<Trace, String>;
 /// `[problem][method][repeat]` runs (`None`: not run).
 pub type Cells = Vec<Vec<Vec<Option<RunResult>>>>;
-/// A finished job keyed by (problem, method, repeat).
-pub type Keyed = ((usize, usize, usize), RunResult);
 /// A `curves.csv` row: problem, method, mean/SD of `r_t`, mean/SD of `R_t`.
 pub type CurveRow = (String, String, Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>);
 /// The thesis cell of (method label, problem index).
@@ -423,6 +494,10 @@ pub struct Suite {
     /// `f*` of problem `p`, repeat `r` (known optimum, or the best noise-free value seen by any
     /// method in any run of that problem when none is known, spec P9).
     pub f_star: Vec<Vec<f64>>,
+    /// How many jobs were loaded finished, resumed and run from scratch by this process.
+    pub jobs: JobCounts,
+    /// Build ids of every process that ran an iteration of a reported job.
+    pub builds: Vec<String>,
 }
 
 /// Per-(problem, method) statistics of a [`Suite`].
@@ -464,54 +539,176 @@ pub struct SuiteSpec<'a> {
     pub noise_seed: &'a (dyn Fn(usize, usize) -> u64 + Sync),
 }
 
-/// Runs every (problem, repeat, method) job of `spec` on the rayon pool.
+/// Runs every (problem, repeat, method) job of `spec` on the rayon pool, checkpointed in
+/// `store` (see [`super::jobs`]).
+///
+/// Before anything runs, every job's file is read and its fingerprint checked (a mismatch is
+/// an error naming the file and the field): complete jobs are loaded, incomplete ones resumed
+/// after their last iteration, the others run from scratch. The jobs to run are scheduled
+/// longest first ([`super::jobs::cost_rank`]), each its own stealable task; every job is
+/// seeded by its own configuration, so the results depend neither on the thread count nor on
+/// the order. Lines
+/// stream to `log` while jobs run; at the end `runs.jsonl` is rewritten with every reported
+/// job's lines exactly once, ordered by (problem, method row, repeat, t).
 #[allow(clippy::needless_range_loop)]
 pub fn run_suite(
     spec: SuiteSpec<'_>,
+    store: &JobStore,
     log: &JsonlSink,
     bar: &indicatif::ProgressBar,
 ) -> anyhow::Result<Suite> {
     use rayon::prelude::*;
     let np = spec.problems.len();
     let nm = spec.methods.len();
+    struct Job {
+        key: (usize, usize, usize),
+        config: BoConfig,
+        files: JobFiles,
+        record: JobRecord,
+        origin: Origin,
+        state: Option<BoState>,
+        method: Method,
+    }
     let mut jobs = Vec::new();
     for p in 0..np {
-        for r in 0..spec.repeats {
-            for (m, ms) in spec.methods.iter().enumerate() {
-                if let MethodSpec::Run { method, .. } = ms {
-                    jobs.push((p, r, m, *method));
-                }
+        for (m, ms) in spec.methods.iter().enumerate() {
+            for r in 0..spec.repeats {
+                let MethodSpec::Run { method, label } = ms else {
+                    continue;
+                };
+                let config = (spec.config)(p, r, method);
+                let fp = Fingerprint {
+                    experiment: store.experiment.clone(),
+                    master_seed: store.master_seed,
+                    profile: store.profile.clone(),
+                    problem: spec.problems[p].clone(),
+                    method: label.clone(),
+                    repeat: r,
+                    iterations: spec.budget.iterations,
+                    candidates: spec.budget.candidates,
+                    rec_every: spec.budget.rec_every,
+                    latent_variance: store.latent_variance,
+                    noise_free: spec.noise_free[p],
+                    noise_seed: (spec.noise_seed)(p, r),
+                    f_star: spec.objectives[p][r].optimum(),
+                    init: spec.init[p][r].clone(),
+                    config: config.clone(),
+                };
+                let files = store.files(&spec.problems[p], label, r);
+                let (record, origin) = match store.load(&files, &fp)? {
+                    Some(rec) if rec.complete => (rec, Origin::Loaded),
+                    Some(rec) => (rec, Origin::Resumed),
+                    None => (JobRecord::fresh(fp), Origin::Fresh),
+                };
+                let state = match origin {
+                    Origin::Resumed => Some(store.load_state(&files, &record)?),
+                    _ => None,
+                };
+                jobs.push(Job {
+                    key: (p, m, r),
+                    config,
+                    files,
+                    record,
+                    origin,
+                    state,
+                    method: *method,
+                });
             }
         }
     }
-    let results: Vec<Keyed> = jobs
-        .par_iter()
-        .map(|&(p, r, m, method)| {
-            let cfg = (spec.config)(p, r, &method);
+    let mut counts = JobCounts::default();
+    for j in &jobs {
+        counts.add(j.origin);
+    }
+    // Loaded jobs need no task; the others go longest first (stable: ties keep table order).
+    let (done, todo): (Vec<Job>, Vec<Job>) =
+        jobs.into_iter().partition(|j| j.origin == Origin::Loaded);
+    let mut todo: Vec<Option<Job>> = todo.into_iter().map(Some).collect();
+    let order = schedule(&todo.iter().flatten().map(|j| j.method).collect::<Vec<_>>());
+    let todo: Vec<Job> = order
+        .into_iter()
+        .map(|i| todo[i].take().expect("each job once"))
+        .collect();
+    bar.inc(done.len() as u64);
+    let ran: Vec<(Job, RunResult)> = todo
+        .into_par_iter()
+        .with_max_len(1)
+        .map(|job| {
+            let Job {
+                key,
+                config,
+                files,
+                record,
+                origin,
+                state,
+                method,
+            } = job;
+            let (p, m, r) = key;
             let tag = RunTag {
                 problem: &spec.problems[p],
                 method: spec.methods[m].label(),
                 repeat: r,
             };
-            let out = run_bo(
+            let io = JobIo {
+                store,
+                files: files.clone(),
+                record,
+                state,
+            };
+            let (out, record) = run_bo(
                 spec.objectives[p][r].as_ref(),
-                cfg,
+                config.clone(),
                 &spec.init[p][r],
                 &spec.budget,
                 (spec.noise_seed)(p, r),
                 spec.noise_free[p],
                 &tag,
                 log,
-            )
-            .map_err(|e| format!("{e:#}"));
+                io,
+            );
             bar.inc(1);
-            ((p, m, r), out)
+            let out = out
+                .map(|()| record.trace.clone())
+                .map_err(|e| format!("{e:#}"));
+            let job = Job {
+                key,
+                config,
+                files,
+                record,
+                origin,
+                state: None,
+                method,
+            };
+            (job, out)
         })
         .collect();
+    let mut all: Vec<(Job, RunResult)> = done
+        .into_iter()
+        .map(|j| {
+            let t = Ok(j.record.trace.clone());
+            (j, t)
+        })
+        .collect();
+    all.extend(ran);
+    all.sort_by_key(|(j, _)| j.key);
+    let mut lines = String::new();
+    let mut builds: Vec<String> = Vec::new();
     let mut traces: Cells = vec![vec![vec![None; spec.repeats]; nm]; np];
-    for ((p, m, r), t) in results {
+    for (job, t) in all {
+        for l in &job.record.log {
+            lines.push_str(&l.to_string());
+            lines.push('\n');
+        }
+        for b in &job.record.builds {
+            if !builds.contains(b) {
+                builds.push(b.clone());
+            }
+        }
+        let (p, m, r) = job.key;
         traces[p][m][r] = Some(t);
     }
+    builds.sort();
+    super::jobs::write_atomic(&store.exp_dir.join("runs.jsonl"), &lines)?;
     let mut f_star = vec![vec![f64::NAN; spec.repeats]; np];
     for p in 0..np {
         for r in 0..spec.repeats {
@@ -535,6 +732,8 @@ pub fn run_suite(
         methods: spec.methods,
         traces,
         f_star,
+        jobs: counts,
+        builds,
     })
 }
 

@@ -12,8 +12,10 @@
 //!   structure learning.
 //!
 //! E1–E6 share one runner (`runner`): an experiment file states its functions, methods,
-//! budgets and pass criteria. PES and ES (§2.7) run when xtask is built with its feature
-//! `entropy-baselines` (default-on); without it their rows say "not run".
+//! budgets and pass criteria; every BO job checkpoints after each iteration under
+//! `<out>/ch6/<exp>/jobs/` (`jobs`), so a rerun resumes and loads finished jobs. PES and ES
+//! (§2.7) run when xtask is built with its feature `entropy-baselines` (default-on); without
+//! it their rows say "not run".
 
 mod common;
 mod e0;
@@ -23,6 +25,7 @@ mod e3;
 mod e4;
 mod e5;
 mod e6;
+mod jobs;
 mod runner;
 
 use super::{Outcome, Profile, ReproduceArgs};

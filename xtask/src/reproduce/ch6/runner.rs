@@ -3,9 +3,23 @@
 //! designs and noise streams from the master seed, runs every (problem, repeat, method) job on
 //! the rayon pool, logs `runs.jsonl`, and writes `summary.csv`, `curves.csv`, the regret figure
 //! and `report.md` with the experiment's claims.
+//!
+//! **Resume.** Every job checkpoints itself after every iteration in
+//! `<out>/ch6/<exp>/jobs/<profile>-seed<seed>/<slug>.{optimizer,run}.json` ([`super::jobs`]): the optimiser's
+//! `BoState` and the partial trace with its JSONL lines. A later process with the same `--out`
+//! loads the jobs that finished (finished jobs are kept, never deleted), continues the
+//! interrupted ones after their last iteration (bit-identical to an uninterrupted run: same
+//! `x`, `y` and regrets), and runs only the others. So runs with disjoint `--methods`, or
+//! `--repeats 10` after `--repeats 5`, accumulate in one `--out`, and a run naming all of them
+//! reports all with nothing rerun. A job file written with other settings (seed, profile,
+//! budget, configuration, initial design, `--latent-variance`) is an error naming the file and
+//! the field; delete the file or use another `--out`. `runs.jsonl` is rewritten at the end with
+//! every reported job's lines once, in (problem, method row, repeat, t) order, and the report
+//! says how many jobs were loaded, resumed and run from scratch, and by which builds.
 
 use super::super::{experiment_dir, progress, sub_seed, write_report_rows, Claim, ReproduceArgs};
 use super::common::*;
+use super::jobs::JobStore;
 use bo_acquisition::prelude::*;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -107,6 +121,15 @@ pub fn run(args: &ReproduceArgs, mut exp: Experiment<'_>) -> anyhow::Result<Fini
         &format!("ch6 {}", exp.exp),
     );
     let log = JsonlSink::create(&dir.join("runs.jsonl"))?;
+    let store = JobStore {
+        exp_dir: dir.clone(),
+        experiment: exp.exp.to_string(),
+        master_seed: args.seed,
+        profile: format!("{:?}", args.profile).to_lowercase(),
+        latent_variance: args.latent_variance,
+        build: crate::reproduce::doc::build_id(),
+        stop_after: None,
+    };
     let (seed, n_inits) = (
         args.seed,
         exp.problems.iter().map(|p| p.n_init).collect::<Vec<_>>(),
@@ -136,6 +159,7 @@ pub fn run(args: &ReproduceArgs, mut exp: Experiment<'_>) -> anyhow::Result<Fini
             config: &config,
             noise_seed: &noise_seed,
         },
+        &store,
         &log,
         &bar,
     )?;
@@ -187,8 +211,9 @@ impl Finished {
             ""
         };
         let body = format!(
-            "{}{variance}\n\n{}\n### {}\n\n{}\n{}\nFigure: `{}` (mean ± 1 SD over repeats).\n\n{}",
+            "{}{variance}\n\n{}{}\n### {}\n\n{}\n{}\nFigure: `{}` (mean ± 1 SD over repeats).\n\n{}",
             text.setting,
+            jobs_note(&self.suite),
             not_run_notes(&self.suite.methods),
             text.table_title,
             md_table(header, rows),
@@ -212,6 +237,30 @@ impl Finished {
             .final_mean(p, label, inference)
             .unwrap_or(f64::NAN)
     }
+}
+
+/// The report's line on where the jobs came from (loaded finished, resumed, run from
+/// scratch) and which builds ran them.
+pub fn jobs_note(suite: &Suite) -> String {
+    let j = suite.jobs;
+    format!(
+        "**Jobs:** {} loaded finished, {} resumed from a checkpoint, {} run from scratch \
+         (checkpoints in `jobs/`); builds that ran them: {}. Per-selection and per-tell times \
+         are those measured by the process that ran each iteration.\n",
+        j.loaded,
+        j.resumed,
+        j.fresh,
+        if suite.builds.is_empty() {
+            "none".to_string()
+        } else {
+            suite
+                .builds
+                .iter()
+                .map(|b| format!("`{b}`"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        }
+    )
 }
 
 /// The thesis cell `mean±sd` of a table given as `(label, [(mean, sd); columns])`.
@@ -335,4 +384,292 @@ pub fn gate_all(suite: &Suite, claims: Vec<Claim>, rows: &[&[&str]]) -> Vec<Clai
         .zip(rows)
         .map(|(c, r)| needs(suite, r, c))
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::e1;
+    use super::super::jobs::JobCounts;
+    use super::*;
+    use bo_benchmarks::synthetic::{GpDrawConfig, GpPriorDraw, MaxSearch};
+
+    fn tmp(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("sp-ch6r-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).expect("temp dir");
+        d
+    }
+
+    /// `runs.jsonl` without the timing fields (measured, so never reproducible), line by line.
+    fn untimed_log(dir: &std::path::Path) -> Vec<serde_json::Value> {
+        std::fs::read_to_string(dir.join("runs.jsonl"))
+            .expect("runs.jsonl")
+            .lines()
+            .map(|l| {
+                let mut v: serde_json::Value = serde_json::from_str(l).expect("JSON line");
+                let o = v.as_object_mut().expect("object line");
+                assert!(o.remove("select_s").is_some() && o.remove("update_s").is_some());
+                v
+            })
+            .collect()
+    }
+
+    /// The traces of a suite without their times (`None`: not run; `Err`: failed).
+    type Untimed = Vec<Option<Result<(f64, Vec<f64>, Vec<Option<f64>>), String>>>;
+    fn untimed(suite: &Suite) -> Untimed {
+        suite
+            .traces
+            .iter()
+            .flatten()
+            .flatten()
+            .map(|t| {
+                t.as_ref().map(|t| {
+                    t.as_ref()
+                        .map(|t| (t.best_init, t.f_x.clone(), t.f_rec.clone()))
+                        .map_err(Clone::clone)
+                })
+            })
+            .collect()
+    }
+
+    /// A tiny three-job suite on a 2-D GP draw (3 initial points, 5 iterations): UCB under
+    /// H-fixed, EI under H-once (ML-II after the design) and MES-G 1 under H-slice (3 slice
+    /// samples redrawn after every observation), so all three regimes' states are exercised.
+    fn tiny_suite(
+        out: &std::path::Path,
+        stop_after: Option<usize>,
+        threads: usize,
+    ) -> anyhow::Result<(Suite, JobStore)> {
+        let kernel = gp_core::SeArd::isotropic(1.0, 0.25, 2).expect("kernel");
+        let draw_cfg = GpDrawConfig {
+            kernel: kernel.clone(),
+            n_features: 100,
+            noise_std: 0.05,
+            search: MaxSearch {
+                points_per_dim: 9,
+                n_refine: 5,
+            },
+        };
+        let obj: Arc<dyn Objective> = Arc::new(GpPriorDraw::new(&draw_cfg, 5).expect("draw"));
+        let budget = Budget::new(5, 40, 2);
+        let config = |_p: usize, r: usize, m: &Method| {
+            let regime = match m {
+                Method::Ucb => HyperRegime::Fixed,
+                Method::Ei => HyperRegime::FitOnce { restarts: 2 },
+                _ => HyperRegime::Slice {
+                    every: 1,
+                    n_samples: 3,
+                },
+            };
+            let mut c = bo_config(*m, kernel.clone(), 0.05 * 0.05, regime, &budget);
+            c.n_init = 3;
+            c.seed = 77 + r as u64;
+            c
+        };
+        let noise_seed = |_p: usize, r: usize| 900 + r as u64;
+        let store = JobStore {
+            exp_dir: out.to_path_buf(),
+            experiment: "tiny".into(),
+            master_seed: 1,
+            profile: "smoke".into(),
+            latent_variance: false,
+            build: "test".into(),
+            stop_after,
+        };
+        let spec = SuiteSpec {
+            problems: vec!["GP 2-D".into()],
+            methods: vec![
+                run_spec("UCB", Method::Ucb),
+                run_spec("EI", Method::Ei),
+                run_spec("MES-G 1", Method::MesGumbel { k: 1 }),
+            ],
+            repeats: 1,
+            budget,
+            objectives: vec![vec![obj.clone()]],
+            init: vec![vec![random_points(&obj.bounds(), 3, 4)]],
+            noise_free: vec![false],
+            config: &config,
+            noise_seed: &noise_seed,
+        };
+        let log = JsonlSink::create(&out.join("runs.jsonl"))?;
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("pool");
+        let suite =
+            pool.install(|| run_suite(spec, &store, &log, &indicatif::ProgressBar::hidden()))?;
+        Ok((suite, store))
+    }
+
+    /// The final optimiser states of the tiny suite's jobs.
+    fn states(store: &JobStore) -> Vec<BoState> {
+        ["UCB", "EI", "MES-G 1"]
+            .iter()
+            .map(|m| {
+                let f = store.files("GP 2-D", m, 0);
+                serde_json::from_str(&std::fs::read_to_string(&f.optimizer).expect("state"))
+                    .expect("BoState")
+            })
+            .collect()
+    }
+
+    /// A run whose jobs were all stopped after 2 of 5 iterations (as a killed process leaves
+    /// them: checkpointed, incomplete) resumes from the checkpoints and ends with the same
+    /// traces, the same final `BoState` (data, hyperparameter samples, recommendations, stream
+    /// counter) and the same `runs.jsonl` (less the measured times) as an uninterrupted run,
+    /// under H-fixed, H-once and H-slice; a third process then loads all three jobs.
+    #[test]
+    fn interrupted_jobs_resume_bit_identically_in_every_regime() {
+        let (a, b) = (tmp("resume-a"), tmp("resume-b"));
+        let (whole, whole_store) = tiny_suite(&a, None, 2).expect("uninterrupted");
+        let want = untimed(&whole);
+        assert!(want.iter().all(|t| matches!(t, Some(Ok(_)))), "{want:?}");
+        let (stopped, _) = tiny_suite(&b, Some(2), 2).expect("interrupted");
+        for t in untimed(&stopped) {
+            let e = t.expect("ran").expect_err("stopped early");
+            assert!(e.contains("stopped after 2"), "{e}");
+        }
+        assert_eq!(untimed_log(&b).len(), 3 * 2);
+        let (resumed, store) = tiny_suite(&b, None, 2).expect("resumed");
+        assert_eq!(
+            resumed.jobs,
+            JobCounts {
+                loaded: 0,
+                resumed: 3,
+                fresh: 0
+            }
+        );
+        assert_eq!(untimed(&resumed), want);
+        assert_eq!(states(&store), states(&whole_store));
+        assert_eq!(untimed_log(&b), untimed_log(&a));
+        // The first two iterations' times are the interrupted process's, kept as measured.
+        let t = |s: &Suite| match &s.traces[0][2][0] {
+            Some(Ok(t)) => t.select_s.clone(),
+            _ => panic!("MES-G ran"),
+        };
+        let (again, _) = tiny_suite(&b, None, 1).expect("loaded");
+        assert_eq!(again.jobs.loaded, 3);
+        assert_eq!(t(&again), t(&resumed));
+        std::fs::remove_dir_all(&a).ok();
+        std::fs::remove_dir_all(&b).ok();
+    }
+
+    /// One and two rayon threads give the same traces and `runs.jsonl` (less the times).
+    #[test]
+    fn results_do_not_depend_on_the_thread_count() {
+        let (a, b) = (tmp("threads-1"), tmp("threads-2"));
+        let (one, _) = tiny_suite(&a, None, 1).expect("1 thread");
+        let (two, _) = tiny_suite(&b, None, 2).expect("2 threads");
+        assert_eq!(untimed(&one), untimed(&two));
+        assert_eq!(untimed_log(&a), untimed_log(&b));
+        std::fs::remove_dir_all(&a).ok();
+        std::fs::remove_dir_all(&b).ok();
+    }
+
+    fn tiny_args(out: &std::path::Path, seed: u64, methods: &str) -> ReproduceArgs {
+        ReproduceArgs {
+            methods: Some(methods.into()),
+            ..ReproduceArgs::smoke("ch6", Some("e1"), seed, out)
+        }
+    }
+
+    fn tiny_e1(repeats: usize, candidates: usize) -> e1::Settings {
+        e1::Settings {
+            repeats,
+            budget: Budget::new(2, candidates, 1),
+            n_features: 100,
+            grid: 5,
+        }
+    }
+
+    /// The `**Jobs:**` counts of a report: (loaded, resumed, from scratch).
+    fn job_counts(dir: &std::path::Path) -> (usize, usize, usize) {
+        let report = std::fs::read_to_string(dir.join("report.md")).expect("report");
+        let line = report
+            .lines()
+            .find(|l| l.starts_with("**Jobs:**"))
+            .unwrap_or_else(|| panic!("no jobs line: {report}"));
+        let n: Vec<usize> = line
+            .split(|c: char| !c.is_ascii_digit())
+            .filter(|s| !s.is_empty())
+            .take(3)
+            .map(|s| s.parse().expect("count"))
+            .collect();
+        (n[0], n[1], n[2])
+    }
+
+    /// `summary.csv` less its measured time columns (E1: s/selection, s/tell).
+    fn untimed_summary(dir: &std::path::Path) -> Vec<Vec<String>> {
+        std::fs::read_to_string(dir.join("summary.csv"))
+            .expect("summary.csv")
+            .lines()
+            .map(|l| {
+                l.split(',')
+                    .enumerate()
+                    .filter(|(i, _)| *i != 1 && *i != 3)
+                    .map(|(_, c)| c.to_string())
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// Processes with disjoint `--methods` (and a growing `--repeats`) in one `--out`
+    /// accumulate: each runs only its own jobs, and a process naming the union reports every
+    /// row with nothing rerun; its table, curves and log equal one run of the union from
+    /// scratch in another `--out`.
+    #[test]
+    fn disjoint_method_runs_accumulate_without_rerunning() {
+        let (a, b) = (tmp("union-a"), tmp("union-b"));
+        let dir = a.join("ch6").join("e1");
+        e1::run_with(&tiny_args(&a, 5, "UCB, EI"), tiny_e1(1, 40)).expect("first");
+        assert_eq!(job_counts(&dir), (0, 0, 2));
+        e1::run_with(&tiny_args(&a, 5, "MES-G 1"), tiny_e1(2, 40)).expect("second");
+        assert_eq!(job_counts(&dir), (0, 0, 2));
+        // The union with 2 repeats: UCB and EI repeat 1 are new, the rest is loaded.
+        let union = "UCB, EI, MES-G 1";
+        e1::run_with(&tiny_args(&a, 5, union), tiny_e1(2, 40)).expect("union");
+        assert_eq!(job_counts(&dir), (4, 0, 2));
+        e1::run_with(&tiny_args(&a, 5, union), tiny_e1(2, 40)).expect("union again");
+        assert_eq!(job_counts(&dir), (6, 0, 0));
+        e1::run_with(&tiny_args(&b, 5, union), tiny_e1(2, 40)).expect("single union");
+        let single = b.join("ch6").join("e1");
+        assert_eq!(job_counts(&single), (0, 0, 6));
+        assert_eq!(untimed_summary(&dir), untimed_summary(&single));
+        assert_eq!(
+            std::fs::read_to_string(dir.join("curves.csv")).unwrap(),
+            std::fs::read_to_string(single.join("curves.csv")).unwrap()
+        );
+        assert_eq!(untimed_log(&dir), untimed_log(&single));
+        assert_eq!(untimed_log(&dir).len(), 6 * 2);
+        std::fs::remove_dir_all(&a).ok();
+        std::fs::remove_dir_all(&b).ok();
+    }
+
+    /// Another master seed keeps its own job folder (nothing mixed, no error); a job file
+    /// written with another budget is an error naming the file and the differing field (and
+    /// the fix), and leaves the file as it was.
+    #[test]
+    fn fingerprint_mismatch_is_an_error_naming_the_field() {
+        let out = tmp("fingerprint");
+        let dir = out.join("ch6").join("e1");
+        e1::run_with(&tiny_args(&out, 5, "EI"), tiny_e1(1, 40)).expect("first");
+        let run = dir.join("jobs/smoke-seed5/GP_3-D__EI__r0.run.json");
+        let before = std::fs::read_to_string(&run).expect("job file");
+        e1::run_with(&tiny_args(&out, 6, "EI"), tiny_e1(1, 40)).expect("other seed");
+        assert_eq!(job_counts(&dir), (0, 0, 1));
+        assert!(dir
+            .join("jobs/smoke-seed6/GP_3-D__EI__r0.run.json")
+            .exists());
+        let e = e1::run_with(&tiny_args(&out, 5, "EI"), tiny_e1(1, 50))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("candidates") && e.contains("GP_3-D__EI__r0.run.json"),
+            "{e}"
+        );
+        assert!(e.contains("Delete") && e.contains("another --out"), "{e}");
+        assert!(!e.contains("master_seed"), "{e}");
+        assert_eq!(std::fs::read_to_string(&run).unwrap(), before);
+        std::fs::remove_dir_all(&out).ok();
+    }
 }

@@ -1,0 +1,486 @@
+//! Per-job checkpoints of the ch. 6 runner (spec ch. 6 §6.1, §8; project standard: long runs
+//! checkpoint their state so an interrupted run resumes and loses nothing).
+//!
+//! A job `(problem, method label, repeat)` of an experiment keeps two files in
+//! `<out>/ch6/<exp>/jobs/<profile>-seed<seed>/`, both rewritten after every BO iteration through a temporary file
+//! and a rename:
+//!
+//! * `<slug>.optimizer.json`: the optimiser's [`BoState`] (data, hyperparameter ensemble,
+//!   recommendations, random-stream counter), from which [`BoOptimizer::from_state`] continues
+//!   bit for bit;
+//! * `<slug>.run.json`: a [`JobRecord`]: the job's [`Fingerprint`], the partial [`Trace`], its
+//!   JSONL lines, the observation count, whether the job is complete, and the builds that ran
+//!   its iterations.
+//!
+//! A complete job is kept (never deleted) and loaded instead of rerun by any later process
+//! with the same settings; an incomplete one is resumed after its last iteration; a job file
+//! whose fingerprint differs from the job's is an error naming the file and the field.
+
+use super::common::Trace;
+use anyhow::Context;
+use bo_acquisition::prelude::*;
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+
+/// Everything that defines one job; a job file written for another fingerprint is refused.
+/// (The build id is not part of it: any build may resume a job, and the record lists them.)
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Fingerprint {
+    /// `"e1"` … `"e6"`.
+    pub experiment: String,
+    /// `--seed`.
+    pub master_seed: u64,
+    /// `--profile` (smoke, quick, full).
+    pub profile: String,
+    /// Problem (table column) name.
+    pub problem: String,
+    /// Method (table row) label.
+    pub method: String,
+    /// Repeat index.
+    pub repeat: usize,
+    /// BO iterations `T`.
+    pub iterations: usize,
+    /// `|X̂|` and the random candidates of the optimisers.
+    pub candidates: usize,
+    /// Recommendation period.
+    pub rec_every: usize,
+    /// `--latent-variance`.
+    pub latent_variance: bool,
+    /// Observed without noise.
+    pub noise_free: bool,
+    /// Seed of the observation-noise stream.
+    pub noise_seed: u64,
+    /// The objective's known optimum, when it has one (tells apart objectives of one name,
+    /// e.g. GP draws of another size).
+    pub f_star: Option<f64>,
+    /// The shared initial design (objective units).
+    pub init: Vec<Vec<f64>>,
+    /// The job's full configuration (method, kernel, regime, seed, optimisers, …).
+    pub config: BoConfig,
+}
+
+/// The run file of a job (`<slug>.run.json`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct JobRecord {
+    /// What defines the job.
+    pub fingerprint: Fingerprint,
+    /// Whether every iteration ran (the job is loaded, not rerun).
+    pub complete: bool,
+    /// Observations the optimiser held when this record was written (checked against the
+    /// optimiser file on resume).
+    pub n_obs: usize,
+    /// The trace of the iterations done, with the times measured by the process that ran each.
+    pub trace: Trace,
+    /// The `runs.jsonl` lines of the iterations done.
+    pub log: Vec<Value>,
+    /// Build ids of the processes that ran iterations of the job.
+    pub builds: Vec<String>,
+}
+
+impl JobRecord {
+    /// A job not started yet.
+    pub fn fresh(fingerprint: Fingerprint) -> Self {
+        Self {
+            fingerprint,
+            complete: false,
+            n_obs: 0,
+            trace: Trace::default(),
+            log: Vec::new(),
+            builds: Vec::new(),
+        }
+    }
+}
+
+/// Where a job came from in this process.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Origin {
+    /// A complete job file, loaded.
+    Loaded,
+    /// An incomplete job file, continued after its last iteration.
+    Resumed,
+    /// No job file: run from the initial design.
+    Fresh,
+}
+
+/// How many jobs of a suite were loaded, resumed and run from scratch.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct JobCounts {
+    /// Loaded finished.
+    pub loaded: usize,
+    /// Resumed from a checkpoint.
+    pub resumed: usize,
+    /// Run from scratch.
+    pub fresh: usize,
+}
+
+impl JobCounts {
+    /// Counts one job.
+    pub fn add(&mut self, o: Origin) {
+        match o {
+            Origin::Loaded => self.loaded += 1,
+            Origin::Resumed => self.resumed += 1,
+            Origin::Fresh => self.fresh += 1,
+        }
+    }
+}
+
+/// The job folder of an experiment and what all of its jobs share.
+#[derive(Debug, Clone)]
+pub struct JobStore {
+    /// `<out>/ch6/<exp>/`.
+    pub exp_dir: PathBuf,
+    /// `"e1"` … `"e6"`.
+    pub experiment: String,
+    /// `--seed`.
+    pub master_seed: u64,
+    /// `--profile`, lower case.
+    pub profile: String,
+    /// `--latent-variance`.
+    pub latent_variance: bool,
+    /// This build's id (recorded, not checked).
+    pub build: String,
+    /// Test hook: stop every job once it has this many iterations, leaving it checkpointed
+    /// and incomplete (as a killed process would); `None` in the experiments.
+    pub stop_after: Option<usize>,
+}
+
+/// The two files of a job.
+#[derive(Debug, Clone)]
+pub struct JobFiles {
+    /// `<slug>.optimizer.json`.
+    pub optimizer: PathBuf,
+    /// `<slug>.run.json`.
+    pub run: PathBuf,
+}
+
+/// A file name for `(problem, method, repeat)`: ASCII letters, digits, `-` and `.` kept, every
+/// other character `_` (the record's fingerprint names the job exactly).
+pub fn slug(problem: &str, method: &str, repeat: usize) -> String {
+    let clean = |s: &str| -> String {
+        s.chars()
+            .map(|c| {
+                if c.is_ascii_alphanumeric() || c == '-' || c == '.' {
+                    c
+                } else {
+                    '_'
+                }
+            })
+            .collect()
+    };
+    format!("{}__{}__r{repeat}", clean(problem), clean(method))
+}
+
+/// Writes `text` to `path` through `<path>.tmp` and a rename, so a reader (or a process killed
+/// mid-write) sees the old file or the new one, never a torn one.
+pub fn write_atomic(path: &Path, text: &str) -> anyhow::Result<()> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = PathBuf::from(tmp);
+    std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path)
+        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))
+}
+
+/// The top-level fields of a [`Fingerprint`] in the order an error names them.
+const FIELD_ORDER: &[&str] = &[
+    "experiment",
+    "master_seed",
+    "profile",
+    "problem",
+    "method",
+    "repeat",
+    "iterations",
+    "candidates",
+    "rec_every",
+    "latent_variance",
+    "noise_free",
+    "noise_seed",
+    "f_star",
+    "init",
+    "config",
+];
+
+/// The paths (`a.b`, `a.c[2].d`) where `found` differs from `expected`, at most `cap` of them:
+/// top-level fields in [`FIELD_ORDER`], nested ones by name; an array of numbers is named as a
+/// whole.
+fn diff_paths(expected: &Value, found: &Value, path: &str, out: &mut Vec<String>, cap: usize) {
+    if out.len() >= cap || expected == found {
+        return;
+    }
+    let at = |k: &str| {
+        if path.is_empty() {
+            k.to_string()
+        } else {
+            format!("{path}.{k}")
+        }
+    };
+    match (expected, found) {
+        (Value::Object(a), Value::Object(b)) => {
+            let mut keys: Vec<&String> = Vec::new();
+            if path.is_empty() {
+                keys.extend(FIELD_ORDER.iter().filter_map(|f| a.keys().find(|k| k == f)));
+            }
+            keys.extend(a.keys().filter(|k| !keys.contains(k)).collect::<Vec<_>>());
+            for k in keys {
+                match b.get(k) {
+                    Some(w) => diff_paths(&a[k], w, &at(k), out, cap),
+                    None if out.len() < cap => out.push(at(k)),
+                    None => {}
+                }
+            }
+            for k in b.keys().filter(|k| !a.contains_key(*k)) {
+                if out.len() < cap {
+                    out.push(at(k));
+                }
+            }
+        }
+        (Value::Array(a), Value::Array(b))
+            if a.len() == b.len() && a.iter().any(|v| v.is_object()) =>
+        {
+            for (i, (v, w)) in a.iter().zip(b).enumerate() {
+                diff_paths(v, w, &format!("{path}[{i}]"), out, cap);
+            }
+        }
+        _ => out.push(if path.is_empty() {
+            "(the whole fingerprint)".into()
+        } else {
+            path.to_string()
+        }),
+    }
+}
+
+/// The value at a diff path (`a.b[2]`), for the error message.
+fn value_at<'a>(v: &'a Value, path: &str) -> Option<&'a Value> {
+    let mut cur = v;
+    for part in path.split('.') {
+        let (key, idx) = match part.find('[') {
+            Some(i) => (&part[..i], &part[i..]),
+            None => (part, ""),
+        };
+        if !key.is_empty() {
+            cur = cur.get(key)?;
+        }
+        for i in idx
+            .split(['[', ']'])
+            .filter(|s| !s.is_empty())
+            .map(|s| s.parse::<usize>().ok())
+        {
+            cur = cur.get(i?)?;
+        }
+    }
+    Some(cur)
+}
+
+/// A shortened rendering of a JSON value for an error message.
+fn short(v: Option<&Value>) -> String {
+    match v {
+        None => "absent".into(),
+        Some(v) => {
+            let s = v.to_string();
+            if s.chars().count() > 80 {
+                format!("{}…", s.chars().take(80).collect::<String>())
+            } else {
+                s
+            }
+        }
+    }
+}
+
+impl JobStore {
+    /// `<exp_dir>/jobs/<profile>-seed<seed>[-latent]/`: runs with another profile, master
+    /// seed or variance mode keep their own jobs side by side (so switching `--profile` in one
+    /// `--out` is not an error); a mismatch inside one folder means changed settings or code
+    /// defaults.
+    pub fn dir(&self) -> PathBuf {
+        let latent = if self.latent_variance { "-latent" } else { "" };
+        self.exp_dir
+            .join("jobs")
+            .join(format!("{}-seed{}{latent}", self.profile, self.master_seed))
+    }
+
+    /// The files of `(problem, method, repeat)`.
+    pub fn files(&self, problem: &str, method: &str, repeat: usize) -> JobFiles {
+        let s = slug(problem, method, repeat);
+        let dir = self.dir();
+        JobFiles {
+            optimizer: dir.join(format!("{s}.optimizer.json")),
+            run: dir.join(format!("{s}.run.json")),
+        }
+    }
+
+    /// The job's record if its run file exists (`Ok(None)`: start from scratch). Errors: an
+    /// unreadable file, and a fingerprint that differs from `fp` (naming the file, the fields
+    /// and the fix).
+    pub fn load(&self, files: &JobFiles, fp: &Fingerprint) -> anyhow::Result<Option<JobRecord>> {
+        if !files.run.exists() {
+            return Ok(None);
+        }
+        let text = std::fs::read_to_string(&files.run)
+            .with_context(|| format!("reading {}", files.run.display()))?;
+        let raw: Value = serde_json::from_str(&text).with_context(|| {
+            format!(
+                "{} is not a ch6 job file (delete it to rerun the job)",
+                files.run.display()
+            )
+        })?;
+        let expected = serde_json::to_value(fp)?;
+        let found = raw.get("fingerprint").cloned().unwrap_or(Value::Null);
+        let mut fields = Vec::new();
+        diff_paths(&expected, &found, "", &mut fields, 6);
+        if !fields.is_empty() {
+            let first = &fields[0];
+            anyhow::bail!(
+                "{} was written for another job: its fingerprint differs from this run's in {} \
+                 (first: file has {}, this run has {}). Delete that file (and its \
+                 .optimizer.json) to rerun the job with these settings, or use another --out",
+                files.run.display(),
+                fields.join(", "),
+                short(value_at(&found, first)),
+                short(value_at(&expected, first)),
+            );
+        }
+        let record: JobRecord = serde_json::from_value(raw).with_context(|| {
+            format!(
+                "{} is not a ch6 job file (delete it to rerun the job)",
+                files.run.display()
+            )
+        })?;
+        Ok(Some(record))
+    }
+
+    /// The optimiser state of a resumed job, checked against its record: the observation count
+    /// must match (else a write was interrupted between the two files).
+    pub fn load_state(&self, files: &JobFiles, record: &JobRecord) -> anyhow::Result<BoState> {
+        let text = std::fs::read_to_string(&files.optimizer).with_context(|| {
+            format!(
+                "reading {} (the optimiser state of {}; delete both to rerun the job)",
+                files.optimizer.display(),
+                files.run.display()
+            )
+        })?;
+        let state: BoState = serde_json::from_str(&text).with_context(|| {
+            format!(
+                "{} is not a BO state (delete it and {} to rerun the job)",
+                files.optimizer.display(),
+                files.run.display()
+            )
+        })?;
+        anyhow::ensure!(
+            state.y.len() == record.n_obs,
+            "{} holds {} observations but {} says {} (a write was interrupted between the two \
+             files): delete both to rerun this job from the start",
+            files.optimizer.display(),
+            state.y.len(),
+            files.run.display(),
+            record.n_obs
+        );
+        Ok(state)
+    }
+
+    /// Writes both files of a job (optimiser first, then the record; each atomically).
+    pub fn save(
+        &self,
+        files: &JobFiles,
+        state: &BoState,
+        record: &JobRecord,
+    ) -> anyhow::Result<()> {
+        std::fs::create_dir_all(self.dir())
+            .with_context(|| format!("creating {}", self.dir().display()))?;
+        write_atomic(&files.optimizer, &serde_json::to_string(state)?)?;
+        write_atomic(&files.run, &serde_json::to_string(record)?)
+    }
+}
+
+/// A static cost rank of a method for the schedule (longest jobs first): its seconds per
+/// selection in thesis Table 6.1 (ES 8.07, PES 100 15.24, MES-R 100 5.85, the others ≈ 0.1),
+/// linear in `K` for PES and MES-R/MES-exact. Only the order matters, never the results.
+pub fn cost_rank(m: &Method) -> f64 {
+    match *m {
+        Method::Es => 8.07,
+        Method::Pes { k } => 0.05 + 0.152 * k as f64,
+        Method::MesRff { k } => 0.07 + 0.058 * k as f64,
+        Method::MesExact { k } => 0.1 + 0.01 * k as f64,
+        Method::Est(_) => 0.15,
+        Method::MesGumbel { .. } => 0.12,
+        Method::Ucb | Method::Pi | Method::Ei => 0.08,
+    }
+}
+
+/// The order in which jobs of the given methods start: highest [`cost_rank`] first, ties in
+/// their given (table) order.
+pub fn schedule(methods: &[Method]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..methods.len()).collect();
+    order.sort_by(|&a, &b| cost_rank(&methods[b]).total_cmp(&cost_rank(&methods[a])));
+    order
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Table 6.1's slow rows start first (PES 100, ES, MES-R 100, then PES 10 …), the cheap
+    /// ones last in table order.
+    #[test]
+    fn schedule_starts_the_slow_rows_first() {
+        let labels: Vec<String> = super::super::e1::methods()
+            .iter()
+            .map(|m| m.label().to_string())
+            .collect();
+        let methods: Vec<Method> = labels
+            .iter()
+            .map(|l| match l.as_str() {
+                "UCB" => Method::Ucb,
+                "PI" => Method::Pi,
+                "EI" => Method::Ei,
+                "EST" => Method::Est(EstTarget::Estimate),
+                "ES" => Method::Es,
+                l => {
+                    let (name, k) = l.split_once(' ').expect("label with K");
+                    let k = k.parse().expect("K");
+                    match name {
+                        "PES" => Method::Pes { k },
+                        "MES-R" => Method::MesRff { k },
+                        "MES-G" => Method::MesGumbel { k },
+                        other => panic!("{other}"),
+                    }
+                }
+            })
+            .collect();
+        let order: Vec<&str> = schedule(&methods)
+            .into_iter()
+            .map(|i| labels[i].as_str())
+            .collect();
+        assert_eq!(&order[..3], ["PES 100", "ES", "MES-R 100"]);
+        assert_eq!(&order[3..5], ["PES 10", "MES-R 10"]);
+        assert_eq!(order.last(), Some(&"EI"));
+        assert_eq!(order.len(), labels.len());
+    }
+
+    #[test]
+    fn diff_names_nested_fields_and_array_slots() {
+        let a = serde_json::json!({"master_seed": 1, "config": {"n": 2, "k": [1.0, 2.0],
+            "h": [{"a": 1}, {"a": 2}]}, "init": [[0.5]], "x": 3});
+        let b = serde_json::json!({"master_seed": 2, "config": {"n": 2, "k": [1.0, 2.5],
+            "h": [{"a": 1}, {"a": 3}]}, "init": [[0.5]], "y": 3});
+        let mut out = Vec::new();
+        diff_paths(&a, &b, "", &mut out, 10);
+        // Top level in FIELD_ORDER (master_seed before config), then the rest by name.
+        assert_eq!(out, ["master_seed", "config.h[1].a", "config.k", "x", "y"]);
+        assert_eq!(value_at(&b, "config.h[1].a"), Some(&serde_json::json!(3)));
+        assert_eq!(
+            value_at(&b, "config.k"),
+            Some(&serde_json::json!([1.0, 2.5]))
+        );
+        let mut none = Vec::new();
+        diff_paths(&a, &a, "", &mut none, 10);
+        assert!(none.is_empty());
+    }
+
+    #[test]
+    fn slug_keeps_labels_apart_and_file_safe() {
+        assert_eq!(slug("GP 3-D", "MES-G 100", 7), "GP_3-D__MES-G_100__r7");
+        assert_ne!(slug("a", "PES 10", 0), slug("a", "PES 100", 0));
+        assert!(!slug("x/y", "a\\b", 0).contains(['/', '\\']));
+    }
+}
