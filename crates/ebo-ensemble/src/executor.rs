@@ -5,7 +5,6 @@
 use crate::config::EboConfig;
 use crate::error::Result;
 use crate::leaf::{leaf_worker, LeafResult, LeafTask};
-use rayon::prelude::*;
 
 /// Runs the leaf tasks of one iteration.
 pub trait Executor {
@@ -40,7 +39,7 @@ impl Local {
 
 impl Executor for Local {
     fn run_leaves(&self, tasks: &[LeafTask], cfg: &EboConfig, d: usize) -> Vec<Result<LeafResult>> {
-        let sizes: Vec<usize> = tasks.iter().map(|t| t.y.len()).collect();
+        let sizes: Vec<f64> = tasks.iter().map(|t| t.y.len() as f64).collect();
         let go = || largest_first(&sizes, |i| leaf_worker(&tasks[i], cfg, d));
         match &self.pool {
             Some(p) => p.install(go),
@@ -49,22 +48,43 @@ impl Executor for Local {
     }
 }
 
-/// `f(i)` for every `i < sizes.len()` on the current rayon pool, started largest `sizes[i]`
-/// first (a leaf's Gibbs cost grows like `n³`, so a big leaf must not start last and set the
-/// pace alone), each call its own stealable job: a plain `par_iter` would let rayon's
-/// adaptive splitter run a contiguous run of the sorted order (the biggest leaf and the next
-/// ones) sequentially on one thread while the others run dry (§3.11). Results are in index
-/// order; the schedule cannot change them when `f` is deterministic.
-pub(crate) fn largest_first<T: Send>(sizes: &[usize], f: impl Fn(usize) -> T + Sync) -> Vec<T> {
-    let mut order: Vec<usize> = (0..sizes.len()).collect();
-    order.sort_by_key(|&i| std::cmp::Reverse(sizes[i]));
-    let mut out: Vec<(usize, T)> = order
-        .par_iter()
-        .with_max_len(1)
-        .map(|&i| (i, f(i)))
+/// `f(i)` for every `i < costs.len()` on the current rayon pool, started in decreasing
+/// `costs[i]` (ties in index order), each call its own job; results in index order (the
+/// schedule cannot change them when `f` is deterministic).
+///
+/// The jobs are spawned in that order into a FIFO scope, so the calling thread runs them in
+/// order and an idle thread steals the oldest job not yet started: with two threads the
+/// largest job runs on one and the second largest starts on the other at once
+/// (longest-processing-time-first list scheduling). Used for EBO's leaves (a leaf's Gibbs cost
+/// grows like `n³`, so a big leaf must not start last and set the pace alone, §3.11) and for
+/// the reproduction jobs of ch. 6. Neither a plain `par_iter` (its adaptive splitter runs a
+/// contiguous run of the sorted order on one thread) nor `with_max_len(1)` (the thief takes
+/// the second half of the range, so the largest jobs queue behind each other on the first
+/// thread) gives that order.
+pub fn largest_first<T: Send>(costs: &[f64], f: impl Fn(usize) -> T + Sync) -> Vec<T> {
+    let mut order: Vec<usize> = (0..costs.len()).collect();
+    order.sort_by(|&a, &b| costs[b].total_cmp(&costs[a]));
+    // A Mutex per slot (never contended: one writer each) keeps `T: Send` enough.
+    let slots: Vec<std::sync::Mutex<Option<T>>> = (0..costs.len())
+        .map(|_| std::sync::Mutex::new(None))
         .collect();
-    out.sort_by_key(|p| p.0);
-    out.into_iter().map(|p| p.1).collect()
+    let (f, slots_ref) = (&f, &slots);
+    rayon::scope_fifo(|s| {
+        for &i in &order {
+            s.spawn_fifo(move |_| {
+                let value = f(i);
+                *slots_ref[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(value);
+            });
+        }
+    });
+    slots
+        .into_iter()
+        .map(|c| {
+            c.into_inner()
+                .unwrap_or_else(|e| e.into_inner())
+                .expect("every spawned job ran")
+        })
+        .collect()
 }
 
 /// Simulated wall time of one synchronous iteration whose leaf tasks took `task_secs` when
@@ -103,8 +123,14 @@ mod tests {
             .unwrap();
         for m in [7usize, 50, 200] {
             // Sizes out of order; job 3 is the largest.
-            let sizes: Vec<usize> = (0..m)
-                .map(|i| if i == 3 { 10_000 } else { (i * 37) % 101 })
+            let sizes: Vec<f64> = (0..m)
+                .map(|i| {
+                    if i == 3 {
+                        10_000.0
+                    } else {
+                        ((i * 37) % 101) as f64
+                    }
+                })
                 .collect();
             let done = AtomicUsize::new(0);
             let out = pool.install(|| {
@@ -132,6 +158,60 @@ mod tests {
             );
             let big = out[3].1;
             assert!(out.iter().enumerate().all(|(i, p)| i == 3 || p.1 != big));
+        }
+    }
+
+    /// The two largest jobs start first, one per thread, before any small job: the largest
+    /// waits until the second largest has started, so only the other thread takes jobs, and
+    /// every small job must find the second largest already started. With `with_max_len(1)`
+    /// over the sorted order the other thread stole the second half of the range and ran small
+    /// jobs first (this test failed so).
+    #[test]
+    fn the_second_largest_job_starts_beside_the_largest() {
+        use std::sync::atomic::AtomicBool;
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        for m in [6usize, 9, 64] {
+            // Index 5 is the largest, index 0 the second largest, the rest small.
+            let costs: Vec<f64> = (0..m)
+                .map(|i| match i {
+                    5 => 100.0,
+                    0 => 50.0,
+                    _ => 1.0 / (i as f64 + 1.0),
+                })
+                .collect();
+            let second_started = AtomicBool::new(false);
+            let early = AtomicUsize::new(0);
+            let out = pool.install(|| {
+                largest_first(&costs, |i| {
+                    match i {
+                        0 => second_started.store(true, Ordering::SeqCst),
+                        5 => {
+                            let t0 = Instant::now();
+                            while !second_started.load(Ordering::SeqCst) {
+                                assert!(
+                                    t0.elapsed() < Duration::from_secs(20),
+                                    "{m} jobs: the second largest never started"
+                                );
+                                std::thread::yield_now();
+                            }
+                        }
+                        _ if !second_started.load(Ordering::SeqCst) => {
+                            early.fetch_add(1, Ordering::SeqCst);
+                        }
+                        _ => {}
+                    }
+                    i * 10
+                })
+            });
+            assert_eq!(out, (0..m).map(|i| i * 10).collect::<Vec<_>>());
+            assert_eq!(
+                early.load(Ordering::SeqCst),
+                0,
+                "{m} jobs: small jobs started before the second largest"
+            );
         }
     }
 }

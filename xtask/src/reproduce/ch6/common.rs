@@ -11,7 +11,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::path::Path;
 
-use super::jobs::{schedule, Fingerprint, JobCounts, JobFiles, JobRecord, JobStore, Origin};
+use super::jobs::{cost_rank, Fingerprint, JobCounts, JobFiles, JobRecord, JobStore, Origin};
 
 pub use crate::reproduce::table::{csv_table, md_table, mean_sd, pm, JsonlSink, RunTag};
 use std::time::Instant;
@@ -557,7 +557,6 @@ pub fn run_suite(
     log: &JsonlSink,
     bar: &indicatif::ProgressBar,
 ) -> anyhow::Result<Suite> {
-    use rayon::prelude::*;
     let np = spec.problems.len();
     let nm = spec.methods.len();
     struct Job {
@@ -620,68 +619,69 @@ pub fn run_suite(
     for j in &jobs {
         counts.add(j.origin);
     }
-    // Loaded jobs need no task; the others go longest first (stable: ties keep table order).
+    // Loaded jobs need no task; the others start longest first (ties keep table order), each
+    // its own job, an idle thread taking the next one not yet started.
     let (done, todo): (Vec<Job>, Vec<Job>) =
         jobs.into_iter().partition(|j| j.origin == Origin::Loaded);
-    let mut todo: Vec<Option<Job>> = todo.into_iter().map(Some).collect();
-    let order = schedule(&todo.iter().flatten().map(|j| j.method).collect::<Vec<_>>());
-    let todo: Vec<Job> = order
+    let costs: Vec<f64> = todo.iter().map(|j| cost_rank(&j.method)).collect();
+    let todo: Vec<std::sync::Mutex<Option<Job>>> = todo
         .into_iter()
-        .map(|i| todo[i].take().expect("each job once"))
+        .map(|j| std::sync::Mutex::new(Some(j)))
         .collect();
     bar.inc(done.len() as u64);
-    let ran: Vec<(Job, RunResult)> = todo
-        .into_par_iter()
-        .with_max_len(1)
-        .map(|job| {
-            let Job {
-                key,
-                config,
-                files,
-                record,
-                origin,
-                state,
-                method,
-            } = job;
-            let (p, m, r) = key;
-            let tag = RunTag {
-                problem: &spec.problems[p],
-                method: spec.methods[m].label(),
-                repeat: r,
-            };
-            let io = JobIo {
-                store,
-                files: files.clone(),
-                record,
-                state,
-            };
-            let (out, record) = run_bo(
-                spec.objectives[p][r].as_ref(),
-                config.clone(),
-                &spec.init[p][r],
-                &spec.budget,
-                (spec.noise_seed)(p, r),
-                spec.noise_free[p],
-                &tag,
-                log,
-                io,
-            );
-            bar.inc(1);
-            let out = out
-                .map(|()| record.trace.clone())
-                .map_err(|e| format!("{e:#}"));
-            let job = Job {
-                key,
-                config,
-                files,
-                record,
-                origin,
-                state: None,
-                method,
-            };
-            (job, out)
-        })
-        .collect();
+    let ran: Vec<(Job, RunResult)> = ebo_ensemble::executor::largest_first(&costs, |i| {
+        let job = todo[i]
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .take()
+            .expect("each job runs once");
+        let Job {
+            key,
+            config,
+            files,
+            record,
+            origin,
+            state,
+            method,
+        } = job;
+        let (p, m, r) = key;
+        let tag = RunTag {
+            problem: &spec.problems[p],
+            method: spec.methods[m].label(),
+            repeat: r,
+        };
+        let io = JobIo {
+            store,
+            files: files.clone(),
+            record,
+            state,
+        };
+        let (out, record) = run_bo(
+            spec.objectives[p][r].as_ref(),
+            config.clone(),
+            &spec.init[p][r],
+            &spec.budget,
+            (spec.noise_seed)(p, r),
+            spec.noise_free[p],
+            &tag,
+            log,
+            io,
+        );
+        bar.inc(1);
+        let out = out
+            .map(|()| record.trace.clone())
+            .map_err(|e| format!("{e:#}"));
+        let job = Job {
+            key,
+            config,
+            files,
+            record,
+            origin,
+            state: None,
+            method,
+        };
+        (job, out)
+    });
     let mut all: Vec<(Job, RunResult)> = done
         .into_iter()
         .map(|j| {

@@ -392,7 +392,8 @@ impl JobStore {
     }
 }
 
-/// A static cost rank of a method for the schedule (longest jobs first): its seconds per
+/// A static cost rank of a method for the runner's schedule (longest jobs first,
+/// `ebo_ensemble::executor::largest_first`): its seconds per
 /// selection in thesis Table 6.1 (ES 8.07, PES 100 15.24, MES-R 100 5.85, the others ≈ 0.1),
 /// linear in `K` for PES and MES-R/MES-exact. Only the order matters, never the results.
 pub fn cost_rank(m: &Method) -> f64 {
@@ -405,14 +406,6 @@ pub fn cost_rank(m: &Method) -> f64 {
         Method::MesGumbel { .. } => 0.12,
         Method::Ucb | Method::Pi | Method::Ei => 0.08,
     }
-}
-
-/// The order in which jobs of the given methods start: highest [`cost_rank`] first, ties in
-/// their given (table) order.
-pub fn schedule(methods: &[Method]) -> Vec<usize> {
-    let mut order: Vec<usize> = (0..methods.len()).collect();
-    order.sort_by(|&a, &b| cost_rank(&methods[b]).total_cmp(&cost_rank(&methods[a])));
-    order
 }
 
 #[cfg(test)]
@@ -447,10 +440,10 @@ mod tests {
                 }
             })
             .collect();
-        let order: Vec<&str> = schedule(&methods)
-            .into_iter()
-            .map(|i| labels[i].as_str())
-            .collect();
+        // The runner's order: highest rank first, ties in table order (a stable sort).
+        let mut idx: Vec<usize> = (0..methods.len()).collect();
+        idx.sort_by(|&a, &b| cost_rank(&methods[b]).total_cmp(&cost_rank(&methods[a])));
+        let order: Vec<&str> = idx.into_iter().map(|i| labels[i].as_str()).collect();
         assert_eq!(&order[..3], ["PES 100", "ES", "MES-R 100"]);
         assert_eq!(&order[3..5], ["PES 10", "MES-R 10"]);
         assert_eq!(order.last(), Some(&"EI"));
