@@ -1,7 +1,7 @@
 //! Baselines of ch. 8 §7: the cross-entropy method (CEM) and TuRBO-1 (Eriksson et al. 2019,
 //! the modern reference). PBO is [`crate::EboConfig::pbo`]; SKL is [`crate::skl`].
 
-use crate::ebo::{BatchOptimizer, Failure};
+use crate::ebo::{check_same_run, read_checkpoint, write_checkpoint, BatchOptimizer, Failure};
 use crate::error::{check_finite, ensure, EboError, Result};
 use crate::laplace::cholesky_lower;
 use crate::rng::{stream, Purpose};
@@ -13,6 +13,7 @@ use gp_core::{FitOptions, Kernel, Matern52Ard};
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
+use std::path::Path;
 
 /// The best observation mapped back to objective units.
 pub(crate) fn best_of(bounds: &[(f64, f64)], x: &[Vec<f64>], y: &[f64]) -> Option<(Vec<f64>, f64)> {
@@ -34,6 +35,27 @@ fn check_told(bounds: &[(f64, f64)], x: &[f64], y: f64) -> Result<Vec<f64>> {
         .into_iter()
         .map(|v| v.clamp(0.0, 1.0))
         .collect())
+}
+
+/// Checks that a restored checkpoint's observations fit its box: as many inputs as
+/// observations, each of the box's dimension.
+pub(crate) fn check_restored(
+    what: &'static str,
+    bounds: &[(f64, f64)],
+    x: &[Vec<f64>],
+    y: &[f64],
+) -> Result<()> {
+    ensure(x.len() == y.len(), what, || {
+        format!("{} inputs but {} observations", x.len(), y.len())
+    })?;
+    if let Some(i) = x.iter().position(|xi| xi.len() != bounds.len()) {
+        return Err(EboError::DimensionMismatch {
+            what,
+            expected: bounds.len(),
+            got: x[i].len(),
+        });
+    }
+    Ok(())
 }
 
 /// A batch being evaluated: points (objective units) and which are told.
@@ -88,6 +110,10 @@ impl Default for CemConfig {
 /// CEM (§7): a full-covariance Gaussian fitted by maximum likelihood (+ ridge) to the top 30 %
 /// of the initial points; every iteration samples B points, clips them to the box, and refits
 /// to the top 30 % of the new batch.
+///
+/// The whole struct is its checkpoint ([`BatchOptimizer::checkpoint`]): observations, the
+/// outstanding batch, the search distribution and the iteration counter, which keys the
+/// random stream of the next batch (there is no other RNG state).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Cem {
     config: CemConfig,
@@ -256,6 +282,22 @@ impl BatchOptimizer for Cem {
 
     fn best(&self) -> Option<(Vec<f64>, f64)> {
         best_of(&self.bounds, &self.x, &self.y)
+    }
+
+    /// Writes the whole CEM state as JSON (temporary file and rename).
+    fn checkpoint(&self, path: &Path) -> Result<bool> {
+        write_checkpoint(path, self).map(|()| true)
+    }
+
+    /// Replaces the state by the checkpoint at `path` if it was written with this
+    /// configuration and bounds ([`EboError::CheckpointMismatch`] names the first differing
+    /// field otherwise, and nothing changes).
+    fn restore(&mut self, path: &Path) -> Result<bool> {
+        let saved: Self = read_checkpoint(path, "a CEM")?;
+        check_same_run(&saved.config, &self.config, &saved.bounds, &self.bounds)?;
+        check_restored("CEM checkpoint", &saved.bounds, &saved.x, &saved.y)?;
+        *self = saved;
+        Ok(true)
     }
 }
 
@@ -466,6 +508,11 @@ pub fn turbo_candidates(
 /// \[I\]: the initial design of a (re)start is handed out as Latin hypercubes of the asked batch
 /// size until `n_init` points of the restart are told; the GP sees at most `max_gp_points`
 /// observations nearest to the centre.
+///
+/// The whole struct is its checkpoint ([`BatchOptimizer::checkpoint`]): observations, the
+/// outstanding batch, the trust region (side length, counters, restarts), where the current
+/// restart began and the iteration counter, which keys the random stream of the next batch
+/// (there is no other RNG state; the GP is refitted at every batch).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Turbo {
     config: TurboConfig,
@@ -693,5 +740,28 @@ impl BatchOptimizer for Turbo {
 
     fn best(&self) -> Option<(Vec<f64>, f64)> {
         best_of(&self.bounds, &self.x, &self.y)
+    }
+
+    /// Writes the whole TuRBO state as JSON (temporary file and rename).
+    fn checkpoint(&self, path: &Path) -> Result<bool> {
+        write_checkpoint(path, self).map(|()| true)
+    }
+
+    /// Replaces the state by the checkpoint at `path` if it was written with this
+    /// configuration and bounds ([`EboError::CheckpointMismatch`] names the first differing
+    /// field otherwise, and nothing changes).
+    fn restore(&mut self, path: &Path) -> Result<bool> {
+        let saved: Self = read_checkpoint(path, "a TuRBO")?;
+        check_same_run(&saved.config, &self.config, &saved.bounds, &self.bounds)?;
+        check_restored("TuRBO checkpoint", &saved.bounds, &saved.x, &saved.y)?;
+        ensure(saved.start <= saved.y.len(), "TuRBO checkpoint", || {
+            format!(
+                "restart begins at observation {} of {}",
+                saved.start,
+                saved.y.len()
+            )
+        })?;
+        *self = saved;
+        Ok(true)
     }
 }

@@ -273,6 +273,67 @@ fn first_difference(
     }
 }
 
+/// Writes `state` as JSON to `path` through a temporary file (`path` with the extension
+/// `tmp`) and a rename, so an interrupted write leaves the previous checkpoint intact (the
+/// checkpoints of every [`BatchOptimizer`] with a format).
+pub(crate) fn write_checkpoint<T: Serialize>(path: &Path, state: &T) -> Result<()> {
+    let io = |e: std::io::Error| EboError::Io {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    };
+    let text = serde_json::to_string(state).map_err(|e| EboError::Io {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    })?;
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, text).map_err(io)?;
+    std::fs::rename(&tmp, path).map_err(io)
+}
+
+/// Reads the checkpoint at `path` written by [`write_checkpoint`]; a file that does not parse
+/// as `T` is an [`EboError::Io`] saying it is not `what` (e.g. "an EBO") checkpoint.
+pub(crate) fn read_checkpoint<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    what: &str,
+) -> Result<T> {
+    let text = std::fs::read_to_string(path).map_err(|e| EboError::Io {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    })?;
+    serde_json::from_str(&text).map_err(|e| EboError::Io {
+        path: path.display().to_string(),
+        reason: format!("not {what} checkpoint: {e}"),
+    })
+}
+
+/// Checks that a checkpoint written with `config_in_checkpoint` on `bounds_in_checkpoint`
+/// belongs to a run with `config` on `bounds`: [`EboError::CheckpointMismatch`] names the
+/// first differing field (`config.<field>`, or `bounds`) otherwise.
+pub(crate) fn check_same_run<C: Serialize>(
+    config_in_checkpoint: &C,
+    config: &C,
+    bounds_in_checkpoint: &[(f64, f64)],
+    bounds: &[(f64, f64)],
+) -> Result<()> {
+    let a = serde_json::to_value(config_in_checkpoint).expect("config serialises");
+    let b = serde_json::to_value(config).expect("config serialises");
+    if let Some((field, c, r)) = first_difference(&a, &b, "config") {
+        return Err(EboError::CheckpointMismatch {
+            field,
+            in_checkpoint: c,
+            in_run: r,
+        });
+    }
+    if bounds_in_checkpoint != bounds {
+        return Err(EboError::CheckpointMismatch {
+            field: "bounds".into(),
+            in_checkpoint: format!("{bounds_in_checkpoint:?}"),
+            in_run: format!("{bounds:?}"),
+        });
+    }
+    Ok(())
+}
+
 impl EboOptimizer {
     /// A fresh run on the box `bounds` (objective units). Errors name the invalid setting.
     pub fn new(bounds: Vec<(f64, f64)>, config: EboConfig) -> Result<Self> {
@@ -327,47 +388,15 @@ impl EboOptimizer {
     /// Writes the state as JSON to `path` (through a temporary file and a rename, so an
     /// interrupted write leaves the previous checkpoint intact).
     pub fn save(&self, path: &Path) -> Result<()> {
-        let io = |e: std::io::Error| EboError::Io {
-            path: path.display().to_string(),
-            reason: e.to_string(),
-        };
-        let text = serde_json::to_string(&self.state).map_err(|e| EboError::Io {
-            path: path.display().to_string(),
-            reason: e.to_string(),
-        })?;
-        let tmp = path.with_extension("tmp");
-        std::fs::write(&tmp, text).map_err(io)?;
-        std::fs::rename(&tmp, path).map_err(io)
+        write_checkpoint(path, &self.state)
     }
 
     /// Resumes the checkpoint at `path`, checking that it was written by a run with this
     /// `config` and `bounds` ([`EboError::CheckpointMismatch`] names the first differing
     /// field otherwise).
     pub fn resume(path: &Path, config: &EboConfig, bounds: &[(f64, f64)]) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| EboError::Io {
-            path: path.display().to_string(),
-            reason: e.to_string(),
-        })?;
-        let state: EboState = serde_json::from_str(&text).map_err(|e| EboError::Io {
-            path: path.display().to_string(),
-            reason: format!("not an EBO checkpoint: {e}"),
-        })?;
-        let a = serde_json::to_value(&state.config).expect("config serialises");
-        let b = serde_json::to_value(config).expect("config serialises");
-        if let Some((field, c, r)) = first_difference(&a, &b, "config") {
-            return Err(EboError::CheckpointMismatch {
-                field,
-                in_checkpoint: c,
-                in_run: r,
-            });
-        }
-        if state.bounds != bounds {
-            return Err(EboError::CheckpointMismatch {
-                field: "bounds".into(),
-                in_checkpoint: format!("{:?}", state.bounds),
-                in_run: format!("{bounds:?}"),
-            });
-        }
+        let state: EboState = read_checkpoint(path, "an EBO")?;
+        check_same_run(&state.config, config, &state.bounds, bounds)?;
         Self::from_state(state)
     }
 

@@ -220,7 +220,11 @@ pub struct SklState {
     pub hypers: Option<StructureHypers>,
 }
 
-/// SKL + Add-GP-UCB as an ask/tell optimiser (one point per ask).
+/// SKL + Add-GP-UCB as an ask/tell optimiser (one point per ask). Its checkpoint
+/// ([`BatchOptimizer::checkpoint`]) is the [`SklState`]: observations, the decomposition and
+/// the hyperparameters in force, and the iteration counter `t`, which keys the random streams
+/// (acquisition, Gibbs, ML-II) and the re-learning schedule (every `relearn_every` iterations).
+/// A point asked and not yet told is the caller's to tell after a restore.
 #[derive(Debug, Clone)]
 pub struct SklOptimizer {
     state: SklState,
@@ -411,6 +415,31 @@ impl BatchOptimizer for SklOptimizer {
 
     fn best(&self) -> Option<(Vec<f64>, f64)> {
         crate::baselines::best_of(&self.state.bounds, &self.state.x, &self.state.y)
+    }
+
+    /// Writes the [`SklState`] as JSON (temporary file and rename).
+    fn checkpoint(&self, path: &std::path::Path) -> Result<bool> {
+        crate::ebo::write_checkpoint(path, &self.state).map(|()| true)
+    }
+
+    /// Replaces the state by the checkpoint at `path` if it was written with this
+    /// configuration and bounds ([`EboError::CheckpointMismatch`] names the first differing
+    /// field otherwise, and nothing changes).
+    fn restore(&mut self, path: &std::path::Path) -> Result<bool> {
+        let saved: SklState = crate::ebo::read_checkpoint(path, "an SKL")?;
+        let s = &self.state;
+        crate::ebo::check_same_run(&saved.config, &s.config, &saved.bounds, &s.bounds)?;
+        crate::baselines::check_restored("SKL checkpoint", &saved.bounds, &saved.x, &saved.y)?;
+        if let Some(z) = &saved.z {
+            ensure(z.len() == saved.bounds.len(), "SKL checkpoint", || {
+                format!("{} labels for {} dimensions", z.len(), saved.bounds.len())
+            })?;
+        }
+        if let Some(h) = &saved.hypers {
+            h.validate(saved.bounds.len())?;
+        }
+        self.state = saved;
+        Ok(true)
     }
 }
 

@@ -6,6 +6,9 @@ use ebo_ensemble::{BatchOptimizer, Cem, CemConfig, SklConfig, SklOptimizer, Turb
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+mod checkpoint_common;
+use checkpoint_common::{refuses, resume_is_exact, scratch, MidBatch};
+
 fn bowl(x: &[f64]) -> f64 {
     -x.iter()
         .enumerate()
@@ -141,4 +144,88 @@ fn turbo_improves_and_its_trust_region_shrinks_on_failures() {
     );
     drive(&mut t, &flat, 7, 4);
     assert_eq!(t.restarts(), 1);
+}
+
+/// The bowl on `[−1, 2]³`, failing (NaN) where `x_0 > 1.7` (so failures cross checkpoints).
+fn failing_bowl(x: &[f64]) -> f64 {
+    if x[0] > 1.7 {
+        f64::NAN
+    } else {
+        bowl(x)
+    }
+}
+
+/// CEM killed after 3 batches, and again in the middle of the 4th (2 of 6 points told),
+/// continues with exactly the uninterrupted run's batches, best point and final state; a
+/// checkpoint from another elite fraction, another box or another optimiser is refused.
+#[test]
+fn cem_resumes_bit_for_bit_and_refuses_other_runs() {
+    let dir = scratch("cem");
+    let bounds = vec![(-1.0, 2.0); 3];
+    let cfg = CemConfig {
+        seed: 3,
+        ..CemConfig::default()
+    };
+    let make = || Cem::new(bounds.clone(), cfg.clone()).unwrap();
+    resume_is_exact(&make, &failing_bowl, 3, 3, 6, 2, MidBatch::AskAgain, &dir);
+    let other = || {
+        let c = CemConfig {
+            elite_frac: 0.25,
+            ..cfg.clone()
+        };
+        Cem::new(bounds.clone(), c).unwrap()
+    };
+    refuses(
+        &make,
+        &other,
+        &failing_bowl,
+        2,
+        6,
+        "config.elite_frac",
+        &dir,
+    );
+    let other_box = || Cem::new(vec![(-1.0, 2.5); 3], cfg.clone()).unwrap();
+    refuses(&make, &other_box, &failing_bowl, 2, 6, "bounds", &dir);
+    // A TuRBO checkpoint is not a CEM one.
+    let mut t = Turbo::new(bounds.clone(), TurboConfig::default()).unwrap();
+    drive(&mut t, &bowl, 1, 4);
+    assert!(t.checkpoint(&dir.join("turbo.json")).unwrap());
+    let mut c = make();
+    let err = c.restore(&dir.join("turbo.json")).unwrap_err();
+    assert!(err.to_string().contains("not a CEM checkpoint"), "{err}");
+    assert_eq!(c.n_obs(), 0);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// SKL (Gibbs structure + per-group ML-II, re-learnt every 2 iterations so a re-learning
+/// falls on each side of the checkpoint) killed after 7 asks (5 initial points), and again
+/// between an ask and its tell, continues with exactly the uninterrupted run's points and
+/// final state; another re-learning schedule or box is refused.
+#[test]
+fn skl_resumes_bit_for_bit_and_refuses_other_runs() {
+    let dir = scratch("skl");
+    let bounds = vec![(0.0, 1.0); 3];
+    let mut cfg = SklConfig::new(3).unwrap();
+    cfg.gibbs.sweeps = 4;
+    cfg.gibbs.burn_in = 2;
+    cfg.relearn_every = 2;
+    cfg.n_init = 5;
+    cfg.acq.n_random = 100;
+    cfg.seed = 4;
+    cfg.ml2 = Some(ebo_ensemble::skl::Ml2Settings {
+        n_random: 20,
+        max_evals: 15,
+    });
+    let f = |x: &[f64]| bowl(x) + (4.0 * x[2]).sin();
+    let make = || SklOptimizer::new(bounds.clone(), cfg.clone()).unwrap();
+    resume_is_exact(&make, &f, 7, 4, 1, 0, MidBatch::CallerTells, &dir);
+    let other = || {
+        let mut c = cfg.clone();
+        c.relearn_every = 3;
+        SklOptimizer::new(bounds.clone(), c).unwrap()
+    };
+    refuses(&make, &other, &f, 6, 1, "config.relearn_every", &dir);
+    let other_box = || SklOptimizer::new(vec![(0.0, 2.0); 3], cfg.clone()).unwrap();
+    refuses(&make, &other_box, &f, 6, 1, "bounds", &dir);
+    std::fs::remove_dir_all(&dir).ok();
 }

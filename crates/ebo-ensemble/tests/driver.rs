@@ -2,9 +2,7 @@
 //! optimises.
 
 use bo_acquisition::{check_input, EvalError, Objective};
-use ebo_ensemble::{
-    BatchOptimizer, Cem, CemConfig, EboConfig, EboError, EboOptimizer, FStar, Local,
-};
+use ebo_ensemble::{BatchOptimizer, EboConfig, EboError, EboOptimizer, FStar, Local};
 
 /// `f(x) = −Σ (x_j − c_j)²` on `[−1, 2]^d` (max 0 at c), optionally failing on a region.
 struct Bowl {
@@ -234,10 +232,32 @@ fn resume_continues_identically_and_keeps_every_observation() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// An optimiser that keeps the trait's default (no checkpoint format).
+struct NoFormat(Vec<(Vec<f64>, f64)>);
+
+impl BatchOptimizer for NoFormat {
+    fn ask(&mut self, n: usize) -> ebo_ensemble::Result<Vec<Vec<f64>>> {
+        Ok(vec![vec![0.5, 0.5]; n])
+    }
+    fn tell(&mut self, x: &[f64], y: f64) -> ebo_ensemble::Result<()> {
+        self.0.push((x.to_vec(), y));
+        Ok(())
+    }
+    fn tell_failure(&mut self, _: &[f64], _: &str) -> ebo_ensemble::Result<()> {
+        Ok(())
+    }
+    fn n_obs(&self) -> usize {
+        self.0.len()
+    }
+    fn best(&self) -> Option<(Vec<f64>, f64)> {
+        self.0.iter().cloned().max_by(|a, b| a.1.total_cmp(&b.1))
+    }
+}
+
 /// The same checkpoint through the object-safe [`BatchOptimizer`] interface (what the xtask
 /// runner uses): a fresh EBO restored from an iteration-2 checkpoint finishes with the
 /// uninterrupted run's observations; a differently configured one refuses it; an optimiser
-/// without a checkpoint format (CEM) says so and is left unchanged.
+/// without a checkpoint format (the trait's defaults) says so and is left unchanged.
 #[test]
 fn trait_checkpoint_and_restore_continue_the_run() {
     let (obj, dir, ckpt) = checkpoint_case("ebo-trait-ckpt");
@@ -282,11 +302,12 @@ fn trait_checkpoint_and_restore_continue_the_run() {
         0,
         "a refused checkpoint leaves the optimiser unchanged"
     );
-    let mut cem = Cem::new(obj.bounds(), CemConfig::default()).unwrap();
-    assert!(!cem.checkpoint(&dir.join("cem.json")).unwrap());
-    assert!(!dir.join("cem.json").exists());
-    assert!(!cem.restore(&ckpt).unwrap());
-    assert_eq!(cem.n_obs(), 0);
+    let mut plain = NoFormat(Vec::new());
+    plain.tell(&[0.5, 0.5], 1.0).unwrap();
+    assert!(!plain.checkpoint(&dir.join("plain.json")).unwrap());
+    assert!(!dir.join("plain.json").exists());
+    assert!(!plain.restore(&ckpt).unwrap());
+    assert_eq!(plain.n_obs(), 1);
     std::fs::remove_dir_all(&dir).ok();
 }
 

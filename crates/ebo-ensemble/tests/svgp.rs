@@ -9,6 +9,9 @@ use ebo_ensemble::{BatchOptimizer, GroupNorm, Svgp, SviConfig, SviOptimizer};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+mod checkpoint_common;
+use checkpoint_common::{refuses, resume_is_exact, scratch, MidBatch};
+
 fn data(n: usize, d: usize, seed: u64) -> (Vec<Vec<f64>>, Vec<f64>) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let x: Vec<Vec<f64>> = (0..n)
@@ -131,4 +134,38 @@ fn svi_optimizers_propose_batches_in_the_box() {
         assert_eq!(o.n_obs(), 47);
         assert!(o.tell(&b[0], f64::NAN).is_err());
     }
+}
+
+/// BO-SVI and BO-Add-SVI killed after 3 batches (two trained models, so the warm-started
+/// log-parameters matter), and again in the middle of the 4th (2 of 4 points told), continue
+/// with exactly the uninterrupted run's batches and final state; another minibatch size or box
+/// is refused.
+#[test]
+fn svi_optimizers_resume_bit_for_bit_and_refuse_other_runs() {
+    let dir = scratch("svi");
+    let bounds = vec![(-1.0, 2.0); 3];
+    let f = |x: &[f64]| -(x[0] - 1.0).powi(2) - 0.5 * (x[1] * x[2]).sin();
+    for additive in [false, true] {
+        let mut cfg = SviConfig::new(additive, 0.1, 2.0);
+        cfg.n_inducing = 8;
+        cfg.minibatch = 8;
+        cfg.iterations = 15;
+        cfg.outer_loops = 2;
+        cfg.inner_iterations = 8;
+        cfg.opt_n = 30;
+        cfg.local_max_evals = 10;
+        cfg.eval_points = 10;
+        cfg.seed = 6;
+        let make = || SviOptimizer::new(bounds.clone(), cfg.clone()).unwrap();
+        resume_is_exact(&make, &f, 3, 2, 4, 2, MidBatch::AskAgain, &dir);
+        let other = || {
+            let mut c = cfg.clone();
+            c.minibatch = 9;
+            SviOptimizer::new(bounds.clone(), c).unwrap()
+        };
+        refuses(&make, &other, &f, 2, 4, "config.minibatch", &dir);
+        let other_box = || SviOptimizer::new(vec![(-1.0, 2.0); 2], cfg.clone()).unwrap();
+        refuses(&make, &other_box, &f, 2, 4, "bounds", &dir);
+    }
+    std::fs::remove_dir_all(&dir).ok();
 }

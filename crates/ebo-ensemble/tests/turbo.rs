@@ -9,6 +9,9 @@ use ebo_ensemble::{BatchOptimizer, Turbo, TurboConfig};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+mod checkpoint_common;
+use checkpoint_common::{refuses, resume_is_exact, scratch, MidBatch};
+
 #[test]
 fn defaults_are_the_papers() {
     let c = TurboConfig::default();
@@ -217,4 +220,43 @@ fn turbo_batches_are_a_function_of_the_seed_alone_not_of_the_thread_count() {
     assert_eq!(one, run(7, 2), "1 vs 2 threads");
     assert_eq!(one, run(7, 1), "same seed");
     assert_ne!(one.0, run(8, 1).0, "another seed");
+}
+
+/// TuRBO killed after 3 batches (past the initial design, with the GP and the counters in
+/// play), and again in the middle of the 4th (1 of 4 points told), continues with exactly the
+/// uninterrupted run's batches and final state; so does a run on a flat objective killed just
+/// before its trust region collapses and restarts (8 batches, then 4: the restart and the
+/// fresh design happen after the resume). Another candidate count or box is refused.
+#[test]
+fn turbo_resumes_bit_for_bit_and_refuses_other_runs() {
+    let dir = scratch("turbo");
+    let bounds = vec![(-1.0, 2.0); 3];
+    let cfg = TurboConfig {
+        seed: 5,
+        n_candidates: Some(64),
+        ..TurboConfig::default()
+    };
+    let make = || Turbo::new(bounds.clone(), cfg.clone()).unwrap();
+    let bowl = |x: &[f64]| -x.iter().map(|v| (v - 0.3).powi(2)).sum::<f64>();
+    resume_is_exact(&make, &bowl, 3, 3, 4, 1, MidBatch::AskAgain, &dir);
+    let flat = |_: &[f64]| 1.0;
+    resume_is_exact(&make, &flat, 8, 4, 4, 2, MidBatch::AskAgain, &dir);
+    let mut t = make();
+    for _ in 0..12 {
+        for x in t.ask(4).unwrap() {
+            t.tell(&x, 1.0).unwrap();
+        }
+    }
+    assert_eq!(t.restarts(), 1, "the flat run restarts after iteration 8");
+    let other = || {
+        let c = TurboConfig {
+            n_candidates: Some(65),
+            ..cfg.clone()
+        };
+        Turbo::new(bounds.clone(), c).unwrap()
+    };
+    refuses(&make, &other, &bowl, 3, 4, "config.n_candidates", &dir);
+    let other_box = || Turbo::new(vec![(-1.0, 2.0), (-1.0, 2.0), (0.0, 1.0)], cfg.clone()).unwrap();
+    refuses(&make, &other_box, &bowl, 3, 4, "bounds", &dir);
+    std::fs::remove_dir_all(&dir).ok();
 }

@@ -137,7 +137,13 @@ impl SviConfig {
 
 /// BO-SVI / BO-Add-SVI as an ask/tell batch optimiser (ch. 8 §7). The kernel
 /// log-parameters learnt at one BO step start the next one.
-#[derive(Debug, Clone)]
+///
+/// The whole struct is its checkpoint ([`BatchOptimizer::checkpoint`]): observations, the
+/// outstanding batch, the kernel log-parameters of the last model and the iteration counter,
+/// which keys the random stream of the next BO step. Nothing else survives a step: every step
+/// trains a fresh [`Svgp`] (new inducing subset, `q(u)` and momentum) from those
+/// log-parameters, so the variational state is not part of the checkpoint.
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SviOptimizer {
     config: SviConfig,
     bounds: Vec<(f64, f64)>,
@@ -458,6 +464,28 @@ impl BatchOptimizer for SviOptimizer {
     fn best(&self) -> Option<(Vec<f64>, f64)> {
         let i = (0..self.y.len()).max_by(|&a, &b| self.y[a].total_cmp(&self.y[b]))?;
         Some((from_unit(&self.bounds, &self.x[i]), self.y[i]))
+    }
+
+    /// Writes the whole state as JSON (temporary file and rename).
+    fn checkpoint(&self, path: &std::path::Path) -> Result<bool> {
+        crate::ebo::write_checkpoint(path, self).map(|()| true)
+    }
+
+    /// Replaces the state by the checkpoint at `path` if it was written with this
+    /// configuration and bounds ([`EboError::CheckpointMismatch`] names the first differing
+    /// field otherwise, and nothing changes).
+    fn restore(&mut self, path: &std::path::Path) -> Result<bool> {
+        let saved: Self = crate::ebo::read_checkpoint(path, "a BO-SVI")?;
+        crate::ebo::check_same_run(&saved.config, &self.config, &saved.bounds, &self.bounds)?;
+        crate::baselines::check_restored("BO-SVI checkpoint", &saved.bounds, &saved.x, &saved.y)?;
+        let d = saved.bounds.len();
+        if let Some(h) = &saved.hyper {
+            ensure(h.len() == d + 2, "BO-SVI checkpoint", || {
+                format!("{} log-parameters for {d} dimensions (need D + 2)", h.len())
+            })?;
+        }
+        *self = saved;
+        Ok(true)
     }
 }
 

@@ -52,9 +52,9 @@ pub struct SuiteSpec<'a> {
     /// Print one line per finished iteration to stderr (`[exp] method repeat t/T elapsed`), for
     /// runs of hours whose progress bar is hidden (stderr not a terminal).
     pub progress_lines: bool,
-    /// Checkpoint every run after every iteration under `<dir>/checkpoints/` and resume a run
-    /// that finds its checkpoint there (optimisers with a checkpoint format: EBO; see
-    /// [`run_batch`]).
+    /// Checkpoint every run after every iteration under `<dir>/checkpoints/`, resume a run
+    /// that finds its checkpoint there and load a finished one (every ch. 8 arm has a
+    /// checkpoint format; see [`run_batch`]).
     pub checkpoint: bool,
 }
 

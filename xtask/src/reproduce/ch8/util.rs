@@ -182,11 +182,14 @@ fn save_run(opt: &dyn BatchOptimizer, stem: &Path, saved: &RunCheckpoint) -> any
 /// noise-free value used for the batch regret (for a noise-free objective pass `None` and
 /// the observation is used). Writes one JSON line per iteration and calls `progress(t)`.
 ///
-/// With `checkpoint = Some(stem)` and an optimiser that has a checkpoint format (EBO), the
-/// run is checkpointed after every iteration (`<stem>.optimizer.json`, `<stem>.run.json`) and
-/// a run that finds a checkpoint there continues after its last iteration, re-emitting the
-/// log lines of the iterations it restores: an interrupted run loses at most the iteration
-/// in progress. The files are removed when the run completes.
+/// With `checkpoint = Some(stem)` and an optimiser that has a checkpoint format (every ch. 8
+/// arm: EBO, PBO, CEM, TuRBO, BO-SVI, BO-Add-SVI, SKL), the run is checkpointed after every
+/// iteration (`<stem>.optimizer.json`, `<stem>.run.json`) and a run that finds a checkpoint
+/// there continues after its last iteration, re-emitting the log lines of the iterations it
+/// restores: an interrupted run loses at most the iteration in progress. The files are kept
+/// when the run completes, so a later process loads a finished run (its optimiser checkpoint
+/// still checks the configuration) instead of repeating it; a checkpoint with more
+/// iterations than asked is an error.
 #[allow(clippy::too_many_arguments)]
 pub fn run_batch(
     opt: &mut dyn BatchOptimizer,
@@ -237,6 +240,13 @@ pub fn run_batch(
         }
     };
     let done = saved.trace.best.len();
+    if let (Some(stem), true) = (checkpoint, done > iterations) {
+        anyhow::bail!(
+            "{} holds {done} iterations but this run asks for {iterations}: delete its \
+             checkpoint files to rerun it, or use another --out",
+            stem.display()
+        );
+    }
     for t in done + 1..=iterations {
         let tr = &mut saved.trace;
         let ta = Instant::now();
@@ -308,11 +318,6 @@ pub fn run_batch(
             save_run(opt, stem, &saved)?;
         }
         progress(t);
-    }
-    if let Some(stem) = checkpoint {
-        let (a, b) = checkpoint_paths(stem);
-        std::fs::remove_file(a).ok();
-        std::fs::remove_file(b).ok();
     }
     Ok(saved.trace)
 }
@@ -614,7 +619,9 @@ mod tests {
 
     /// A run killed after 2 of 4 iterations and started again resumes from its checkpoint:
     /// same trace and log outcomes as the uninterrupted run, every iteration logged once,
-    /// the initial design told once, and the checkpoint removed at the end.
+    /// the initial design told once. The checkpoint is kept at the end: a third process loads
+    /// the finished run without asking anything, and one asking for fewer iterations is
+    /// refused.
     #[test]
     fn killed_run_resumes_from_its_checkpoint() {
         let dir = std::env::temp_dir().join(format!("sp-ch8-resume-{}", std::process::id()));
@@ -667,7 +674,34 @@ mod tests {
                 .collect()
         };
         assert_eq!(lines("resumed.jsonl"), lines("whole.jsonl"));
-        assert!(!opt_file.exists() && !run_file.exists());
+        assert!(opt_file.exists() && run_file.exists());
+        let mut loaded = ebo(usize::MAX);
+        let (finished, seen) = run(&mut loaded, &dir.join("loaded.jsonl"), Some(&stem));
+        let finished = finished.unwrap();
+        assert_eq!(seen, vec![1, 2, 3, 4]);
+        assert_eq!(loaded.asks, 0, "a finished run is loaded, not rerun");
+        assert_eq!(finished.best, whole.best);
+        assert_eq!(lines("loaded.jsonl"), lines("whole.jsonl"));
+        let sink = JsonlSink::create(&dir.join("short.jsonl")).unwrap();
+        let e = run_batch(
+            &mut ebo(usize::MAX),
+            &f,
+            &init,
+            3,
+            5,
+            3,
+            false,
+            &sink,
+            &tag,
+            Some(&stem),
+            |_| {},
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("holds 4 iterations") && e.contains("asks for 3"),
+            "{e}"
+        );
         std::fs::remove_dir_all(&dir).ok();
     }
 }
