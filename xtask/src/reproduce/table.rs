@@ -122,6 +122,18 @@ pub fn write_csv(path: &Path, header: &[String], rows: &[Vec<String>]) -> anyhow
         .with_context(|| format!("writing {}", path.display()))
 }
 
+/// Writes `text` to `path` through `<path>.tmp` and a rename, so a reader (or a process killed
+/// mid-write) sees the old file or the new one, never a torn one (the ch6 job files, the ch8
+/// run checkpoints).
+pub fn write_atomic(path: &Path, text: &str) -> anyhow::Result<()> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = std::path::PathBuf::from(tmp);
+    std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path)
+        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

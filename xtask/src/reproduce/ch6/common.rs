@@ -708,7 +708,7 @@ pub fn run_suite(
         traces[p][m][r] = Some(t);
     }
     builds.sort();
-    super::jobs::write_atomic(&store.exp_dir.join("runs.jsonl"), &lines)?;
+    crate::reproduce::table::write_atomic(&store.exp_dir.join("runs.jsonl"), &lines)?;
     let mut f_star = vec![vec![f64::NAN; spec.repeats]; np];
     for p in 0..np {
         for r in 0..spec.repeats {

@@ -17,11 +17,12 @@
 //! whose fingerprint differs from the job's is an error naming the file and the field.
 
 use super::common::Trace;
+use crate::reproduce::table::write_atomic;
 use anyhow::Context;
 use bo_acquisition::prelude::*;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// Everything that defines one job; a job file written for another fingerprint is refused.
 /// (The build id is not part of it: any build may resume a job, and the record lists them.)
@@ -169,17 +170,6 @@ pub fn slug(problem: &str, method: &str, repeat: usize) -> String {
             .collect()
     };
     format!("{}__{}__r{repeat}", clean(problem), clean(method))
-}
-
-/// Writes `text` to `path` through `<path>.tmp` and a rename, so a reader (or a process killed
-/// mid-write) sees the old file or the new one, never a torn one.
-pub fn write_atomic(path: &Path, text: &str) -> anyhow::Result<()> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
-    let tmp = PathBuf::from(tmp);
-    std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path)
-        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))
 }
 
 /// The top-level fields of a [`Fingerprint`] in the order an error names them.

@@ -170,10 +170,7 @@ fn save_run(opt: &dyn BatchOptimizer, stem: &Path, saved: &RunCheckpoint) -> any
     if !opt.checkpoint(&opt_path)? {
         return Ok(());
     }
-    let tmp = run_path.with_extension("tmp");
-    std::fs::write(&tmp, serde_json::to_string(saved)?)?;
-    std::fs::rename(&tmp, &run_path)?;
-    Ok(())
+    crate::reproduce::table::write_atomic(&run_path, &serde_json::to_string(saved)?)
 }
 
 /// Tells the initial design, then runs `iterations` batches of `batch` points: every point is
