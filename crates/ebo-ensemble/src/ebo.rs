@@ -63,11 +63,17 @@ pub struct IterationTimings {
     pub partition_s: f64,
     /// Wall time of the parallel leaf phase.
     pub leaves_wall_s: f64,
-    /// Sum over leaves of Gibbs time.
+    /// CPU time of this process over the leaf phase, all threads together: the leaf phase's
+    /// honest cost on a shared machine (under MPI, rank 0's share only). 0 in older
+    /// checkpoints and where the process CPU clock is not available.
+    #[serde(default)]
+    pub leaves_cpu_s: f64,
+    /// Sum over leaves of the worker threads' CPU time in the Gibbs sampler
+    /// ([`crate::LeafResult::gibbs_secs`]).
     pub gibbs_cpu_s: f64,
-    /// Sum over leaves of acquisition time.
+    /// Sum over leaves of the worker threads' CPU time in the acquisition.
     pub acq_cpu_s: f64,
-    /// Per-leaf task times (Gibbs + acquisition), for the simulated speed-up of E4.
+    /// Per-leaf task times (Gibbs + acquisition, thread CPU), for the simulated speed-up of E4.
     pub leaf_task_s: Vec<f64>,
     /// Observations per leaf (overlap included).
     pub leaf_sizes: Vec<usize>,
@@ -104,9 +110,12 @@ pub struct HistoryRecord {
     pub partition_s: f64,
     /// Wall time of the parallel leaf phase (s).
     pub leaves_wall_s: f64,
-    /// Sum over leaves of Gibbs time (s).
+    /// Process CPU time over the leaf phase, all threads (s; 0 in older histories).
+    #[serde(default)]
+    pub leaves_cpu_s: f64,
+    /// Sum over leaves of the worker threads' Gibbs CPU time (s).
     pub gibbs_cpu_s: f64,
-    /// Sum over leaves of acquisition time (s).
+    /// Sum over leaves of the worker threads' acquisition CPU time (s).
     pub acq_cpu_s: f64,
     /// Synchronisation and filter (s).
     pub filter_s: f64,
@@ -140,6 +149,7 @@ impl HistoryRecord {
             n_leaves: t.n_leaves,
             partition_s: t.partition_s,
             leaves_wall_s: t.leaves_wall_s,
+            leaves_cpu_s: t.leaves_cpu_s,
             gibbs_cpu_s: t.gibbs_cpu_s,
             acq_cpu_s: t.acq_cpu_s,
             filter_s: t.filter_s,
@@ -511,11 +521,17 @@ impl EboOptimizer {
             .collect();
         let partition_s = t0.elapsed().as_secs_f64();
         let t1 = Instant::now();
+        let cpu1 = crate::cpu_time::process_cpu_seconds();
         let results = executor
             .run_leaves(&tasks, &cfg, d)
             .into_iter()
             .collect::<Result<Vec<_>>>()?;
         let leaves_wall_s = t1.elapsed().as_secs_f64();
+        let leaves_cpu_s = match (cpu1, crate::cpu_time::process_cpu_seconds()) {
+            (Some(a), Some(b)) => b - a,
+            // 0, not NaN: the timings live in the serde checkpoint, and JSON has no NaN.
+            _ => 0.0,
+        };
         let t2 = Instant::now();
         let (z, k) = if cfg.gibbs_sweeps > 0 {
             let mut rng = stream(cfg.seed, t, 0, Purpose::Filter);
@@ -567,6 +583,7 @@ impl EboOptimizer {
             n_obs: self.state.y.len(),
             partition_s,
             leaves_wall_s,
+            leaves_cpu_s,
             gibbs_cpu_s: results.iter().map(|r| r.gibbs_secs).sum(),
             acq_cpu_s: results.iter().map(|r| r.acq_secs).sum(),
             leaf_task_s: results.iter().map(|r| r.gibbs_secs + r.acq_secs).collect(),

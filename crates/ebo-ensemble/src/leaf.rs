@@ -6,13 +6,13 @@
 
 use crate::acquisition::block_coordinate_batch;
 use crate::config::EboConfig;
+use crate::cpu_time::ThreadStopwatch;
 use crate::error::Result;
 use crate::gibbs::{leaf_gibbs, prior_draw};
 use crate::rng::{stream, Purpose};
 use crate::tile::fit_leaf_fixed;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
-use std::time::Instant;
 
 /// Everything one leaf worker needs (shipped to an MPI rank as is).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -52,9 +52,12 @@ pub struct LeafResult {
     pub z: Option<Vec<usize>>,
     /// Final cut rates (`None` for an empty leaf).
     pub k: Option<Vec<u32>>,
-    /// Seconds spent in the Gibbs sampler.
+    /// Seconds the worker thread spent in the Gibbs sampler, on its CPU clock
+    /// ([`crate::cpu_time::ThreadStopwatch`]: time other processes take from the core is not
+    /// counted; the share of a fanned-out Gibbs step that other threads ran is not either, and
+    /// a task the thread ran while waiting for that share is).
     pub gibbs_secs: f64,
-    /// Seconds spent in the acquisition.
+    /// Seconds the worker thread spent in the acquisition, on its CPU clock (as `gibbs_secs`).
     pub acq_secs: f64,
     /// `Σ n³/3` over the Cholesky factorisations of the Gibbs sampler (memo hits excluded;
     /// ch. 8 §3.4, exact Laplace back-end; 0 for an empty leaf, a fixed `(z, k)` or a tile
@@ -87,7 +90,7 @@ pub fn leaf_worker(task: &LeafTask, cfg: &EboConfig, d: usize) -> Result<LeafRes
             gibbs_chol_flops: 0.0,
         });
     }
-    let t0 = Instant::now();
+    let t0 = ThreadStopwatch::start();
     let (gp, z, k, gibbs_chol_flops) = if cfg.gibbs_sweeps > 0 {
         let (z0, k0) = if cfg.warm_start {
             (task.z0.clone(), task.k0.clone())
@@ -100,8 +103,8 @@ pub fn leaf_worker(task: &LeafTask, cfg: &EboConfig, d: usize) -> Result<LeafRes
         let gp = fit_leaf_fixed(&task.x, d, &task.y, &task.z0, &task.k0, cfg, &mut rng)?;
         (gp, task.z0.clone(), task.k0.clone(), 0.0)
     };
-    let gibbs_secs = t0.elapsed().as_secs_f64();
-    let t1 = Instant::now();
+    let gibbs_secs = t0.seconds();
+    let t1 = ThreadStopwatch::start();
     let cands = block_coordinate_batch(
         &gp,
         &task.lo,
@@ -119,7 +122,7 @@ pub fn leaf_worker(task: &LeafTask, cfg: &EboConfig, d: usize) -> Result<LeafRes
         z: Some(z),
         k: Some(k),
         gibbs_secs,
-        acq_secs: t1.elapsed().as_secs_f64(),
+        acq_secs: t1.seconds(),
         gibbs_chol_flops,
     })
 }

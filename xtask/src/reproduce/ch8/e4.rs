@@ -18,6 +18,7 @@ use super::Prof;
 use crate::reproduce::{experiment_dir, progress, sub_seed, write_report, Claim, ReproduceArgs};
 use bo_acquisition::Objective;
 use bo_benchmarks::synthetic::{AdditiveDrawConfig, AdditiveGpDraw, GroupRule};
+use ebo_ensemble::cpu_time::ThreadStopwatch;
 use ebo_ensemble::gibbs::{leaf_gibbs, prior_draw};
 use ebo_ensemble::mondrian::mondrian_partition;
 use ebo_ensemble::rng::{stream, Purpose};
@@ -32,7 +33,8 @@ use std::time::Instant;
 
 const D: usize = 20;
 
-/// One EBO structure-inference pass: per-leaf task seconds, wall seconds, Rand index of the
+/// One EBO structure-inference pass: per-leaf task seconds (the worker thread's CPU time, so
+/// other processes on the machine do not inflate them), wall seconds, Rand index of the
 /// synchronised z against the truth, number of leaves.
 struct EboPass {
     task_s: Vec<f64>,
@@ -71,7 +73,7 @@ fn ebo_pass(
             .par_iter()
             .enumerate()
             .map(|(j, leaf)| {
-                let ts = Instant::now();
+                let ts = ThreadStopwatch::start();
                 if leaf.points.is_empty() {
                     return Ok((None, 0.0));
                 }
@@ -83,7 +85,7 @@ fn ebo_pass(
                 let ly: Vec<f64> = leaf.points.iter().map(|&i| y[i]).collect();
                 let mut rng = stream(seed, 1, j as u64, Purpose::Leaf);
                 let fit = leaf_gibbs(&lx, D, &ly, &z0, &k0, &cfg, &mut rng)?;
-                Ok((Some(fit.z), ts.elapsed().as_secs_f64()))
+                Ok((Some(fit.z), ts.seconds()))
             })
             .collect()
     });
@@ -195,11 +197,15 @@ fn iteration_30k(
             format!("{:.2}", t.leaves_wall_s),
         ],
         vec![
-            "  Gibbs, summed over leaves".into(),
+            "leaf workers (process CPU, all threads)".into(),
+            format!("{:.2}", t.leaves_cpu_s),
+        ],
+        vec![
+            "  Gibbs, summed over leaves (thread CPU)".into(),
             format!("{:.2}", t.gibbs_cpu_s),
         ],
         vec![
-            "  acquisition, summed over leaves".into(),
+            "  acquisition, summed over leaves (thread CPU)".into(),
             format!("{:.2}", t.acq_cpu_s),
         ],
         vec![
@@ -212,8 +218,10 @@ fn iteration_30k(
         "\n### One EBO iteration at N = 30 000 (14-D)\n\n30 000 uniform observations of a \
          14-D additive Laplace draw (groups of ≤ 3); push-14 settings with N_p = 1000, S = 150, \
          ε = 0, B = 100; {} leaves (mean {mean_leaf:.1}, max {max_leaf} points), {} points \
-         proposed. The per-leaf sums are thread-seconds (wall time inside each worker, so they \
-         include time the machine gave to other processes).\n\n{}\n",
+         proposed. The process CPU of the leaf phase counts every thread's work and none of \
+         the time other processes took; the per-leaf sums are each worker thread's CPU time \
+         inside its Gibbs / acquisition call (a fanned-out Gibbs step is counted where it \
+         ran).\n\n{}\n",
         t.n_leaves,
         batch.len(),
         md_table(&header, &rows)
@@ -422,7 +430,12 @@ pub fn run(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
             format!("{:.2}", base / e.wall_s),
         ]);
         log.write(&serde_json::json!({"speedup_N": n_sp, "threads": p, "wall_s": e.wall_s}))?;
-        tasks = e.task_s;
+        // The simulation takes its task times from the one-thread pass: there a leaf's thread
+        // CPU time is all of its work and nothing else (with more threads a fanned-out Gibbs
+        // step runs partly on other threads, and a waiting thread may run another leaf).
+        if p == 1 {
+            tasks = e.task_s;
+        }
     }
     let serial: f64 = tasks.iter().sum();
     let mk = |p: usize| simulated_makespan(&tasks, p);
@@ -442,8 +455,9 @@ pub fn run(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
     body.push_str(&format!(
         "\n### Speed-up at N = {n_sp} ({} leaf tasks)\n\nMeasured: wall time of the whole \
          structure-inference pass with a rayon pool of p threads on this machine (shared, \
-         loaded cores). Simulated: the measured per-leaf task times assigned greedily \
-         (longest first) to P single-core workers, one synchronous round.\n\n{}\n",
+         loaded cores). Simulated: the per-leaf task times of the one-thread pass (each leaf's \
+         thread CPU time) assigned greedily (longest first) to P single-core workers, one \
+         synchronous round.\n\n{}\n",
         tasks.len(),
         md_table(&sp_header, &sp_rows)
     ));
