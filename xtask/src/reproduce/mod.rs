@@ -78,13 +78,15 @@ pub struct ReproduceArgs {
     /// Hide progress bars (they are also hidden when stderr is not a terminal).
     #[arg(long)]
     pub quiet: bool,
-    /// Run only these method rows (ch6 only): comma-separated table labels as printed in the
-    /// reports, e.g. `UCB,EI,MES-G` (E2-E4) or `EI,MES-G 100` (E1). The other rows are
-    /// reported as left out, and claims that need one of them as not run.
+    /// Run only these method rows (ch6, and ch8 E5-E7): comma-separated table labels as
+    /// printed in the reports, e.g. `UCB,EI,MES-G` (ch6 E2-E4), `EI,MES-G 100` (ch6 E1) or
+    /// `CEM,TuRBO-1` (ch8 E6). The other rows are reported as left out, and claims that need
+    /// one of them as not run.
     #[arg(long)]
     pub methods: Option<String>,
-    /// Repeats instead of the profile's (ch6 E1-E4 only), e.g. fewer at `--profile full`
-    /// when its budget does not fit; the report says so.
+    /// Repeats instead of the profile's (ch6 E1-E4, ch8 E5-E7), e.g. fewer at `--profile
+    /// full` when its budget does not fit; the report says so. Seeds are per repeat, so a
+    /// later run with more repeats into the same `--out` extends the earlier one.
     #[arg(long)]
     pub repeats: Option<usize>,
     /// Use the latent predictive variance `v_f` in every acquisition instead of the noisy
@@ -149,10 +151,19 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
     } else {
         vec![args.chapter.as_str()]
     };
-    if args.methods.is_some() && chapters.iter().any(|c| *c != "ch6") {
+    // ch6 takes both everywhere; ch8 in its suite experiments (E5-E7), named explicitly.
+    let ch8_suites = args.chapter == "ch8"
+        && args.exp.as_deref().is_some_and(|list| {
+            list.split(',')
+                .all(|e| matches!(e.trim().to_lowercase().as_str(), "e5" | "e6" | "e7"))
+        });
+    let suite_option_ok = args.chapter == "ch6" || ch8_suites;
+    if args.methods.is_some() && !suite_option_ok {
         bail!(
-            "--methods is a ch6 option; it cannot be used with {}",
-            args.chapter
+            "--methods is a ch6 option and a ch8 E5-E7 option (`--exp e5|e6|e7`); it cannot be \
+             used with {} {}",
+            args.chapter,
+            args.exp.as_deref().unwrap_or("(all experiments)")
         );
     }
     if args.latent_variance && chapters.iter().any(|c| *c != "ch6") {
@@ -171,10 +182,12 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
             args.exp.as_deref().unwrap_or("(all experiments)")
         );
     }
-    if args.repeats.is_some() && chapters.iter().any(|c| *c != "ch6") {
+    if args.repeats.is_some() && !suite_option_ok {
         bail!(
-            "--repeats is a ch6 option; it cannot be used with {}",
-            args.chapter
+            "--repeats is a ch6 option and a ch8 E5-E7 option (`--exp e5|e6|e7`); it cannot be \
+             used with {} {}",
+            args.chapter,
+            args.exp.as_deref().unwrap_or("(all experiments)")
         );
     }
     let mut failed = Vec::new();

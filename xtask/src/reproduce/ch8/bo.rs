@@ -6,7 +6,7 @@
 use super::util::{
     md_table, median, plot_lines, run_batch, write_csv, BatchTrace, JsonlSink, Panel, RunTag,
 };
-use crate::reproduce::{progress, sub_seed, ReproduceArgs};
+use crate::reproduce::{progress, sub_seed, Claim, ReproduceArgs};
 use bo_acquisition::Objective;
 use ebo_ensemble::BatchOptimizer;
 use rand::{Rng, SeedableRng};
@@ -36,6 +36,76 @@ impl Method {
             Method::Run { label, .. } | Method::NotRun { label, .. } => label,
         }
     }
+}
+
+/// Why an arm did not run when `--methods` left it out.
+pub const LEFT_OUT: &str = "left out by `--methods`";
+
+/// `--methods` for a suite experiment (E5-E7): the arms named in `filter` run, every other
+/// runnable arm becomes [`Method::NotRun`] with [`LEFT_OUT`] (`None`: all arms run). A label
+/// that names no arm of the experiment is an error naming it and the arms there are, before
+/// anything runs. Seeds are per (arm, problem, repeat), so arms run by separate processes
+/// into one `--out` at `--profile full` (checkpointed) are the same runs as one process's, and
+/// a later run without `--methods` loads them all for the full report.
+pub fn select_methods(
+    methods: Vec<Method>,
+    filter: Option<&[String]>,
+    exp: &str,
+) -> anyhow::Result<Vec<Method>> {
+    let Some(keep) = filter else {
+        return Ok(methods);
+    };
+    if let Some(bad) = keep
+        .iter()
+        .find(|k| !methods.iter().any(|m| m.label() == k.as_str()))
+    {
+        let arms: Vec<&str> = methods.iter().map(Method::label).collect();
+        anyhow::bail!(
+            "unknown arm {bad:?} for --methods (ch8 {exp}); its arms: {}",
+            arms.join(", ")
+        );
+    }
+    Ok(methods
+        .into_iter()
+        .map(|m| match m {
+            Method::Run { label, .. } if !keep.contains(&label) => Method::NotRun {
+                label,
+                reason: LEFT_OUT.into(),
+            },
+            other => other,
+        })
+        .collect())
+}
+
+/// `claim` as checked when every arm of `needs` ran and at least `min_repeats` repeats did;
+/// otherwise "not run", naming the missing arms with their reasons (from the suite's
+/// `not_run` list) or the repeat count, so that a verdict computed from an arm that never ran
+/// reads neither PASS nor FAIL (see [`crate::reproduce::write_report_rows`]).
+pub fn gate(
+    not_run: &[(String, String)],
+    needs: &[&str],
+    (min_repeats, repeats): (usize, usize),
+    claim: Claim,
+) -> (Claim, Option<String>) {
+    let missing: Vec<String> = needs
+        .iter()
+        .filter_map(|n| {
+            not_run
+                .iter()
+                .find(|(l, _)| l == n)
+                .map(|(l, why)| format!("{l} ({why})"))
+        })
+        .collect();
+    let why = if !missing.is_empty() {
+        Some(format!("not run: needs {}", missing.join(", ")))
+    } else if repeats < min_repeats {
+        Some(format!(
+            "not run: needs ≥ {min_repeats} repeats ({repeats} ran)"
+        ))
+    } else {
+        None
+    };
+    (claim, why)
 }
 
 /// What a suite runs.

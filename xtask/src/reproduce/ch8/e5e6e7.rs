@@ -2,12 +2,10 @@
 //! E7 (rover 60-D, Fig. 8-16): batch BO through the common ask/tell interface (spec ch. 8 §6,
 //! §7). Function evaluation time is excluded from the algorithm time.
 
-use super::bo::{run_suite, Factory, Method, SuiteSpec};
+use super::bo::{gate, run_suite, select_methods, Factory, Method, SuiteSpec};
 use super::util::{median, BatchTrace};
 use super::Prof;
-use crate::reproduce::{
-    experiment_dir, sub_seed, write_report, write_report_rows, Claim, ReproduceArgs,
-};
+use crate::reproduce::{experiment_dir, sub_seed, write_report_rows, Claim, ReproduceArgs};
 use bo_acquisition::Objective;
 use bo_benchmarks::synthetic::{AdditiveDrawConfig, AdditiveGpDraw};
 use ebo_ensemble::{BatchOptimizer, Cem, CemConfig, EboConfig, EboOptimizer, Turbo, TurboConfig};
@@ -71,6 +69,24 @@ fn config_note(cfg: &EboConfig) -> String {
     )
 }
 
+/// Writes the report with its claim rows (a row with a reason is NOT RUN) and returns the
+/// checked claims, the ones that go into `claims.json` and the outcome.
+fn finish(
+    dir: &std::path::Path,
+    title: &str,
+    args: &ReproduceArgs,
+    body: &str,
+    rows: Vec<(Claim, Option<String>)>,
+    seconds: f64,
+) -> anyhow::Result<Vec<Claim>> {
+    write_report_rows(dir, title, args, body, &rows, seconds)?;
+    Ok(rows
+        .into_iter()
+        .filter(|(_, why)| why.is_none())
+        .map(|(c, _)| c)
+        .collect())
+}
+
 /// E5: regret `r_t = f* − max f(x)` (noise-free values) vs iteration and algorithm time.
 pub fn e5(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
     let t0 = Instant::now();
@@ -91,8 +107,10 @@ pub fn e5(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
         problems.push((format!("f{i} ({}-D)", prof.e5_dim), Box::new(f)));
     }
     // One configuration per function (its own z and f*): run each function as its own suite.
+    let repeats = args.repeats.unwrap_or(prof.e5_repeats);
     let mut body = String::new();
     let mut claims = Vec::new();
+    let mut nr = Vec::new();
     let mut ebo_better_pbo = (0, 0);
     let mut ebo_better_svi = (0, 0);
     let mut first_dir_written = false;
@@ -109,7 +127,8 @@ pub fn e5(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
             label: "EBO".into(),
             make: ebo_factory(cfg.clone()),
         });
-        let nr = not_run_list(&methods);
+        let methods = select_methods(methods, args.method_filter().as_deref(), "e5")?;
+        nr = not_run_list(&methods);
         let sub = dir.join(format!("f{i}"));
         std::fs::create_dir_all(&sub)?;
         let suite = run_suite(
@@ -118,7 +137,7 @@ pub fn e5(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
                 exp: &format!("e5-f{i}"),
                 problems: vec![(name.clone(), obj)],
                 methods,
-                repeats: prof.e5_repeats,
+                repeats,
                 n_init: 0,
                 iterations: prof.e5_iterations,
                 batch: prof.e5_batch,
@@ -168,30 +187,41 @@ pub fn e5(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
         }
     }
     std::fs::write(&log_all, all_log)?;
-    claims.push(Claim {
-        claim: "E5: EBO ≪ PBO (randomised partitions matter) — qualitative".into(),
-        reference: "Fig. 8-13: EBO lower regret than PBO on every function".into(),
-        ours: format!(
-            "EBO final median regret < PBO on {}/{} functions",
-            ebo_better_pbo.0, ebo_better_pbo.1
-        ),
-        rule: "EBO < PBO on every function".into(),
-        pass: ebo_better_pbo.1 > 0 && ebo_better_pbo.0 == ebo_better_pbo.1,
-    });
-    claims.push(Claim {
-        claim: "E5: BO-Add-SVI < BO-SVI, BO-SVI worst — qualitative".into(),
-        reference: "Fig. 8-13".into(),
-        ours: if ebo_better_svi.1 == 0 {
-            "not run (SVI arms not in this profile/build)".into()
-        } else {
-            format!(
-                "BO-Add-SVI < BO-SVI on {}/{} functions",
-                ebo_better_svi.0, ebo_better_svi.1
-            )
+    let all = (1, repeats);
+    claims.push(gate(
+        &nr,
+        &["EBO", "PBO"],
+        all,
+        Claim {
+            claim: "E5: EBO ≪ PBO (randomised partitions matter) — qualitative".into(),
+            reference: "Fig. 8-13: EBO lower regret than PBO on every function".into(),
+            ours: format!(
+                "EBO final median regret < PBO on {}/{} functions",
+                ebo_better_pbo.0, ebo_better_pbo.1
+            ),
+            rule: "EBO < PBO on every function".into(),
+            pass: ebo_better_pbo.1 > 0 && ebo_better_pbo.0 == ebo_better_pbo.1,
         },
-        rule: "on every function".into(),
-        pass: ebo_better_svi.1 > 0 && ebo_better_svi.0 == ebo_better_svi.1,
-    });
+    ));
+    claims.push(gate(
+        &nr,
+        &["BO-SVI", "BO-Add-SVI"],
+        all,
+        Claim {
+            claim: "E5: BO-Add-SVI < BO-SVI, BO-SVI worst — qualitative".into(),
+            reference: "Fig. 8-13".into(),
+            ours: if ebo_better_svi.1 == 0 {
+                "not run (SVI arms not in this profile/build)".into()
+            } else {
+                format!(
+                    "BO-Add-SVI < BO-SVI on {}/{} functions",
+                    ebo_better_svi.0, ebo_better_svi.1
+                )
+            },
+            rule: "on every function".into(),
+            pass: ebo_better_svi.1 > 0 && ebo_better_svi.0 == ebo_better_svi.1,
+        },
+    ));
     body.insert_str(
         0,
         &format!(
@@ -204,18 +234,17 @@ pub fn e5(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
             prof.e5_support,
             prof.e5_batch,
             prof.e5_iterations,
-            prof.e5_repeats
+            repeats
         ),
     );
-    write_report(
+    finish(
         &dir,
         "Chapter 8 — E5: EBO on 50-D synthetic functions (Fig. 8-13)",
         args,
         &body,
-        &claims,
+        claims,
         t0.elapsed().as_secs_f64(),
-    )?;
-    Ok(claims)
+    )
 }
 
 /// Issue #5's cost target for E6's full protocol, from the EBO traces of its repeats: the
@@ -314,7 +343,10 @@ fn e6e7_arms(
     if ebo_only != Some(true) {
         cfg.leaf_overlap = 0.0;
     }
-    let repeats = if ebo_only.is_some() { 1 } else { repeats };
+    let repeats = match ebo_only {
+        Some(_) => 1,
+        None => args.repeats.unwrap_or(repeats),
+    };
     let cfg = reduce(cfg, prof);
     let mut methods = vec![
         Method::Run {
@@ -341,9 +373,21 @@ fn e6e7_arms(
             make: turbo_factory(),
         });
     }
-    if ebo_only.is_some() {
-        methods.truncate(1);
-    }
+    let methods = match ebo_only {
+        // The EBO arm alone (the first): the others are listed as not run, with why.
+        Some(_) => methods
+            .into_iter()
+            .enumerate()
+            .map(|(i, m)| match m {
+                Method::Run { label, .. } if i > 0 => Method::NotRun {
+                    label,
+                    reason: "`e6ebo` runs the EBO arm alone, once".into(),
+                },
+                other => other,
+            })
+            .collect(),
+        None => select_methods(methods, args.method_filter().as_deref(), exp)?,
+    };
     let nr = not_run_list(&methods);
     let name = if rover { "rover 60-D" } else { "push 14-D" };
     let suite = run_suite(
@@ -391,91 +435,129 @@ fn e6e7_arms(
         v.map(|x| format!("{x:.3}"))
             .unwrap_or_else(|| "not run".into())
     };
+    let all = (1, repeats);
     if rover {
-        claims.push(Claim {
-            claim: "E7: CEM best; EBO clearly above BO-SVI and BO-Add-SVI — qualitative".into(),
-            reference: "Fig. 8-16; all rewards < 5".into(),
-            ours: format!(
-                "median final: EBO {}, CEM {}, BO-SVI {}, BO-Add-SVI {}",
-                fmt(e),
-                fmt(c),
-                fmt(med("BO-SVI")),
-                fmt(med("BO-Add-SVI"))
-            ),
-            rule: "CEM ≥ EBO > both SVI arms".into(),
-            pass: match (e, c) {
-                (Some(e), Some(c)) => c >= e && svi.len() == 2 && svi.iter().all(|&s| e > s),
-                _ => false,
+        claims.push(gate(
+            &nr,
+            &["EBO", "CEM", "BO-SVI", "BO-Add-SVI"],
+            all,
+            Claim {
+                claim: "E7: CEM best; EBO clearly above BO-SVI and BO-Add-SVI — qualitative".into(),
+                reference: "Fig. 8-16; all rewards < 5".into(),
+                ours: format!(
+                    "median final: EBO {}, CEM {}, BO-SVI {}, BO-Add-SVI {}",
+                    fmt(e),
+                    fmt(c),
+                    fmt(med("BO-SVI")),
+                    fmt(med("BO-Add-SVI"))
+                ),
+                rule: "CEM ≥ EBO > both SVI arms".into(),
+                pass: match (e, c) {
+                    (Some(e), Some(c)) => c >= e && svi.len() == 2 && svi.iter().all(|&s| e > s),
+                    _ => false,
+                },
             },
-        });
+        ));
         let all_below = ["EBO", "CEM", "BO-SVI", "BO-Add-SVI", "TuRBO-1"]
             .iter()
             .filter_map(|l| overall_best(l))
             .all(|b| b < 5.0);
-        claims.push(Claim {
-            claim: "E7: all rewards < 5".into(),
-            reference: "Fig. 8-16".into(),
-            ours: format!(
-                "best EBO {}, best CEM {}",
-                fmt(overall_best("EBO")),
-                fmt(overall_best("CEM"))
-            ),
-            rule: "every best < 5 (the reward's upper bound)".into(),
-            pass: all_below,
-        });
-    } else {
-        claims.push(Claim {
-            claim: "E6: final median EBO and CEM within 1.0".into(),
-            reference: "Fig. 8-14: CEM ≈ EBO".into(),
-            ours: format!("EBO {}, CEM {}", fmt(e), fmt(c)),
-            rule: "abs(EBO − CEM) ≤ 1.0".into(),
-            pass: matches!((e, c), (Some(e), Some(c)) if (e - c).abs() <= 1.0),
-        });
-        claims.push(Claim {
-            claim: "E6: EBO and CEM both ≥ 1.0 above both SVI arms".into(),
-            reference: "Fig. 8-14: CEM ≈ EBO ≫ BO-SVI, BO-Add-SVI".into(),
-            ours: format!(
-                "BO-SVI {}, BO-Add-SVI {}",
-                fmt(med("BO-SVI")),
-                fmt(med("BO-Add-SVI"))
-            ),
-            rule: "min(EBO, CEM) ≥ max(SVI) + 1.0".into(),
-            pass: match (e, c) {
-                (Some(e), Some(c)) => svi.len() == 2 && svi.iter().all(|&s| e.min(c) >= s + 1.0),
-                _ => false,
+        claims.push(gate(
+            &nr,
+            &["EBO", "CEM"],
+            all,
+            Claim {
+                claim: "E7: all rewards < 5".into(),
+                reference: "Fig. 8-16".into(),
+                ours: format!(
+                    "best EBO {}, best CEM {}",
+                    fmt(overall_best("EBO")),
+                    fmt(overall_best("CEM"))
+                ),
+                rule: "every best < 5 (the reward's upper bound)".into(),
+                pass: all_below,
             },
-        });
-        claims.push(Claim {
-            claim: "E6 (soft): best EBO reward ≥ 8.5".into(),
-            reference: "thesis best single reward EBO 9.50, CEM 10.19 (Box2D)".into(),
-            ours: format!(
-                "best EBO {}, best CEM {}",
-                fmt(overall_best("EBO")),
-                fmt(overall_best("CEM"))
-            ),
-            rule: "best EBO ≥ 8.5".into(),
-            pass: overall_best("EBO").is_some_and(|b| b >= 8.5),
-        });
+        ));
+    } else {
+        claims.push(gate(
+            &nr,
+            &["EBO", "CEM"],
+            all,
+            Claim {
+                claim: "E6: final median EBO and CEM within 1.0".into(),
+                reference: "Fig. 8-14: CEM ≈ EBO".into(),
+                ours: format!("EBO {}, CEM {}", fmt(e), fmt(c)),
+                rule: "abs(EBO − CEM) ≤ 1.0".into(),
+                pass: matches!((e, c), (Some(e), Some(c)) if (e - c).abs() <= 1.0),
+            },
+        ));
+        claims.push(gate(
+            &nr,
+            &["EBO", "CEM", "BO-SVI", "BO-Add-SVI"],
+            all,
+            Claim {
+                claim: "E6: EBO and CEM both ≥ 1.0 above both SVI arms".into(),
+                reference: "Fig. 8-14: CEM ≈ EBO ≫ BO-SVI, BO-Add-SVI".into(),
+                ours: format!(
+                    "BO-SVI {}, BO-Add-SVI {}",
+                    fmt(med("BO-SVI")),
+                    fmt(med("BO-Add-SVI"))
+                ),
+                rule: "min(EBO, CEM) ≥ max(SVI) + 1.0".into(),
+                pass: match (e, c) {
+                    (Some(e), Some(c)) => {
+                        svi.len() == 2 && svi.iter().all(|&s| e.min(c) >= s + 1.0)
+                    }
+                    _ => false,
+                },
+            },
+        ));
+        claims.push(gate(
+            &nr,
+            &["EBO"],
+            all,
+            Claim {
+                claim: "E6 (soft): best EBO reward ≥ 8.5".into(),
+                reference: "thesis best single reward EBO 9.50, CEM 10.19 (Box2D)".into(),
+                ours: format!(
+                    "best EBO {}, best CEM {}",
+                    fmt(overall_best("EBO")),
+                    fmt(overall_best("CEM"))
+                ),
+                rule: "best EBO ≥ 8.5".into(),
+                pass: overall_best("EBO").is_some_and(|b| b >= 8.5),
+            },
+        ));
         // Issue #5's cost target, checked only when the run is the full protocol.
         if n_init == 10_000 && iters == 200 && batch == 100 {
             let ebo_runs: Vec<&BatchTrace> = suite
                 .method("EBO")
                 .map(|m| suite.ok(0, m))
                 .unwrap_or_default();
-            claims.push(protocol_time_claim(&ebo_runs, &super::uptime()));
+            claims.push(gate(
+                &nr,
+                &["EBO"],
+                all,
+                protocol_time_claim(&ebo_runs, &super::uptime()),
+            ));
         }
-        claims.push(Claim {
-            claim: "E6: EBO has smaller spread across runs than CEM".into(),
-            reference: "thesis text".into(),
-            ours: format!(
-                "range of final best over {repeats} repeat(s): EBO {}, CEM {}",
-                fmt(spread("EBO")),
-                fmt(spread("CEM"))
-            ),
-            rule: "EBO range < CEM range (needs ≥ 2 repeats)".into(),
-            pass: repeats >= 2
-                && matches!((spread("EBO"), spread("CEM")), (Some(a), Some(b)) if a < b),
-        });
+        claims.push(gate(
+            &nr,
+            &["EBO", "CEM"],
+            (2, repeats),
+            Claim {
+                claim: "E6: EBO has smaller spread across runs than CEM".into(),
+                reference: "thesis text".into(),
+                ours: format!(
+                    "range of final best over {repeats} repeat(s): EBO {}, CEM {}",
+                    fmt(spread("EBO")),
+                    fmt(spread("CEM"))
+                ),
+                rule: "EBO range < CEM range (needs ≥ 2 repeats)".into(),
+                pass: repeats >= 2
+                    && matches!((spread("EBO"), spread("CEM")), (Some(a), Some(b)) if a < b),
+            },
+        ));
     }
     let body = format!(
         "{name}: {n_init} shared uniform initial points, B = {batch}, {iters} iterations, \
@@ -500,35 +582,16 @@ fn e6e7_arms(
         exp.to_uppercase(),
         if rover { "Fig. 8-16" } else { "Fig. 8-14" }
     );
-    if ebo_only.is_some() {
-        // The EBO arm alone, once: the claims that compare arms or repeats are NOT RUN (as
-        // with ch6's `--methods`), not FAIL, and stay out of claims.json and the outcome.
-        let why = "not run: needs the CEM/SVI arms or ≥ 2 repeats (e6ebo runs EBO once)";
-        let rows: Vec<(Claim, Option<String>)> = claims
-            .into_iter()
-            .map(|c| {
-                let alone = c.claim.starts_with("E6 (soft): best EBO")
-                    || c.claim.starts_with("E6 (issue #5)");
-                let not_run = (!alone).then(|| why.to_string());
-                (c, not_run)
-            })
-            .collect();
-        write_report_rows(&dir, &title, args, &body, &rows, t0.elapsed().as_secs_f64())?;
-        return Ok(rows
-            .into_iter()
-            .filter(|(_, n)| n.is_none())
-            .map(|(c, _)| c)
-            .collect());
-    }
-    write_report(
+    // A claim whose arms did not all run (`--methods`, `e6ebo`) or that needs more repeats
+    // is NOT RUN, not FAIL, and stays out of claims.json and the outcome.
+    finish(
         &dir,
         &title,
         args,
         &body,
-        &claims,
+        claims,
         t0.elapsed().as_secs_f64(),
-    )?;
-    Ok(claims)
+    )
 }
 
 #[cfg(test)]

@@ -603,6 +603,92 @@ mod tests {
         assert!(!out.exists());
     }
 
+    /// The value fields of `runs.jsonl` (no timings) of `method`'s lines, in order.
+    fn arm_values(dir: &std::path::Path, method: &str) -> Vec<String> {
+        std::fs::read_to_string(dir.join("runs.jsonl"))
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+            .filter(|v| v["method"] == method)
+            .map(|v| {
+                format!(
+                    "{} {} {} {} {}",
+                    v["repeat"], v["iteration"], v["n_obs"], v["best"], v["batch_best_f"]
+                )
+            })
+            .collect()
+    }
+
+    /// `--methods` on a ch8 suite (E6 here): the named arms run and the others are listed as
+    /// left out; a claim that needs a left-out arm (or more repeats) is NOT RUN, not FAIL; an
+    /// arm's runs are the same whichever other arms ran (per-arm seeds), which is what lets
+    /// separate processes accumulate the arms of a full protocol in one `--out`.
+    #[test]
+    fn methods_select_suite_arms_and_gate_their_claims() {
+        let out = std::env::temp_dir().join(format!("sp-ch8-methods-{}", std::process::id()));
+        let with = |methods: &str, sub: &str| ReproduceArgs {
+            methods: Some(methods.into()),
+            ..args("e6", &out.join(sub))
+        };
+        let outcome = run(&with("CEM, EBO", "both")).expect("e6 with two arms");
+        let dir = out.join("both/ch8/e6");
+        let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+        assert!(!arm_values(&dir, "EBO").is_empty() && !arm_values(&dir, "CEM").is_empty());
+        assert!(arm_values(&dir, "BO-SVI").is_empty(), "BO-SVI ran");
+        assert!(report.contains("left out by `--methods`"), "{report}");
+        // Checked: EBO ≈ CEM and the soft EBO claim. Not run: the SVI comparison (arms left
+        // out) and the spread (one repeat at smoke).
+        let checked: Vec<&str> = outcome.claims.iter().map(|c| c.claim.as_str()).collect();
+        assert_eq!(checked.len(), 2, "{checked:?}");
+        assert!(
+            checked.iter().any(|c| c.contains("within 1.0")),
+            "{checked:?}"
+        );
+        assert!(
+            checked.iter().any(|c| c.starts_with("E6 (soft)")),
+            "{checked:?}"
+        );
+        assert_eq!(report.matches("| NOT RUN |").count(), 2, "{report}");
+        assert!(
+            report.contains("needs BO-SVI (left out by `--methods`)"),
+            "{report}"
+        );
+        assert!(report.contains("needs ≥ 2 repeats (1 ran)"), "{report}");
+        // EBO alone gives EBO's runs of the two-arm process, value for value.
+        run(&with("EBO", "alone")).expect("e6 with EBO");
+        let alone = out.join("alone/ch8/e6");
+        assert_eq!(arm_values(&alone, "EBO"), arm_values(&dir, "EBO"));
+        assert!(arm_values(&alone, "CEM").is_empty());
+        // An unknown arm is an error naming it and the arms there are, before anything runs.
+        let e = run(&with("EBO,XYZ", "bad")).unwrap_err().to_string();
+        assert!(e.contains("\"XYZ\"") && e.contains("CEM, BO-SVI"), "{e}");
+        assert!(!out.join("bad/ch8/e6/runs.jsonl").exists());
+        // Experiments without arms, or no experiment named, refuse --methods and --repeats.
+        for exp in [Some("e4"), Some("e6ebo"), None] {
+            let a = ReproduceArgs {
+                exp: exp.map(str::to_string),
+                ..with("EBO", "refused")
+            };
+            let e = super::super::run(&a).unwrap_err().to_string();
+            assert!(
+                e.contains("--methods is a ch6 option and a ch8 E5-E7"),
+                "{e}"
+            );
+            let a = ReproduceArgs {
+                methods: None,
+                repeats: Some(2),
+                ..a
+            };
+            let e = super::super::run(&a).unwrap_err().to_string();
+            assert!(
+                e.contains("--repeats is a ch6 option and a ch8 E5-E7"),
+                "{e}"
+            );
+        }
+        assert!(!out.join("refused").exists());
+        std::fs::remove_dir_all(&out).ok();
+    }
+
     #[test]
     fn unknown_experiment_is_an_error_naming_it() {
         let e = run(&args("e11", &std::env::temp_dir()))
