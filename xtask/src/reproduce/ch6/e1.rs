@@ -92,6 +92,8 @@ pub fn run_with(args: &ReproduceArgs, s: Settings) -> anyhow::Result<Vec<ClaimRo
         n_features,
         grid,
     } = s;
+    // The job folder's lock first: a second process fails before building the draws.
+    let session = runner::open(args, "e1")?;
     let mut draw_cfg = GpDrawConfig::thesis_3d()?;
     draw_cfg.n_features = n_features;
     draw_cfg.search = MaxSearch {
@@ -114,8 +116,9 @@ pub fn run_with(args: &ReproduceArgs, s: Settings) -> anyhow::Result<Vec<ClaimRo
     let config = |_p: usize, _r: usize, m: &Method| {
         bo_config(*m, kernel.clone(), noise_var, HyperRegime::Fixed, &budget)
     };
-    let run = runner::run(
+    let run = runner::run_in(
         args,
+        session,
         Experiment {
             exp: "e1",
             problems: vec![Problem {

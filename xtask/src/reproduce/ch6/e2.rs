@@ -7,10 +7,12 @@ use super::common::*;
 use super::runner::{
     self, gate_all, thesis_cell, thesis_text, ClaimRow, Experiment, Problem, ReportText,
 };
+use super::setup::hash_f64s;
 use bo_acquisition::prelude::*;
 use bo_benchmarks::synthetic::{Eggholder, Hartmann6, Michalewicz, Shekel};
 use gp_core::fit::{fit_ml2, Ml2Options};
 use gp_core::{FitOptions, SeArd};
+use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
 const PROBLEMS: [&str; 6] = [
@@ -129,20 +131,58 @@ fn objectives() -> anyhow::Result<Vec<Arc<dyn Objective>>> {
     ])
 }
 
-/// H-once (§1.4): ML-II on `n` uniform random noise-free evaluations (unit cube), `restarts`
-/// random restarts; the start is `s² = var(y)`, `ℓ = 0.3`, `σ² = 0.01·var(y)`.
+/// Everything an H-once fit (§1.4) is computed from, so that a cached fit is used only when
+/// all of it matches ([`super::setup`]): the objective and its box, the design's size, seed and
+/// values (hashed), and the ML-II starts, bounds and options, which [`fit_planned`] takes
+/// from here (so what the key records is what the fit used).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct FitKey {
+    /// The objective's name.
+    objective: String,
+    /// Its box.
+    bounds: Vec<(f64, f64)>,
+    /// Uniform random evaluations of the design.
+    n: usize,
+    /// Seed of the design and of the ML-II restarts.
+    seed: u64,
+    /// [`hash_f64s`] of the design inputs (unit cube, row by row) and then its values.
+    design: String,
+    /// ML-II random restarts.
+    restarts: usize,
+    /// L-BFGS iterations per start.
+    max_iters: usize,
+    /// The starting kernel, with the bounds of its log-parameters.
+    start: SeArd,
+    /// The starting noise variance.
+    noise_start: f64,
+    /// Bounds on `log σ²`.
+    noise_bounds: (f64, f64),
+    /// The GP's fit options.
+    fit_options: FitOptions,
+}
+
+/// A fitted H-once model: the value of a cache entry.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct HOnce {
+    kernel: SeArd,
+    noise_var: f64,
+}
+
+/// The design of an H-once fit and its [`FitKey`]: `n` uniform random noise-free evaluations
+/// (unit cube), `restarts` random restarts; the start is `s² = var(y)`, `ℓ = 0.3`,
+/// `σ² = 0.01·var(y)`.
 ///
 /// `y` stays raw (§0: not standardised), so the bounds on `s²` and `σ²` are taken relative to
 /// `v = var(y)`: `s² ∈ [1e-4 v, 1e4 v]`, `σ² ∈ [1e-6 v, 10 v]` (gp-core's defaults, which are
 /// absolute, at `v = 1`). Then the fit is scale-equivariant: `c·f` gets `c² s²`, `c² σ²` and
 /// the same `ℓ`. With the absolute defaults Eggholder (`var(y) ≈ 1e5`) ended at `s² = 1e4` and
 /// `σ² = 10`, both upper bounds, and made up for it with `ℓ ≈ 0.01`.
-fn fit_once(
+fn plan_fit(
     obj: &dyn Objective,
     n: usize,
     restarts: usize,
     seed: u64,
-) -> anyhow::Result<(SeArd, f64)> {
+) -> anyhow::Result<(faer::Mat<f64>, Vec<f64>, FitKey)> {
     let d = obj.dim();
     let (x, y) = unit_design(obj, n, seed)?;
     let (_, sd) = mean_sd(&y);
@@ -150,36 +190,109 @@ fn fit_once(
     let kernel = SeArd::isotropic(var, 0.3, d)?;
     let mut bounds = kernel.bounds.clone();
     bounds[0] = ((1e-4 * var).ln(), (1e4 * var).ln());
-    let kernel = kernel.with_bounds(bounds)?;
+    let inputs = (0..x.nrows()).flat_map(|i| (0..x.ncols()).map(move |j| (i, j)));
+    let design = hash_f64s(inputs.map(|(i, j)| x[(i, j)]).chain(y.iter().copied()));
+    let key = FitKey {
+        objective: obj.name().to_string(),
+        bounds: obj.bounds(),
+        n,
+        seed,
+        design,
+        restarts,
+        max_iters: Ml2Options::default().max_iters,
+        start: kernel.with_bounds(bounds)?,
+        noise_start: 0.01 * var,
+        noise_bounds: ((1e-6 * var).ln(), (10.0 * var).ln()),
+        fit_options: FitOptions::default(),
+    };
+    Ok((x, y, key))
+}
+
+/// ML-II on the design of [`plan_fit`] with the starts, bounds and options of its key.
+fn fit_planned(x: &faer::Mat<f64>, y: &[f64], key: &FitKey) -> anyhow::Result<HOnce> {
     let gp = fit_ml2(
-        kernel,
+        key.start.clone(),
         x.as_ref(),
-        &y,
-        0.01 * var,
-        FitOptions::default(),
+        y,
+        key.noise_start,
+        key.fit_options,
         &Ml2Options {
-            restarts,
-            seed,
-            noise_bounds: ((1e-6 * var).ln(), (10.0 * var).ln()),
+            restarts: key.restarts,
+            max_iters: key.max_iters,
+            seed: key.seed,
+            noise_bounds: key.noise_bounds,
             ..Default::default()
         },
     )?;
-    Ok((gp.kernel().clone(), gp.model_noise_var()))
+    Ok(HOnce {
+        kernel: gp.kernel().clone(),
+        noise_var: gp.model_noise_var(),
+    })
+}
+
+/// The H-once fit of `obj` (see [`plan_fit`]).
+#[cfg(test)]
+fn fit_once(
+    obj: &dyn Objective,
+    n: usize,
+    restarts: usize,
+    seed: u64,
+) -> anyhow::Result<(SeArd, f64)> {
+    let (x, y, key) = plan_fit(obj, n, restarts, seed)?;
+    let h = fit_planned(&x, &y, &key)?;
+    Ok((h.kernel, h.noise_var))
+}
+
+/// The E2 budget of a profile.
+pub struct Settings {
+    /// Repeats per function.
+    pub repeats: usize,
+    /// BO budget.
+    pub budget: Budget,
+    /// H-once random evaluations (1000 in §8).
+    pub n_fit: usize,
+    /// ML-II restarts of H-once.
+    pub restarts: usize,
+}
+
+impl Settings {
+    /// Smoke, quick and full (§8: 10 repeats, T = 200, 10 000 candidates, 1000 points).
+    pub fn of(profile: Profile) -> Self {
+        let (repeats, iterations, candidates, n_fit, restarts) = match profile {
+            Profile::Smoke => (1, 4, 300, 60, 1),
+            Profile::Quick => (3, 30, 1_000, 300, 3),
+            Profile::Full => (10, 200, 10_000, 1_000, 5),
+        };
+        Self {
+            repeats,
+            budget: Budget::new(iterations, candidates, 1),
+            n_fit,
+            restarts,
+        }
+    }
 }
 
 pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<ClaimRow>> {
-    // (repeats, iterations, candidates, H-once random evaluations (1000 in §8), ML-II restarts)
-    let (repeats, iterations, candidates, n_fit, restarts) = match args.profile {
-        Profile::Smoke => (1, 4, 300, 60, 1),
-        Profile::Quick => (3, 30, 1_000, 300, 3),
-        Profile::Full => (10, 200, 10_000, 1_000, 5),
-    };
+    run_with(args, Settings::of(args.profile))
+}
+
+/// [`run`] with the budget `s` (`--repeats` still overrides its repeats).
+pub fn run_with(args: &ReproduceArgs, s: Settings) -> anyhow::Result<Vec<ClaimRow>> {
+    let Settings {
+        repeats,
+        budget,
+        n_fit,
+        restarts,
+    } = s;
     let (repeats, cut) = repeats_override(args, repeats);
-    let budget = Budget::new(iterations, candidates, 1);
     let objs = objectives()?;
+    // The job folder's lock and set-up cache before the fits: a resumed or extended run
+    // loads them (≈ 720 s at the full budget) instead of refitting.
+    let session = runner::open(args, "e2")?;
     // H-once per run (§8): a fit on fresh random points for every (function, repeat), shared
     // by the methods of the repeat (they would draw the same points from the same seed); the
-    // fits run in parallel over (function, repeat).
+    // fits run in parallel over (function, repeat). The design is drawn (cheap) even for a
+    // cached fit, so the cache entry is checked against its values.
     let fit_start = std::time::Instant::now();
     let hypers: Vec<Vec<(SeArd, f64)>> = {
         use rayon::prelude::*;
@@ -188,13 +301,13 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<ClaimRow>> {
             .collect();
         let mut fits = jobs
             .par_iter()
-            .map(|&(p, r)| {
-                fit_once(
-                    objs[p].as_ref(),
-                    n_fit,
-                    restarts,
-                    sub_seed(args.seed, "ch6/e2/fit", (p * 1000 + r) as u64),
-                )
+            .map(|&(p, r)| -> anyhow::Result<(SeArd, f64)> {
+                let seed = sub_seed(args.seed, "ch6/e2/fit", (p * 1000 + r) as u64);
+                let (x, y, key) = plan_fit(objs[p].as_ref(), n_fit, restarts, seed)?;
+                let h = session
+                    .setup
+                    .get_or_compute("h-once", PROBLEMS[p], r, &key, || fit_planned(&x, &y, &key))?;
+                Ok((h.kernel, h.noise_var))
             })
             .collect::<anyhow::Result<Vec<_>>>()?
             .into_iter();
@@ -203,6 +316,7 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<ClaimRow>> {
             .collect()
     };
     let fit_s = fit_start.elapsed().as_secs_f64();
+    let fit_counts = session.setup.counts();
     let optima: Vec<f64> = objs
         .iter()
         .map(|o| o.optimum().unwrap_or(f64::NAN))
@@ -221,8 +335,9 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<ClaimRow>> {
         .zip(&objs)
         .map(|(name, o)| Problem::same(name, o.clone(), repeats, 1, true))
         .collect();
-    let run = runner::run(
+    let run = runner::run_in(
         args,
+        session,
         Experiment {
             exp: "e2",
             problems,
@@ -260,8 +375,12 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Vec<ClaimRow>> {
          ({restarts} restarts) on {n_fit} fresh uniform random evaluations, then fixed; the \
          methods of a repeat share that fit (the same points from the same seed). EST uses the \
          known optimum f*; PES samples {PES_K} x*. One uniform random initial point per repeat, \
-         shared by the methods. The H-once fits took {fit_s:.0} s of the wall time.",
-        budget.iterations, budget.candidates,
+         shared by the methods. The H-once fits took {fit_s:.1} s of the wall time ({} loaded \
+         from the set-up cache in `jobs/`, {} fitted).",
+        budget.iterations,
+        budget.candidates,
+        fit_counts.loaded,
+        fit_counts.computed,
     );
     run.write(
         args,

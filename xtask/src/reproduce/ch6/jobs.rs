@@ -194,7 +194,13 @@ const FIELD_ORDER: &[&str] = &[
 /// The paths (`a.b`, `a.c[2].d`) where `found` differs from `expected`, at most `cap` of them:
 /// top-level fields in [`FIELD_ORDER`], nested ones by name; an array of numbers is named as a
 /// whole.
-fn diff_paths(expected: &Value, found: &Value, path: &str, out: &mut Vec<String>, cap: usize) {
+pub(super) fn diff_paths(
+    expected: &Value,
+    found: &Value,
+    path: &str,
+    out: &mut Vec<String>,
+    cap: usize,
+) {
     if out.len() >= cap || expected == found {
         return;
     }
@@ -241,7 +247,7 @@ fn diff_paths(expected: &Value, found: &Value, path: &str, out: &mut Vec<String>
 }
 
 /// The value at a diff path (`a.b[2]`), for the error message.
-fn value_at<'a>(v: &'a Value, path: &str) -> Option<&'a Value> {
+pub(super) fn value_at<'a>(v: &'a Value, path: &str) -> Option<&'a Value> {
     let mut cur = v;
     for part in path.split('.') {
         let (key, idx) = match part.find('[') {
@@ -263,7 +269,7 @@ fn value_at<'a>(v: &'a Value, path: &str) -> Option<&'a Value> {
 }
 
 /// A shortened rendering of a JSON value for an error message.
-fn short(v: Option<&Value>) -> String {
+pub(super) fn short(v: Option<&Value>) -> String {
     match v {
         None => "absent".into(),
         Some(v) => {

@@ -13,7 +13,9 @@
 //!
 //! E1–E6 share one runner (`runner`): an experiment file states its functions, methods,
 //! budgets and pass criteria; every BO job checkpoints after each iteration under
-//! `<out>/ch6/<exp>/jobs/` (`jobs`), so a rerun resumes and loads finished jobs. PES and ES
+//! `<out>/ch6/<exp>/jobs/` (`jobs`), so a rerun resumes and loads finished jobs; the job
+//! folder is locked by one process at a time (`lock`) and keeps the set-up a later process
+//! loads instead of recomputing (`setup`: E2's H-once fits). PES and ES
 //! (§2.7) run when xtask is built with its feature `entropy-baselines` (default-on); without
 //! it their rows say "not run".
 
@@ -26,7 +28,9 @@ mod e4;
 mod e5;
 mod e6;
 mod jobs;
+mod lock;
 mod runner;
+mod setup;
 
 use super::{Outcome, Profile, ReproduceArgs};
 

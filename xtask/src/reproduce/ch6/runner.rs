@@ -16,10 +16,19 @@
 //! the field; delete the file or use another `--out`. `runs.jsonl` is rewritten at the end with
 //! every reported job's lines once, in (problem, method row, repeat, t) order, and the report
 //! says how many jobs were loaded, resumed and run from scratch, and by which builds.
+//!
+//! **Set-up and lock.** [`open`] takes the job folder's lock ([`super::lock`]) for the life of
+//! the returned [`Session`], so a second process on the same folder fails instead of
+//! overwriting the first's files, and gives the folder's set-up cache ([`super::setup`]):
+//! what an experiment computes before its jobs (E2's H-once fits) is loaded from there by a
+//! later process. The report's `**Jobs:**` line counts the set-up entries loaded and computed.
 
 use super::super::{experiment_dir, progress, sub_seed, write_report_rows, Claim, ReproduceArgs};
 use super::common::*;
 use super::jobs::JobStore;
+use super::lock::JobLock;
+use super::setup::{SetupCache, SetupCounts};
+use anyhow::Context;
 use bo_acquisition::prelude::*;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -80,7 +89,48 @@ pub struct Finished {
     pub dir: PathBuf,
     /// Every run with its regret statistics.
     pub suite: Suite,
+    /// Still held: the lock is released once the report is written and this drops.
+    session: Session,
     start: Instant,
+}
+
+/// An experiment's job folder, held by this process: its [`JobStore`], its set-up cache and
+/// its lock (released when the session drops, on error paths too).
+pub struct Session {
+    /// `<out>/ch6/<exp>/`.
+    pub dir: PathBuf,
+    /// The job folder `jobs/<profile>-seed<seed>[-latent]/` and what its jobs share.
+    pub store: JobStore,
+    /// The set-up entries of that folder.
+    pub setup: SetupCache,
+    _lock: JobLock,
+    start: Instant,
+}
+
+/// Creates the folders of experiment `exp` under `--out` and takes its job folder's lock
+/// (errors: a live holder, naming the lock file and its pid; I/O errors).
+pub fn open(args: &ReproduceArgs, exp: &'static str) -> anyhow::Result<Session> {
+    let start = Instant::now();
+    let dir = experiment_dir(args, "ch6", exp)?;
+    let store = JobStore {
+        exp_dir: dir.clone(),
+        experiment: exp.to_string(),
+        master_seed: args.seed,
+        profile: format!("{:?}", args.profile).to_lowercase(),
+        latent_variance: args.latent_variance,
+        build: crate::reproduce::doc::build_id(),
+        stop_after: None,
+    };
+    let jobs = store.dir();
+    std::fs::create_dir_all(&jobs).with_context(|| format!("creating {}", jobs.display()))?;
+    let lock = JobLock::acquire(&jobs)?;
+    Ok(Session {
+        dir,
+        setup: SetupCache::new(jobs),
+        store,
+        _lock: lock,
+        start,
+    })
 }
 
 /// Runs every job of `exp`: initial design of problem `p`, repeat `r` from
@@ -88,10 +138,25 @@ pub struct Finished {
 /// run's own random stream from `…/bo` (the same for every method of a repeat).
 /// Rows of an experiment left out by `--methods` become [`MethodSpec::NotRun`] with
 /// [`LEFT_OUT`] (the labels were checked against the chapter's rows by `ch6::run`).
-pub fn run(args: &ReproduceArgs, mut exp: Experiment<'_>) -> anyhow::Result<Finished> {
-    let start = Instant::now();
+pub fn run(args: &ReproduceArgs, exp: Experiment<'_>) -> anyhow::Result<Finished> {
+    run_in(args, open(args, exp.exp)?, exp)
+}
+
+/// [`run`] in a session already [`open`]ed for `exp.exp` (by an experiment that used its
+/// set-up cache first).
+pub fn run_in(
+    args: &ReproduceArgs,
+    session: Session,
+    mut exp: Experiment<'_>,
+) -> anyhow::Result<Finished> {
+    anyhow::ensure!(
+        session.store.experiment == exp.exp,
+        "a session of {} used for {}",
+        session.store.experiment,
+        exp.exp
+    );
     exp.methods = apply_filter(exp.methods, args.method_filter().as_deref());
-    let dir = experiment_dir(args, "ch6", exp.exp)?;
+    let dir = session.dir.clone();
     let key = |p: usize, r: usize| (p * 1000 + r) as u64;
     let tag = |what: &str| format!("ch6/{}/{what}", exp.exp);
     let init: Vec<Vec<Vec<Vec<f64>>>> = exp
@@ -121,15 +186,7 @@ pub fn run(args: &ReproduceArgs, mut exp: Experiment<'_>) -> anyhow::Result<Fini
         &format!("ch6 {}", exp.exp),
     );
     let log = JsonlSink::create(&dir.join("runs.jsonl"))?;
-    let store = JobStore {
-        exp_dir: dir.clone(),
-        experiment: exp.exp.to_string(),
-        master_seed: args.seed,
-        profile: format!("{:?}", args.profile).to_lowercase(),
-        latent_variance: args.latent_variance,
-        build: crate::reproduce::doc::build_id(),
-        stop_after: None,
-    };
+    let store = &session.store;
     let (seed, n_inits) = (
         args.seed,
         exp.problems.iter().map(|p| p.n_init).collect::<Vec<_>>(),
@@ -159,12 +216,18 @@ pub fn run(args: &ReproduceArgs, mut exp: Experiment<'_>) -> anyhow::Result<Fini
             config: &config,
             noise_seed: &noise_seed,
         },
-        &store,
+        store,
         &log,
         &bar,
     )?;
     bar.finish_and_clear();
-    Ok(Finished { dir, suite, start })
+    let start = session.start;
+    Ok(Finished {
+        dir,
+        suite,
+        session,
+        start,
+    })
 }
 
 /// What `report.md` says besides the claims.
@@ -213,7 +276,7 @@ impl Finished {
         let body = format!(
             "{}{variance}\n\n{}{}\n### {}\n\n{}\n{}\nFigure: `{}` (mean ± 1 SD over repeats).\n\n{}",
             text.setting,
-            jobs_note(&self.suite),
+            jobs_note(&self.suite, self.session.setup.counts()),
             not_run_notes(&self.suite.methods),
             text.table_title,
             md_table(header, rows),
@@ -240,13 +303,14 @@ impl Finished {
 }
 
 /// The report's line on where the jobs came from (loaded finished, resumed, run from
-/// scratch) and which builds ran them.
-pub fn jobs_note(suite: &Suite) -> String {
+/// scratch), which builds ran them, and how many set-up entries were loaded or computed.
+pub fn jobs_note(suite: &Suite, setup: SetupCounts) -> String {
     let j = suite.jobs;
     format!(
         "**Jobs:** {} loaded finished, {} resumed from a checkpoint, {} run from scratch \
          (checkpoints in `jobs/`); builds that ran them: {}. Per-selection and per-tell times \
-         are those measured by the process that ran each iteration.\n",
+         are those measured by the process that ran each iteration. Set-up: {} entries loaded \
+         from `jobs/`, {} computed.\n",
         j.loaded,
         j.resumed,
         j.fresh,
@@ -259,7 +323,9 @@ pub fn jobs_note(suite: &Suite) -> String {
                 .map(|b| format!("`{b}`"))
                 .collect::<Vec<_>>()
                 .join(", ")
-        }
+        },
+        setup.loaded,
+        setup.computed,
     )
 }
 
@@ -388,8 +454,9 @@ pub fn gate_all(suite: &Suite, claims: Vec<Claim>, rows: &[&[&str]]) -> Vec<Clai
 
 #[cfg(test)]
 mod tests {
-    use super::super::e1;
     use super::super::jobs::JobCounts;
+    use super::super::lock::{hostname, JobLock};
+    use super::super::{e1, e2};
     use super::*;
     use bo_benchmarks::synthetic::{GpDrawConfig, GpPriorDraw, MaxSearch};
 
@@ -670,6 +737,177 @@ mod tests {
         assert!(e.contains("Delete") && e.contains("another --out"), "{e}");
         assert!(!e.contains("master_seed"), "{e}");
         assert_eq!(std::fs::read_to_string(&run).unwrap(), before);
+        // The failed process released its lock.
+        assert!(!dir.join("jobs/smoke-seed5/lock").exists());
+        std::fs::remove_dir_all(&out).ok();
+    }
+
+    /// The set-up counts of a report's `**Jobs:**` line: (loaded, computed).
+    fn setup_counts(dir: &std::path::Path) -> (usize, usize) {
+        let report = std::fs::read_to_string(dir.join("report.md")).expect("report");
+        let line = report
+            .lines()
+            .find(|l| l.starts_with("**Jobs:**"))
+            .unwrap_or_else(|| panic!("no jobs line: {report}"));
+        let tail = &line[line.find("Set-up:").expect("set-up counts")..];
+        let n: Vec<usize> = tail
+            .split(|c: char| !c.is_ascii_digit())
+            .filter(|s| !s.is_empty())
+            .take(2)
+            .map(|s| s.parse().expect("count"))
+            .collect();
+        (n[0], n[1])
+    }
+
+    /// E2 with UCB only on a tiny budget (2 iterations, 40 candidates, H-once on 20 points).
+    fn tiny_e2(out: &std::path::Path) -> anyhow::Result<Vec<ClaimRow>> {
+        let args = ReproduceArgs {
+            methods: Some("UCB".into()),
+            ..ReproduceArgs::smoke("ch6", Some("e2"), 3, out)
+        };
+        e2::run_with(
+            &args,
+            e2::Settings {
+                repeats: 1,
+                budget: Budget::new(2, 40, 1),
+                n_fit: 20,
+                restarts: 1,
+            },
+        )
+    }
+
+    /// The files of a folder whose names end in `suffix`, sorted, as (name, JSON).
+    fn json_files(dir: &std::path::Path, suffix: &str) -> Vec<(String, serde_json::Value)> {
+        let mut out: Vec<(String, serde_json::Value)> = std::fs::read_dir(dir)
+            .expect("job folder")
+            .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+            .filter(|n| n.ends_with(suffix))
+            .map(|n| {
+                let v = serde_json::from_str(&std::fs::read_to_string(dir.join(&n)).unwrap())
+                    .expect("JSON");
+                (n, v)
+            })
+            .collect();
+        out.sort_by(|a, b| a.0.cmp(&b.0));
+        out
+    }
+
+    /// Copies the set-up entries of job folder `from` into `to` (nothing else).
+    fn copy_setup(from: &std::path::Path, to: &std::path::Path) -> usize {
+        std::fs::create_dir_all(to).expect("job folder");
+        let names: Vec<String> = json_files(from, ".setup.json")
+            .into_iter()
+            .map(|f| f.0)
+            .collect();
+        for n in &names {
+            std::fs::copy(from.join(n), to.join(n)).expect("copy");
+        }
+        names.len()
+    }
+
+    /// What a run of E2 computes, less the measured times: the tables, the curves, the log,
+    /// every final optimiser state (data and hyperparameters) and every job fingerprint
+    /// (whose configuration holds the H-once kernel and noise variance).
+    fn e2_results(dir: &std::path::Path) -> Vec<String> {
+        let jobs = dir.join("jobs/smoke-seed3");
+        let mut out: Vec<String> = ["summary.csv", "simple_regret.csv", "curves.csv"]
+            .iter()
+            .map(|f| std::fs::read_to_string(dir.join(f)).expect("table"))
+            .collect();
+        out.extend(untimed_log(dir).iter().map(|v| v.to_string()));
+        out.extend(
+            json_files(&jobs, ".optimizer.json")
+                .into_iter()
+                .map(|(n, v)| format!("{n} {v}")),
+        );
+        out.extend(
+            json_files(&jobs, ".run.json")
+                .into_iter()
+                .map(|(n, v)| format!("{n} {}", v["fingerprint"])),
+        );
+        out
+    }
+
+    /// E2's H-once fits are written to the job folder once: a process given only those
+    /// entries (no job files) loads all six instead of refitting and runs its jobs to the same
+    /// tables, log, final states and fingerprints as the process that fitted; a rerun in the
+    /// first folder loads fits and jobs alike (the fingerprints, which hold the fits, match).
+    #[test]
+    fn h_once_fits_are_cached_and_reload_bit_identically() {
+        let (a, b) = (tmp("hcache-a"), tmp("hcache-b"));
+        let (da, db) = (a.join("ch6/e2"), b.join("ch6/e2"));
+        tiny_e2(&a).expect("fits");
+        assert_eq!(setup_counts(&da), (0, 6));
+        assert_eq!(job_counts(&da), (0, 0, 6));
+        let n = copy_setup(&da.join("jobs/smoke-seed3"), &db.join("jobs/smoke-seed3"));
+        assert_eq!(n, 6);
+        tiny_e2(&b).expect("loads the fits");
+        assert_eq!(setup_counts(&db), (6, 0));
+        assert_eq!(job_counts(&db), (0, 0, 6));
+        assert_eq!(e2_results(&db), e2_results(&da));
+        tiny_e2(&a).expect("loads everything");
+        assert_eq!(setup_counts(&da), (6, 0));
+        assert_eq!(job_counts(&da), (6, 0, 0));
+        std::fs::remove_dir_all(&a).ok();
+        std::fs::remove_dir_all(&b).ok();
+    }
+
+    /// A cached fit whose recorded seed differs from this run's is refitted (not used) and its
+    /// file overwritten with the right entry; the other five load, and the results equal a
+    /// run that fitted everything.
+    #[test]
+    fn a_cached_fit_with_other_inputs_is_refitted() {
+        let (a, c) = (tmp("hstale-a"), tmp("hstale-c"));
+        let (ja, jc) = (
+            a.join("ch6/e2/jobs/smoke-seed3"),
+            c.join("ch6/e2/jobs/smoke-seed3"),
+        );
+        tiny_e2(&a).expect("fits");
+        copy_setup(&ja, &jc);
+        let name = "Shekel__h-once__r0.setup.json";
+        let want = std::fs::read_to_string(ja.join(name)).expect("Shekel entry");
+        let mut v: serde_json::Value = serde_json::from_str(&want).unwrap();
+        let seed = v["key"]["seed"].as_u64().expect("seed");
+        v["key"]["seed"] = (seed ^ 1).into();
+        std::fs::write(jc.join(name), v.to_string()).unwrap();
+        tiny_e2(&c).expect("refits one");
+        assert_eq!(setup_counts(&c.join("ch6/e2")), (5, 1));
+        assert_eq!(std::fs::read_to_string(jc.join(name)).unwrap(), want);
+        assert_eq!(e2_results(&c.join("ch6/e2")), e2_results(&a.join("ch6/e2")));
+        std::fs::remove_dir_all(&a).ok();
+        std::fs::remove_dir_all(&c).ok();
+    }
+
+    /// While a process holds a job folder's lock, a second run on it fails before touching
+    /// anything, with an error naming the lock file and the holder's pid; a lock left by a
+    /// process that is gone (a finished child's pid) is taken over, and the run releases it.
+    #[test]
+    fn a_held_lock_stops_a_second_run_and_a_dead_holders_is_taken_over() {
+        let out = tmp("lock");
+        let dir = out.join("ch6/e1");
+        let jobs = dir.join("jobs/smoke-seed5");
+        std::fs::create_dir_all(&jobs).unwrap();
+        let held = JobLock::acquire(&jobs).expect("free folder");
+        let e = e1::run_with(&tiny_args(&out, 5, "EI"), tiny_e1(1, 40))
+            .unwrap_err()
+            .to_string();
+        let lock = jobs.join("lock");
+        assert!(e.contains(&lock.display().to_string()), "{e}");
+        assert!(e.contains(&format!("pid {} ", std::process::id())), "{e}");
+        assert!(!dir.join("runs.jsonl").exists());
+        assert_eq!(std::fs::read_dir(&jobs).unwrap().count(), 1);
+        drop(held);
+        let mut child = std::process::Command::new("true").spawn().expect("true");
+        let dead = child.id();
+        child.wait().expect("child exits");
+        let stale = format!(
+            r#"{{"pid":{dead},"hostname":{:?},"started_unix_s":0}}"#,
+            hostname()
+        );
+        std::fs::write(&lock, stale).unwrap();
+        e1::run_with(&tiny_args(&out, 5, "EI"), tiny_e1(1, 40)).expect("takes over");
+        assert_eq!(job_counts(&dir), (0, 0, 1));
+        assert!(!lock.exists());
         std::fs::remove_dir_all(&out).ok();
     }
 }
