@@ -10,6 +10,7 @@ pub mod ch2;
 pub mod ch6;
 pub mod ch8;
 pub mod doc;
+pub mod lock;
 pub mod table;
 
 /// Every chapter `reproduce` knows, with a one-line description.

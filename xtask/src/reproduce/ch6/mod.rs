@@ -28,7 +28,6 @@ mod e4;
 mod e5;
 mod e6;
 mod jobs;
-mod lock;
 mod runner;
 mod setup;
 

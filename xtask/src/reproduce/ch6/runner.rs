@@ -17,7 +17,7 @@
 //! every reported job's lines once, in (problem, method row, repeat, t) order, and the report
 //! says how many jobs were loaded, resumed and run from scratch, and by which builds.
 //!
-//! **Set-up and lock.** [`open`] takes the job folder's lock ([`super::lock`]) for the life of
+//! **Set-up and lock.** [`open`] takes the job folder's lock ([`crate::reproduce::lock`]) for the life of
 //! the returned [`Session`], so a second process on the same folder fails instead of
 //! overwriting the first's files, and gives the folder's set-up cache ([`super::setup`]):
 //! what an experiment computes before its jobs (E2's H-once fits) is loaded from there by a
@@ -26,8 +26,8 @@
 use super::super::{experiment_dir, progress, sub_seed, write_report_rows, Claim, ReproduceArgs};
 use super::common::*;
 use super::jobs::JobStore;
-use super::lock::JobLock;
 use super::setup::{SetupCache, SetupCounts};
+use crate::reproduce::lock::JobLock;
 use anyhow::Context;
 use bo_acquisition::prelude::*;
 use std::path::PathBuf;
@@ -455,9 +455,9 @@ pub fn gate_all(suite: &Suite, claims: Vec<Claim>, rows: &[&[&str]]) -> Vec<Clai
 #[cfg(test)]
 mod tests {
     use super::super::jobs::JobCounts;
-    use super::super::lock::{hostname, JobLock};
     use super::super::{e1, e2};
     use super::*;
+    use crate::reproduce::lock::{hostname, JobLock};
     use bo_benchmarks::synthetic::{GpDrawConfig, GpPriorDraw, MaxSearch};
 
     fn tmp(name: &str) -> PathBuf {

@@ -6,6 +6,7 @@
 use super::util::{
     md_table, median, plot_lines, run_batch, write_csv, BatchTrace, JsonlSink, Panel, RunTag,
 };
+use crate::reproduce::lock::JobLock;
 use crate::reproduce::{progress, sub_seed, Claim, ReproduceArgs};
 use bo_acquisition::Objective;
 use ebo_ensemble::BatchOptimizer;
@@ -147,12 +148,23 @@ pub type RunOutcome = Option<Result<BatchTrace, String>>;
 
 /// Traces `[problem][method][repeat]` (`None`: method not run; `Err`: run failed).
 pub struct Suite {
+    /// The checkpoint folder's lock (checkpointed suites), released when the suite drops.
+    _lock: Option<JobLock>,
     pub problems: Vec<String>,
     pub labels: Vec<String>,
     pub traces: Vec<Vec<Vec<RunOutcome>>>,
 }
 
 pub fn run_suite(args: &ReproduceArgs, spec: SuiteSpec<'_>, dir: &Path) -> anyhow::Result<Suite> {
+    // Checkpointed runs are resumed and loaded by later processes: one process at a time on
+    // them (taken before `runs.jsonl` is truncated), held until the suite's outputs are written.
+    let lock = if spec.checkpoint {
+        let ck = dir.join("checkpoints");
+        std::fs::create_dir_all(&ck)?;
+        Some(JobLock::acquire(&ck)?)
+    } else {
+        None
+    };
     let log = JsonlSink::create(&dir.join("runs.jsonl"))?;
     let n_run = spec
         .methods
@@ -215,9 +227,6 @@ pub fn run_suite(args: &ReproduceArgs, spec: SuiteSpec<'_>, dir: &Path) -> anyho
                             dir.join("checkpoints")
                                 .join(format!("{}-p{p}-r{r}", file_safe(label)))
                         });
-                        if stem.is_some() {
-                            std::fs::create_dir_all(dir.join("checkpoints"))?;
-                        }
                         let out = make(obj.bounds(), seed).and_then(|mut opt| {
                             run_batch(
                                 opt.as_mut(),
@@ -259,6 +268,7 @@ pub fn run_suite(args: &ReproduceArgs, spec: SuiteSpec<'_>, dir: &Path) -> anyho
     }
     bar.finish_and_clear();
     Ok(Suite {
+        _lock: lock,
         problems: spec.problems.iter().map(|p| p.0.clone()).collect(),
         labels: spec.methods.iter().map(|m| m.label().to_string()).collect(),
         traces,

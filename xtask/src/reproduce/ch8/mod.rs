@@ -689,6 +689,25 @@ mod tests {
         std::fs::remove_dir_all(&out).ok();
     }
 
+    /// A checkpointed suite (`e6ebo` checkpoints at every profile) refuses to run while a live
+    /// process holds its checkpoint folder's lock, naming the lock file and the holder's pid,
+    /// before it touches `runs.jsonl`.
+    #[test]
+    fn a_held_checkpoint_lock_refuses_a_second_process() {
+        let out = std::env::temp_dir().join(format!("sp-ch8-lock-{}", std::process::id()));
+        let ck = out.join("ch8/e6ebo/checkpoints");
+        std::fs::create_dir_all(&ck).unwrap();
+        // Held by this (live) process, as a concurrent run would.
+        let held = crate::reproduce::lock::JobLock::acquire(&ck).unwrap();
+        let e = run(&args("e6ebo", &out)).unwrap_err().to_string();
+        let lock = ck.join("lock").display().to_string();
+        assert!(e.contains(&lock), "{e}");
+        assert!(e.contains(&format!("pid {}", std::process::id())), "{e}");
+        assert!(!out.join("ch8/e6ebo/runs.jsonl").exists());
+        drop(held);
+        std::fs::remove_dir_all(&out).ok();
+    }
+
     #[test]
     fn unknown_experiment_is_an_error_naming_it() {
         let e = run(&args("e11", &std::env::temp_dir()))

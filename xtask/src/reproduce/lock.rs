@@ -1,8 +1,9 @@
-//! The lock of a ch. 6 job folder (spec ch. 6 §6.1, §8: checkpointed runs): one process at a
-//! time may run the jobs of `<out>/ch6/<exp>/jobs/<profile>-seed<seed>/`, since two would
-//! rewrite each other's job files and `runs.jsonl`.
+//! The lock of a folder of checkpointed runs: one process at a time may run the jobs of a ch. 6
+//! job folder `<out>/ch6/<exp>/jobs/<profile>-seed<seed>/` or the runs of a ch. 8 suite's
+//! `<out>/ch8/<exp>/checkpoints/`, since two would rewrite each other's checkpoints, logs and
+//! reports (and do each other's work twice).
 //!
-//! The lock is a file `lock` in the job folder, created with `create_new` (so exactly one of
+//! The lock is a file `lock` in the folder, created with `create_new` (so exactly one of
 //! two racing processes gets it) and holding the holder's pid, hostname and start time. It is
 //! removed when the [`JobLock`] drops, on success and on error paths alike; a panic that
 //! aborts or a kill leaves it behind, hence the stale check: a lock whose holder ran on this
@@ -132,7 +133,7 @@ impl JobLock {
             match running(&holder, &me.hostname) {
                 Ok(true) => anyhow::bail!(
                     "{} is held by pid {} on {} (taken {age} s ago): another process is running \
-                     this experiment's jobs in this --out, and two would overwrite each other's \
+                     this experiment's runs in this --out, and two would overwrite each other's \
                      job files. Wait for it, or use another --out; if that process is not running, \
                      delete {}",
                     path.display(),
