@@ -265,7 +265,8 @@ fn protocol_time_claim(ebo_runs: &[&BatchTrace], load: &str) -> Claim {
         reference: "issue #5 target (thesis: minutes on 240 cores)".into(),
         ours: format!(
             "EBO algorithm time (evaluations excluded), slowest of {} repeat(s): {:.1} min CPU \
-             (all threads), {:.1} min wall on this machine ({load})",
+             (all threads), {:.1} min wall on this machine (load when this report was written, \
+             not necessarily while the runs ran: {load})",
             ebo_runs.len(),
             cpu / 60.0,
             wall / 60.0,
