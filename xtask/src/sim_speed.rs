@@ -22,6 +22,7 @@ use anyhow::{ensure, Result};
 use bo_acquisition::objective::Objective;
 use bo_benchmarks::{push14, push3, Rover60};
 use clap::Args;
+use ebo_ensemble::cpu_time::process_cpu_seconds;
 use kitchen_sim::k2d::{
     CupSpec, Liquid, ObjectKind, Pose, PourTask, PushTask, ScoopTask, ScoreTask, World,
     WorldSettings,
@@ -56,18 +57,6 @@ fn uniform_points(bounds: &[(f64, f64)], n: usize, seed: u64) -> Vec<Vec<f64>> {
 
 fn two_threads() -> Result<rayon::ThreadPool> {
     Ok(rayon::ThreadPoolBuilder::new().num_threads(2).build()?)
-}
-
-/// CPU seconds (user + system, all threads) this process has used, from `/proc/self/stat`
-/// (clock ticks of 1/100 s); `None` where that file is missing (not Linux).
-fn process_cpu_seconds() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
-    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
-    let rest = &stat[stat.rfind(')')? + 2..];
-    let fields: Vec<&str> = rest.split_whitespace().collect();
-    let utime: f64 = fields.get(11)?.parse().ok()?;
-    let stime: f64 = fields.get(12)?.parse().ok()?;
-    Some((utime + stime) / 100.0)
 }
 
 /// A timed batch: evaluations per wall-clock second and per CPU second (the latter does not

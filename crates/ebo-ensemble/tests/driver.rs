@@ -543,7 +543,10 @@ fn run_logged_writes_one_history_line_per_iteration() {
         prev_best = best;
         assert_eq!(r.n_leaves, st.timings[i].n_leaves);
         assert!(r.leaves_wall_s >= 0.0 && r.gibbs_cpu_s >= 0.0 && r.filter_s >= 0.0);
-        assert!(r.leaves_cpu_s >= 0.0);
+        // The leaf phase fitted non-empty leaves: the process CPU clock (Linux) saw that work.
+        if cfg!(target_os = "linux") {
+            assert!(r.leaves_cpu_s > 0.0, "leaf phase CPU {}", r.leaves_cpu_s);
+        }
         assert!(r.max_leaf_size > 0);
     }
     let true_best = st.y.iter().copied().fold(f64::NEG_INFINITY, f64::max);

@@ -145,6 +145,9 @@ impl ReproduceArgs {
     }
 }
 
+/// Why a method row (ch6) or arm (ch8) did not run when `--methods` left it out.
+pub const LEFT_OUT: &str = "left out by `--methods`";
+
 /// Runs the chapter(s) named in `args`.
 pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
     let chapters: Vec<&str> = if args.chapter == "all" {
@@ -159,6 +162,9 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
                 .all(|e| matches!(e.trim().to_lowercase().as_str(), "e5" | "e6" | "e7"))
         });
     let suite_option_ok = args.chapter == "ch6" || ch8_suites;
+    if args.repeats == Some(0) {
+        bail!("--repeats must be at least 1");
+    }
     if args.methods.is_some() && !suite_option_ok {
         bail!(
             "--methods is a ch6 option and a ch8 E5-E7 option (`--exp e5|e6|e7`); it cannot be \

@@ -59,9 +59,6 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<Outcome> {
     if let Some(filter) = args.method_filter() {
         check_filter(&wanted, &filter)?;
     }
-    if args.repeats == Some(0) {
-        anyhow::bail!("--repeats must be at least 1");
-    }
     if let Some(other) = wanted
         .iter()
         .find(|e| args.repeats.is_some() && !["e1", "e2", "e3", "e4"].contains(&e.as_str()))
@@ -356,7 +353,8 @@ mod tests {
             let e = run(&args(exp, 2)).unwrap_err().to_string();
             assert!(e.contains(exp) && e.contains("e1-e4"), "{e}");
         }
-        let e = run(&args("e4", 0)).unwrap_err().to_string();
+        // `--repeats 0` is refused by the chapter-independent checks (ch8 E5-E7 too).
+        let e = super::super::run(&args("e4", 0)).unwrap_err().to_string();
         assert!(e.contains("at least 1"), "{e}");
         assert!(!out.exists());
     }

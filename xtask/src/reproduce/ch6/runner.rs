@@ -89,9 +89,9 @@ pub struct Finished {
     pub dir: PathBuf,
     /// Every run with its regret statistics.
     pub suite: Suite,
-    /// Still held: the lock is released once the report is written and this drops.
+    /// Still held: the lock is released once the report is written and this drops (its
+    /// start time is the report's wall clock).
     session: Session,
-    start: Instant,
 }
 
 /// An experiment's job folder, held by this process: its [`JobStore`], its set-up cache and
@@ -221,12 +221,10 @@ pub fn run_in(
         &bar,
     )?;
     bar.finish_and_clear();
-    let start = session.start;
     Ok(Finished {
         dir,
         suite,
         session,
-        start,
     })
 }
 
@@ -290,7 +288,7 @@ impl Finished {
             args,
             &body,
             claims,
-            self.start.elapsed().as_secs_f64(),
+            self.session.start.elapsed().as_secs_f64(),
         )
     }
 
@@ -371,8 +369,7 @@ pub fn no_worse_claim(
     }
 }
 
-/// Why a row did not run when `--methods` left it out.
-pub const LEFT_OUT: &str = "left out by `--methods`";
+pub use crate::reproduce::LEFT_OUT;
 
 /// `methods` with every runnable row whose label is not in `filter` turned into
 /// [`MethodSpec::NotRun`] with [`LEFT_OUT`] (`None`: all rows kept).

@@ -7,7 +7,7 @@ use super::util::{
     md_table, median, plot_lines, run_batch, write_csv, BatchTrace, JsonlSink, Panel, RunTag,
 };
 use crate::reproduce::lock::JobLock;
-use crate::reproduce::{progress, sub_seed, Claim, ReproduceArgs};
+use crate::reproduce::{progress, sub_seed, Claim, ReproduceArgs, LEFT_OUT};
 use bo_acquisition::Objective;
 use ebo_ensemble::BatchOptimizer;
 use rand::{Rng, SeedableRng};
@@ -39,15 +39,12 @@ impl Method {
     }
 }
 
-/// Why an arm did not run when `--methods` left it out.
-pub const LEFT_OUT: &str = "left out by `--methods`";
-
 /// `--methods` for a suite experiment (E5-E7): the arms named in `filter` run, every other
 /// runnable arm becomes [`Method::NotRun`] with [`LEFT_OUT`] (`None`: all arms run). A label
-/// that names no arm of the experiment is an error naming it and the arms there are, before
-/// anything runs. Seeds are per (arm, problem, repeat), so arms run by separate processes
-/// into one `--out` at `--profile full` (checkpointed) are the same runs as one process's, and
-/// a later run without `--methods` loads them all for the full report.
+/// that names no arm of the experiment, or a filter naming none, is an error naming the arms
+/// there are, before anything runs. Seeds are per (arm, problem, repeat), so arms run by
+/// separate processes into one `--out` at `--profile full` (checkpointed) are the same runs as
+/// one process's, and a later run without `--methods` loads them all for the full report.
 pub fn select_methods(
     methods: Vec<Method>,
     filter: Option<&[String]>,
@@ -56,14 +53,23 @@ pub fn select_methods(
     let Some(keep) = filter else {
         return Ok(methods);
     };
+    let arms = || {
+        methods
+            .iter()
+            .map(Method::label)
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    if keep.is_empty() {
+        anyhow::bail!("--methods names no arm; the arms of ch8 {exp}: {}", arms());
+    }
     if let Some(bad) = keep
         .iter()
         .find(|k| !methods.iter().any(|m| m.label() == k.as_str()))
     {
-        let arms: Vec<&str> = methods.iter().map(Method::label).collect();
         anyhow::bail!(
             "unknown arm {bad:?} for --methods (ch8 {exp}); its arms: {}",
-            arms.join(", ")
+            arms()
         );
     }
     Ok(methods
@@ -78,35 +84,64 @@ pub fn select_methods(
         .collect())
 }
 
-/// `claim` as checked when every arm of `needs` ran and at least `min_repeats` repeats did;
-/// otherwise "not run", naming the missing arms with their reasons (from the suite's
-/// `not_run` list) or the repeat count, so that a verdict computed from an arm that never ran
-/// reads neither PASS nor FAIL (see [`crate::reproduce::write_report_rows`]).
-pub fn gate(
-    not_run: &[(String, String)],
-    needs: &[&str],
-    (min_repeats, repeats): (usize, usize),
-    claim: Claim,
-) -> (Claim, Option<String>) {
-    let missing: Vec<String> = needs
-        .iter()
-        .filter_map(|n| {
-            not_run
+/// The arms of a suite and why those that do not run do not (from its [`Method`] list).
+#[derive(Debug, Clone, Default)]
+pub struct Arms {
+    /// Every arm's label, in table order.
+    pub labels: Vec<String>,
+    /// `(label, reason)` of the arms that do not run.
+    pub not_run: Vec<(String, String)>,
+}
+
+impl Arms {
+    /// The arms of `methods`.
+    pub fn of(methods: &[Method]) -> Self {
+        Self {
+            labels: methods.iter().map(|m| m.label().to_string()).collect(),
+            not_run: methods
                 .iter()
-                .find(|(l, _)| l == n)
-                .map(|(l, why)| format!("{l} ({why})"))
-        })
-        .collect();
-    let why = if !missing.is_empty() {
-        Some(format!("not run: needs {}", missing.join(", ")))
-    } else if repeats < min_repeats {
-        Some(format!(
-            "not run: needs ≥ {min_repeats} repeats ({repeats} ran)"
-        ))
-    } else {
-        None
-    };
-    (claim, why)
+                .filter_map(|m| match m {
+                    Method::NotRun { label, reason } => Some((label.clone(), reason.clone())),
+                    Method::Run { .. } => None,
+                })
+                .collect(),
+        }
+    }
+
+    /// `claim` as checked when every arm of `needs` ran and at least `min_repeats` repeats
+    /// did; otherwise "not run", naming the missing arms with their reasons (an arm the suite
+    /// does not have at all, e.g. TuRBO-1 in a profile without it, is missing too) or the
+    /// repeat count, so that a verdict computed from an arm that never ran reads neither PASS
+    /// nor FAIL (see [`crate::reproduce::write_report_rows`]).
+    pub fn gate(
+        &self,
+        needs: &[&str],
+        (min_repeats, repeats): (usize, usize),
+        claim: Claim,
+    ) -> (Claim, Option<String>) {
+        let missing: Vec<String> = needs
+            .iter()
+            .filter_map(|&n| {
+                if !self.labels.iter().any(|l| l == n) {
+                    return Some(format!("{n} (not an arm of this run)"));
+                }
+                self.not_run
+                    .iter()
+                    .find(|(l, _)| l == n)
+                    .map(|(l, why)| format!("{l} ({why})"))
+            })
+            .collect();
+        let why = if !missing.is_empty() {
+            Some(format!("not run: needs {}", missing.join(", ")))
+        } else if repeats < min_repeats {
+            Some(format!(
+                "not run: needs ≥ {min_repeats} repeats ({repeats} ran)"
+            ))
+        } else {
+            None
+        };
+        (claim, why)
+    }
 }
 
 /// What a suite runs.
@@ -438,5 +473,37 @@ impl Suite {
             s.push_str(&format!("\n{f}"));
         }
         Ok(s)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn claim() -> Claim {
+        Claim {
+            claim: "c".into(),
+            reference: String::new(),
+            ours: "ours".into(),
+            rule: String::new(),
+            pass: true,
+        }
+    }
+
+    /// A claim is checked only when every arm it needs ran and enough repeats did; an arm
+    /// left out names its reason, an arm the suite does not have at all is missing too.
+    #[test]
+    fn gate_checks_only_claims_whose_arms_ran() {
+        let arms = Arms {
+            labels: vec!["EBO".into(), "CEM".into()],
+            not_run: vec![("CEM".into(), LEFT_OUT.into())],
+        };
+        assert_eq!(arms.gate(&["EBO"], (1, 1), claim()).1, None);
+        let why = arms.gate(&["EBO", "CEM"], (1, 1), claim()).1.unwrap();
+        assert!(why.contains("CEM (left out by `--methods`)"), "{why}");
+        let why = arms.gate(&["TuRBO-1"], (1, 1), claim()).1.unwrap();
+        assert!(why.contains("TuRBO-1 (not an arm of this run)"), "{why}");
+        let why = arms.gate(&["EBO"], (2, 1), claim()).1.unwrap();
+        assert!(why.contains("≥ 2 repeats (1 ran)"), "{why}");
     }
 }

@@ -2,7 +2,7 @@
 //! E7 (rover 60-D, Fig. 8-16): batch BO through the common ask/tell interface (spec ch. 8 §6,
 //! §7). Function evaluation time is excluded from the algorithm time.
 
-use super::bo::{gate, run_suite, select_methods, Factory, Method, SuiteSpec};
+use super::bo::{run_suite, select_methods, Arms, Factory, Method, SuiteSpec};
 use super::util::{median, BatchTrace};
 use super::Prof;
 use crate::reproduce::{experiment_dir, sub_seed, write_report_rows, Claim, ReproduceArgs};
@@ -50,16 +50,6 @@ fn reduce(mut c: EboConfig, prof: &Prof) -> EboConfig {
     c.opt_n = c.opt_n.min(prof.bo_opt_n);
     c.local_max_evals = c.local_max_evals.min(prof.bo_local_evals);
     c
-}
-
-fn not_run_list(methods: &[Method]) -> Vec<(String, String)> {
-    methods
-        .iter()
-        .filter_map(|m| match m {
-            Method::NotRun { label, reason } => Some((label.clone(), reason.clone())),
-            _ => None,
-        })
-        .collect()
 }
 
 fn config_note(cfg: &EboConfig) -> String {
@@ -110,7 +100,7 @@ pub fn e5(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
     let repeats = args.repeats.unwrap_or(prof.e5_repeats);
     let mut body = String::new();
     let mut claims = Vec::new();
-    let mut nr = Vec::new();
+    let mut arms = Arms::default();
     let mut ebo_better_pbo = (0, 0);
     let mut ebo_better_svi = (0, 0);
     let mut first_dir_written = false;
@@ -128,7 +118,7 @@ pub fn e5(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
             make: ebo_factory(cfg.clone()),
         });
         let methods = select_methods(methods, args.method_filter().as_deref(), "e5")?;
-        nr = not_run_list(&methods);
+        arms = Arms::of(&methods);
         let sub = dir.join(format!("f{i}"));
         std::fs::create_dir_all(&sub)?;
         let suite = run_suite(
@@ -158,7 +148,8 @@ pub fn e5(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
                 })
                 .collect()
         };
-        let table = suite.write_outputs(&sub, "fig8-13.png", "regret r_t", &regret, &nr)?;
+        let table =
+            suite.write_outputs(&sub, "fig8-13.png", "regret r_t", &regret, &arms.not_run)?;
         if !first_dir_written {
             std::fs::copy(sub.join("fig8-13.png"), dir.join("fig8-13.png"))?;
             first_dir_written = true;
@@ -188,8 +179,7 @@ pub fn e5(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
     }
     std::fs::write(&log_all, all_log)?;
     let all = (1, repeats);
-    claims.push(gate(
-        &nr,
+    claims.push(arms.gate(
         &["EBO", "PBO"],
         all,
         Claim {
@@ -203,8 +193,7 @@ pub fn e5(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
             pass: ebo_better_pbo.1 > 0 && ebo_better_pbo.0 == ebo_better_pbo.1,
         },
     ));
-    claims.push(gate(
-        &nr,
+    claims.push(arms.gate(
         &["BO-SVI", "BO-Add-SVI"],
         all,
         Claim {
@@ -389,7 +378,7 @@ fn e6e7_arms(
             .collect(),
         None => select_methods(methods, args.method_filter().as_deref(), exp)?,
     };
-    let nr = not_run_list(&methods);
+    let arms = Arms::of(&methods);
     let name = if rover { "rover 60-D" } else { "push 14-D" };
     let suite = run_suite(
         args,
@@ -409,7 +398,7 @@ fn e6e7_arms(
     )?;
     let best = |t: &BatchTrace| t.best.clone();
     let fig = if rover { "fig8-16.png" } else { "fig8-14.png" };
-    let table = suite.write_outputs(&dir, fig, "best reward", &best, &nr)?;
+    let table = suite.write_outputs(&dir, fig, "best reward", &best, &arms.not_run)?;
     let fin = |l: &str| {
         suite
             .method(l)
@@ -438,8 +427,7 @@ fn e6e7_arms(
     };
     let all = (1, repeats);
     if rover {
-        claims.push(gate(
-            &nr,
+        claims.push(arms.gate(
             &["EBO", "CEM", "BO-SVI", "BO-Add-SVI"],
             all,
             Claim {
@@ -463,8 +451,7 @@ fn e6e7_arms(
             .iter()
             .filter_map(|l| overall_best(l))
             .all(|b| b < 5.0);
-        claims.push(gate(
-            &nr,
+        claims.push(arms.gate(
             &["EBO", "CEM"],
             all,
             Claim {
@@ -480,8 +467,7 @@ fn e6e7_arms(
             },
         ));
     } else {
-        claims.push(gate(
-            &nr,
+        claims.push(arms.gate(
             &["EBO", "CEM"],
             all,
             Claim {
@@ -492,8 +478,7 @@ fn e6e7_arms(
                 pass: matches!((e, c), (Some(e), Some(c)) if (e - c).abs() <= 1.0),
             },
         ));
-        claims.push(gate(
-            &nr,
+        claims.push(arms.gate(
             &["EBO", "CEM", "BO-SVI", "BO-Add-SVI"],
             all,
             Claim {
@@ -513,8 +498,7 @@ fn e6e7_arms(
                 },
             },
         ));
-        claims.push(gate(
-            &nr,
+        claims.push(arms.gate(
             &["EBO"],
             all,
             Claim {
@@ -535,15 +519,13 @@ fn e6e7_arms(
                 .method("EBO")
                 .map(|m| suite.ok(0, m))
                 .unwrap_or_default();
-            claims.push(gate(
-                &nr,
+            claims.push(arms.gate(
                 &["EBO"],
                 all,
                 protocol_time_claim(&ebo_runs, &super::uptime()),
             ));
         }
-        claims.push(gate(
-            &nr,
+        claims.push(arms.gate(
             &["EBO", "CEM"],
             (2, repeats),
             Claim {

@@ -663,6 +663,11 @@ mod tests {
         let e = run(&with("EBO,XYZ", "bad")).unwrap_err().to_string();
         assert!(e.contains("\"XYZ\"") && e.contains("CEM, BO-SVI"), "{e}");
         assert!(!out.join("bad/ch8/e6/runs.jsonl").exists());
+        let e = run(&with(" , ", "empty")).unwrap_err().to_string();
+        assert!(
+            e.contains("names no arm") && e.contains("CEM, BO-SVI"),
+            "{e}"
+        );
         // Experiments without arms, or no experiment named, refuse --methods and --repeats.
         for exp in [Some("e4"), Some("e6ebo"), None] {
             let a = ReproduceArgs {

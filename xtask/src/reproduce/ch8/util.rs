@@ -3,6 +3,7 @@
 //! records best value and algorithm wall time per iteration, and line/partition figures.
 
 use bo_acquisition::Objective;
+use ebo_ensemble::cpu_time::process_cpu_seconds;
 use ebo_ensemble::BatchOptimizer;
 use plotters::prelude::*;
 
@@ -86,21 +87,6 @@ pub struct BatchTrace {
     pub algo_cpu_s: Vec<f64>,
     /// Failed evaluations.
     pub failures: usize,
-}
-
-/// CPU seconds (user + system, every thread, exited ones included) this process has used,
-/// from `/proc/self/stat` (Linux; `None` elsewhere). Resolution: one clock tick (10 ms).
-/// The ch8 logs record it beside wall time because a run that shares the machine with other
-/// work has an inflated wall time but (nearly) the same CPU time.
-pub fn process_cpu_seconds() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
-    // Fields after the parenthesised command name (which may contain spaces): state is
-    // field 3, utime and stime are fields 14 and 15 (1-based, proc(5)).
-    let rest = &stat[stat.rfind(')')? + 2..];
-    let fields: Vec<&str> = rest.split_whitespace().collect();
-    let ticks = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
-    // sysconf(_SC_CLK_TCK) is 100 on every Linux target Rust supports.
-    Some(ticks / 100.0)
 }
 
 /// What [`run_batch`] keeps beside the optimiser's own checkpoint: the trace and log lines
@@ -592,33 +578,6 @@ mod tests {
         )
     }
 
-    /// CPU time is read, never decreases, and advances while this process computes (the loop
-    /// runs until it has counted 50 ms, or gives up after 20 s of wall time on a machine too
-    /// busy to give it that).
-    #[test]
-    fn process_cpu_seconds_counts_this_process_work() {
-        let Some(a) = process_cpu_seconds() else {
-            return; // not Linux
-        };
-        let t = Instant::now();
-        let mut x = 0.0f64;
-        let mut b = a;
-        while b - a < 0.05 && t.elapsed().as_secs_f64() < 20.0 {
-            for i in 0..100_000 {
-                x = std::hint::black_box(x + (i as f64).sqrt());
-            }
-            b = process_cpu_seconds().unwrap();
-            assert!(b >= a, "CPU time went back from {a} to {b}");
-        }
-        assert!(b - a >= 0.05, "busy loop counted as {} s", b - a);
-        assert!(x > 0.0);
-    }
-
-    /// A run killed after 2 of 4 iterations and started again resumes from its checkpoint:
-    /// same trace and log outcomes as the uninterrupted run, every iteration logged once,
-    /// the initial design told once. The checkpoint is kept at the end: a third process loads
-    /// the finished run without asking anything, and one asking for fewer iterations is
-    /// refused.
     #[test]
     fn killed_run_resumes_from_its_checkpoint() {
         let dir = std::env::temp_dir().join(format!("sp-ch8-resume-{}", std::process::id()));
