@@ -152,7 +152,9 @@ impl JobLock {
                     return Err(match read_live_holder(&path) {
                         Some(h) => held_error(&path, &h, None),
                         None => anyhow::anyhow!(
-                            "{} is locked by another process (which has not written its record                              yet): another process is running this experiment's runs in this                              --out. Wait for it, or use another --out",
+                            "{} is locked by another process (which has not written its record \
+                            yet): another process is running this experiment's runs in this \
+                            --out. Wait for it, or use another --out",
                             path.display()
                         ),
                     });
@@ -174,7 +176,8 @@ impl JobLock {
                         &path,
                         &holder,
                         Some(format!(
-                            "it was taken on host {:?}, not this one ({:?}), whose lock may not                              reach here",
+                            "it was taken on host {:?}, not this one ({:?}), whose lock may not \
+                            reach here",
                             holder.hostname, me.hostname
                         )),
                     ));
@@ -187,7 +190,8 @@ impl JobLock {
                     }
                 }
                 eprintln!(
-                    "taking over the lock {} left by pid {} on {} (taken {age} s ago), which is                      not running",
+                    "taking over the lock {} left by pid {} on {} (taken {age} s ago), which is \
+                    not running",
                     path.display(),
                     holder.pid,
                     holder.hostname
@@ -217,14 +221,17 @@ fn held_error(path: &Path, holder: &LockHolder, unchecked: Option<String>) -> an
     let age = now_unix_s().saturating_sub(holder.started_unix_s);
     match unchecked {
         None => anyhow::anyhow!(
-            "{} is held by pid {} on {} (taken {age} s ago): another process is running this              experiment's runs in this --out, and two would overwrite each other's job files.              Wait for it, or use another --out; if that process is not running, delete {}",
+            "{} is held by pid {} on {} (taken {age} s ago): another process is running this \
+            experiment's runs in this --out, and two would overwrite each other's job files. \
+            Wait for it, or use another --out; if that process is not running, delete {}",
             path.display(),
             holder.pid,
             holder.hostname,
             path.display()
         ),
         Some(why) => anyhow::anyhow!(
-            "{} is held by pid {} on {} (taken {age} s ago); {why}, so it is treated as live. If              that process is not running, delete {} (or use another --out)",
+            "{} is held by pid {} on {} (taken {age} s ago); {why}, so it is treated as live. If \
+            that process is not running, delete {} (or use another --out)",
             path.display(),
             holder.pid,
             holder.hostname,
@@ -300,6 +307,7 @@ mod tests {
             e.contains(&format!("pid {} ", std::process::id())) && e.contains("is held by"),
             "{e}"
         );
+        assert!(!e.contains("  "), "a message line broke badly: {e}");
         assert_eq!(std::fs::read_to_string(dir.join("lock")).unwrap(), record);
         drop(lock);
         std::fs::remove_dir_all(&dir).ok();
