@@ -144,8 +144,11 @@ fn summary_row(s: &ReportSummary) -> String {
     )
 }
 
-/// The experiment id (`E1`, `E10`, …) a header-table row or a section title is about.
-fn exp_key(line: &str) -> Option<String> {
+/// The experiment id (`E1`, `E10`, …) a header-table row or a section title is about: the
+/// first `E<digits>` word, or one of the `extras` ids that starts there (the extra runs, e.g.
+/// `E6EBO`, `E6EBO-TABLE-EPS`; longest first), so that an extra run's row and section are
+/// not taken for its base experiment's.
+fn exp_key(line: &str, extras: &[String]) -> Option<String> {
     let bytes = line.as_bytes();
     (0..bytes.len()).find_map(|i| {
         let boundary = i == 0 || !bytes[i - 1].is_ascii_alphanumeric();
@@ -154,13 +157,51 @@ fn exp_key(line: &str) -> Option<String> {
                 .chars()
                 .take_while(char::is_ascii_digit)
                 .collect();
+            if digits.is_empty() {
+                return None;
+            }
+            let mut extras: Vec<&String> = extras.iter().collect();
+            extras.sort_by_key(|k| std::cmp::Reverse(k.len()));
+            for k in extras {
+                if line[i..].starts_with(k.as_str())
+                    && line[i + k.len()..]
+                        .chars()
+                        .next()
+                        .is_none_or(|c| !c.is_ascii_alphanumeric() && c != '-')
+                {
+                    return Some(k.clone());
+                }
+            }
             let after = line[i + 1 + digits.len()..].chars().next();
-            if !digits.is_empty() && after.is_none_or(|c| !c.is_ascii_alphanumeric()) {
+            if after.is_none_or(|c| !c.is_ascii_alphanumeric()) {
                 return Some(format!("E{digits}"));
             }
         }
         None
     })
+}
+
+/// The runs a chapter's document has, in order, as `(--exp value, document key)`: the
+/// chapter's experiments, each followed by the extra runs named after it (ch8's `e6ebo`,
+/// `e6ebo-table-eps` after `e6`); the keys are the values in upper case.
+pub fn doc_runs(experiments: &[(&str, &str)], extra: &[(&str, &str)]) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    for (exp, _) in experiments {
+        out.push((exp.to_string(), exp.to_uppercase()));
+        for (x, _) in extra {
+            // An extra run belongs to the experiment `e<digits>` its id starts with
+            // (`e6ebo` → `e6`, never `e60`).
+            let base_len = x
+                .char_indices()
+                .skip(1)
+                .find(|(_, c)| !c.is_ascii_digit())
+                .map_or(x.len(), |(i, _)| i);
+            if &x[..base_len] == *exp && base_len < x.len() {
+                out.push((x.to_string(), x.to_uppercase()));
+            }
+        }
+    }
+    out
 }
 
 /// The parts of an existing chapter document that are kept.
@@ -174,8 +215,9 @@ pub struct ExistingDoc {
     pub sections: Vec<(String, String)>,
 }
 
-/// Splits an existing document into header rows, notes and sections.
-pub fn parse_existing(text: &str) -> ExistingDoc {
+/// Splits an existing document into header rows, notes and sections (`extras`: the extra
+/// runs' keys, see [`exp_key`]).
+pub fn parse_existing(text: &str, extras: &[String]) -> ExistingDoc {
     let lines: Vec<&str> = text.lines().collect();
     let mut doc = ExistingDoc::default();
     let first_section = lines
@@ -188,7 +230,7 @@ pub fn parse_existing(text: &str) -> ExistingDoc {
     if let Some(t) = table_start {
         let mut i = t + 2; // header and separator lines
         while i < first_section && lines[i].starts_with('|') {
-            if let Some(k) = exp_key(lines[i]) {
+            if let Some(k) = exp_key(lines[i], extras) {
                 doc.rows.push((k, lines[i].to_string()));
             }
             i += 1;
@@ -201,7 +243,7 @@ pub fn parse_existing(text: &str) -> ExistingDoc {
             if let Some((k, body)) = current.take() {
                 doc.sections.push((k, body.join("\n")));
             }
-            current = exp_key(l).map(|k| (k, vec![*l]));
+            current = exp_key(l, extras).map(|k| (k, vec![*l]));
         } else if let Some((_, body)) = current.as_mut() {
             body.push(l);
         }
@@ -253,24 +295,30 @@ pub fn assemble(
 
 /// Runs `reproduce-doc`.
 pub fn run(args: &ReproduceDocArgs) -> anyhow::Result<()> {
-    let (title, experiments): (&str, &[(&str, &str)]) = match args.chapter.as_str() {
-        "ch6" => ("Chapter 6", ch6::EXPERIMENTS),
-        "ch8" => ("Chapter 8", ch8::EXPERIMENTS),
+    type Exps = &'static [(&'static str, &'static str)];
+    let (title, experiments, extra): (&str, Exps, Exps) = match args.chapter.as_str() {
+        "ch6" => ("Chapter 6", ch6::EXPERIMENTS, &[]),
+        "ch8" => ("Chapter 8", ch8::EXPERIMENTS, ch8::EXTRA_RUNS),
         other => bail!("reproduce-doc knows ch6 and ch8, not {other:?}"),
     };
+    let runs = doc_runs(experiments, extra);
+    let extras: Vec<String> = extra.iter().map(|(x, _)| x.to_uppercase()).collect();
     let out = args
         .out
         .clone()
         .unwrap_or_else(|| Path::new("docs/reproduction").join(format!("{}.md", args.chapter)));
     let existing = match std::fs::read_to_string(&out) {
-        Ok(t) => parse_existing(&t),
+        Ok(t) => parse_existing(&t, &extras),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => ExistingDoc::default(),
         Err(e) => return Err(e).with_context(|| format!("reading {}", out.display())),
     };
     let mut found = Vec::new();
-    for (exp, _) in experiments {
-        let path = args.results.join(&args.chapter).join(exp).join("report.md");
-        let key = exp.to_uppercase();
+    for (exp, key) in runs {
+        let path = args
+            .results
+            .join(&args.chapter)
+            .join(&exp)
+            .join("report.md");
         let report = match std::fs::read_to_string(&path) {
             Ok(t) => Some(parse_report(&key, &t).with_context(|| path.display().to_string())?),
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
@@ -413,6 +461,90 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
+    /// `e6ebo`'s report (`<results>/ch8/e6ebo/report.md`) gets its own row and section right
+    /// after E6's, and a later assembly without it keeps both from the previous file without
+    /// mixing them up with E6's.
+    #[test]
+    fn the_e6ebo_report_gets_its_own_row_and_section() {
+        let dir = std::env::temp_dir().join(format!("reproduce-doc-e6ebo-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        for (exp, title, claims) in [
+            ("e6", "push 14-D with EBO (Fig. 8-14)", &[true, false][..]),
+            ("e6ebo", "push 14-D with EBO (Fig. 8-14)", &[true][..]),
+            ("e7", "rover 60-D with EBO (Fig. 8-16)", &[true][..]),
+        ] {
+            let d = dir.join("res/ch8").join(exp);
+            std::fs::create_dir_all(&d).unwrap();
+            let text = fake_report(&exp.to_uppercase(), title, 3.0, claims, true)
+                .replace("### Table", &format!("### Table of {exp}"));
+            std::fs::write(d.join("report.md"), text).unwrap();
+        }
+        let out = dir.join("ch8.md");
+        let assemble_from = |results: &std::path::Path| {
+            run(&ReproduceDocArgs {
+                chapter: "ch8".into(),
+                results: results.to_path_buf(),
+                out: Some(out.clone()),
+            })
+            .unwrap();
+            std::fs::read_to_string(&out).unwrap()
+        };
+        let md = assemble_from(&dir.join("res"));
+        let rows: Vec<&str> = md.lines().filter(|l| l.starts_with("| E")).collect();
+        assert_eq!(
+            rows,
+            [
+                "| E6 (push 14-D with EBO (Fig. 8-14)) | quick | abc1234 | 3 s | 1/2 |",
+                "| E6EBO (push 14-D with EBO (Fig. 8-14)) | quick | abc1234 | 3 s | 1/1 |",
+                "| E7 (rover 60-D with EBO (Fig. 8-16)) | quick | abc1234 | 3 s | 1/1 |",
+            ]
+        );
+        let sections: Vec<&str> = md.lines().filter(|l| l.starts_with("## ")).collect();
+        assert_eq!(
+            sections,
+            [
+                "## Chapter 8 — E6: push 14-D with EBO (Fig. 8-14)",
+                "## Chapter 8 — E6EBO: push 14-D with EBO (Fig. 8-14)",
+                "## Chapter 8 — E7: rover 60-D with EBO (Fig. 8-16)",
+            ]
+        );
+        let e6ebo_at = md.find("## Chapter 8 — E6EBO").unwrap();
+        assert!(
+            md[e6ebo_at..].find("### Table of e6ebo").unwrap()
+                < md[e6ebo_at..].find("## Chapter 8 — E7").unwrap()
+        );
+        // No reports now: every row and section is kept as it was.
+        std::fs::create_dir_all(dir.join("empty")).unwrap();
+        assert_eq!(
+            assemble_from(&dir.join("empty")),
+            md.replace(
+                &dir.join("res").display().to_string(),
+                &dir.join("empty").display().to_string()
+            )
+        );
+        // A new e6ebo report alone replaces the E6EBO row and section only.
+        let d = dir.join("new/ch8/e6ebo");
+        std::fs::create_dir_all(&d).unwrap();
+        let text = fake_report(
+            "E6EBO",
+            "push 14-D with EBO (Fig. 8-14)",
+            9.0,
+            &[false],
+            true,
+        )
+        .replace("### Table", "### Table of the new e6ebo");
+        std::fs::write(d.join("report.md"), text).unwrap();
+        let md2 = assemble_from(&dir.join("new"));
+        assert!(md2
+            .contains("| E6EBO (push 14-D with EBO (Fig. 8-14)) | quick | abc1234 | 9 s | 0/1 |"));
+        assert!(
+            md2.contains("| E6 (push 14-D with EBO (Fig. 8-14)) | quick | abc1234 | 3 s | 1/2 |")
+        );
+        assert!(md2.contains("### Table of the new e6ebo") && md2.contains("### Table of e6\n"));
+        assert!(!md2.contains("### Table of e6ebo"));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
     /// The header's profile cell names the options a run was regenerated with.
     #[test]
     fn profile_cell_names_the_run_options() {
@@ -432,10 +564,39 @@ mod tests {
     #[test]
     fn experiment_keys() {
         assert_eq!(
-            exp_key("| E10 (§1.5, §4) | quick |").as_deref(),
+            exp_key("| E10 (§1.5, §4) | quick |", &[]).as_deref(),
             Some("E10")
         );
-        assert_eq!(exp_key("## Chapter 8 — E1: x").as_deref(), Some("E1"));
-        assert_eq!(exp_key("| EBO only |"), None);
+        assert_eq!(exp_key("## Chapter 8 — E1: x", &[]).as_deref(), Some("E1"));
+        assert_eq!(exp_key("| EBO only |", &[]), None);
+        let extras = ["E6EBO".to_string(), "E6EBO-TABLE-EPS".to_string()];
+        for (line, key) in [
+            (
+                "## Chapter 8 — E6EBO: push 14-D with EBO (Fig. 8-14)",
+                Some("E6EBO"),
+            ),
+            (
+                "## Chapter 8 — E6EBO-TABLE-EPS: push",
+                Some("E6EBO-TABLE-EPS"),
+            ),
+            ("| E6EBO (push) | full |", Some("E6EBO")),
+            // A row about E6 that mentions the extra run is still E6's.
+            (
+                "| E6 (push) | quick (and `--exp e6ebo`, E6EBO) |",
+                Some("E6"),
+            ),
+            ("## Chapter 8 — E6: push 14-D", Some("E6")),
+            ("| E6EBOX |", None),
+        ] {
+            assert_eq!(exp_key(line, &extras).as_deref(), key, "{line}");
+        }
+        // Without the extras an extra run's title is no experiment's.
+        assert_eq!(exp_key("## Chapter 8 — E6EBO: push", &[]), None);
+        let runs = doc_runs(ch8::EXPERIMENTS, ch8::EXTRA_RUNS);
+        let e6 = runs.iter().position(|r| r.0 == "e6").unwrap();
+        assert_eq!(runs[e6 + 1], ("e6ebo".to_string(), "E6EBO".to_string()));
+        assert_eq!(runs[e6 + 2].1, "E6EBO-TABLE-EPS");
+        assert_eq!(runs[e6 + 3].0, "e7");
+        assert_eq!(runs.len(), ch8::EXPERIMENTS.len() + ch8::EXTRA_RUNS.len());
     }
 }

@@ -85,9 +85,11 @@ pub struct ReproduceArgs {
     /// one of them as not run.
     #[arg(long)]
     pub methods: Option<String>,
-    /// Repeats instead of the profile's (ch6 E1-E4, ch8 E5-E7), e.g. fewer at `--profile
-    /// full` when its budget does not fit; the report says so. Seeds are per repeat, so a
-    /// later run with more repeats into the same `--out` extends the earlier one.
+    /// Repeats instead of the profile's (ch6 E1-E4, ch8 E5-E7; ch8 E1-E3 and E8: a prefix of
+    /// the profile's repeats or functions per D), e.g. fewer at `--profile full` when its
+    /// budget does not fit; the report says so (ch8 E1-E3/E8: cells "k of n", claims NOT RUN).
+    /// Seeds are per repeat, so a later run with more repeats into the same `--out` extends
+    /// the earlier one.
     #[arg(long)]
     pub repeats: Option<usize>,
     /// Use the latent predictive variance `v_f` in every acquisition instead of the noisy
@@ -162,6 +164,8 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
                 .all(|e| matches!(e.trim().to_lowercase().as_str(), "e5" | "e6" | "e7"))
         });
     let suite_option_ok = args.chapter == "ch6" || ch8_suites;
+    let repeats_ok = args.chapter == "ch6"
+        || (args.chapter == "ch8" && ch8::takes_repeats(args.exp.as_deref()));
     if args.repeats == Some(0) {
         bail!("--repeats must be at least 1");
     }
@@ -189,10 +193,11 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
             args.exp.as_deref().unwrap_or("(all experiments)")
         );
     }
-    if args.repeats.is_some() && !suite_option_ok {
+    if args.repeats.is_some() && !repeats_ok {
         bail!(
-            "--repeats is a ch6 option and a ch8 E5-E7 option (`--exp e5|e6|e7`); it cannot be \
-             used with {} {}",
+            "--repeats is a ch6 option and a ch8 option of {} (`--exp` naming only those); it \
+             cannot be used with {} {}",
+            ch8::REPEATS_EXPERIMENTS.join(", "),
             args.chapter,
             args.exp.as_deref().unwrap_or("(all experiments)")
         );

@@ -7,18 +7,21 @@
 //! draw; the statistics are averaged over the post-burn-in samples of the chain and then
 //! reported as mean ± sd over repeats.
 
+use super::jobs::{
+    finish_gated, nan_f64, of_n, prefix_repeats, profile_name, stem, JobId, Store, Tally,
+};
 use super::util::{
     labels_of, md_table, mean_sd, pair_agreement, pm, uniform_points, write_csv, JsonlSink,
 };
 use super::{Prof, THESIS_T81, THESIS_T82, THESIS_T83};
-use crate::reproduce::{experiment_dir, progress, sub_seed, write_report, Claim, ReproduceArgs};
+use crate::reproduce::{experiment_dir, progress, sub_seed, Claim, ReproduceArgs};
 use bo_acquisition::Objective;
 use bo_benchmarks::synthetic::{AdditiveDrawConfig, AdditiveGpDraw};
 use faer::Mat;
 use gp_core::structure::{learn_structure_gibbs, GibbsOptions, StructureHypers};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
 /// The §5.1 function of one E1 chain: the first of the draws named by `fseed`, then
@@ -50,6 +53,38 @@ fn draw_function(fc: &AdditiveDrawConfig, fseed: u64) -> anyhow::Result<Additive
     )
 }
 
+/// The §5.1 draw settings of an E1 chain in `D` dimensions (values only, no max search).
+fn e1_draw_config(d: usize, noise_free_support: bool) -> AdditiveDrawConfig {
+    // E1 needs the function values only, not its maximum: skip the per-group max search.
+    let mut fc = AdditiveDrawConfig::ch8_skl(d);
+    fc.grid_points = [2, 2, 2, 2];
+    fc.n_refine = 1;
+    if noise_free_support {
+        fc.value_noise_std = 0.0;
+    }
+    fc
+}
+
+/// The seed of the function of chain `(D, N, repeat)` (also seeds its points and its chain).
+fn e1_function_seed(seed: u64, d: usize, n: usize, repeat: usize) -> u64 {
+    sub_seed(seed, "e1-fn", (d * 100_000 + n * 10 + repeat) as u64)
+}
+
+/// The sampler settings of an E1 chain (§2.2: `α`, `M = D`, no size cap, all points).
+fn e1_gibbs(alpha: f64, prof: &Prof, seed: u64, fseed: u64, split_merge: usize) -> GibbsOptions {
+    GibbsOptions {
+        alpha,
+        sweeps: prof.e1_sweeps,
+        burn_in: prof.e1_burn_in,
+        max_group_size: None,
+        size_cap_from_sweep: 0,
+        max_points: None,
+        split_merge,
+        seed: sub_seed(seed, "e1-chain", fseed ^ alpha.to_bits()),
+        ..GibbsOptions::default()
+    }
+}
+
 /// Per-chain statistics: mean over post-burn-in samples of (together, apart, rand).
 /// `split_merge` split-merge proposals per sweep (0: the thesis' sampler); `noise_free_support`:
 /// the §5.1 functions without the extra unit noise on their support values.
@@ -64,31 +99,15 @@ fn chain_stats(
     split_merge: usize,
     noise_free_support: bool,
 ) -> anyhow::Result<(f64, f64, f64)> {
-    let fseed = sub_seed(seed, "e1-fn", (d * 100_000 + n * 10 + repeat) as u64);
-    // E1 needs the function values only, not its maximum: skip the per-group max search.
-    let mut fc = AdditiveDrawConfig::ch8_skl(d);
-    fc.grid_points = [2, 2, 2, 2];
-    fc.n_refine = 1;
-    if noise_free_support {
-        fc.value_noise_std = 0.0;
-    }
+    let fseed = e1_function_seed(seed, d, n, repeat);
+    let fc = e1_draw_config(d, noise_free_support);
     let f = draw_function(&fc, fseed)?;
     let truth = labels_of(f.groups(), d);
     let mut rng = ChaCha8Rng::seed_from_u64(sub_seed(seed, "e1-x", fseed));
     let xs = uniform_points(n, d, &mut rng);
     let y: Vec<f64> = xs.iter().map(|x| f.eval(x)).collect::<Result<_, _>>()?;
     let x = Mat::from_fn(n, d, |i, j| xs[i][j]);
-    let opts = GibbsOptions {
-        alpha,
-        sweeps: prof.e1_sweeps,
-        burn_in: prof.e1_burn_in,
-        max_group_size: None,
-        size_cap_from_sweep: 0,
-        max_points: None,
-        split_merge,
-        seed: sub_seed(seed, "e1-chain", fseed ^ alpha.to_bits()),
-        ..GibbsOptions::default()
-    };
+    let opts = e1_gibbs(alpha, prof, seed, fseed, split_merge);
     let res = learn_structure_gibbs(x.as_ref(), &y, &StructureHypers::skl(d)?, &opts)?;
     let mut acc = [Vec::new(), Vec::new(), Vec::new()];
     for z in &res.samples {
@@ -104,33 +123,101 @@ fn chain_stats(
     Ok((m(&acc[0]), m(&acc[1]), m(&acc[2])))
 }
 
+/// One chain's statistics (a job of the E1 store): the means over its post-burn-in samples.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+struct ChainResult {
+    #[serde(with = "nan_f64")]
+    together: f64,
+    #[serde(with = "nan_f64")]
+    apart: f64,
+    #[serde(with = "nan_f64")]
+    rand: f64,
+}
+
 /// Runs E1 and writes `table8_1.csv`, `table8_2.csv`, `table8_3.csv`, their markdown in
-/// `report.md`, and `runs.jsonl` (one line per chain).
+/// `report.md`, and `runs.jsonl` (one line per chain). At `--profile full` every chain is a
+/// job of the experiment's store ([`super::jobs`]): finished chains are kept and loaded by
+/// later runs. `--repeats k` runs the first `k` repeats of every cell; a cell with fewer than
+/// the profile's repeats says so, and the claims are then NOT RUN.
 pub fn run(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
+    run_with(args, prof, args.profile == crate::reproduce::Profile::Full)
+}
+
+/// [`run`] with the job store on or off (`store`).
+pub(crate) fn run_with(
+    args: &ReproduceArgs,
+    prof: &Prof,
+    store: bool,
+) -> anyhow::Result<Vec<Claim>> {
     let t0 = Instant::now();
+    let repeats = prefix_repeats(args, "e1", prof.e1_repeats)?;
     let dir = experiment_dir(args, "ch8", "e1")?;
+    let variant = format!(
+        "{}{}",
+        if args.split_merge > 0 {
+            format!("-sm{}", args.split_merge)
+        } else {
+            String::new()
+        },
+        if args.noise_free_support { "-nfs" } else { "" }
+    );
+    let store = Store::open(args, "e1", &variant, store)?;
     let log = JsonlSink::create(&dir.join("runs.jsonl"))?;
     // Jobs: (table, D, N, alpha, repeat).
     let mut jobs = Vec::new();
     for &d in &prof.e1_dims {
         for &n in &prof.e1_ns {
-            for r in 0..prof.e1_repeats {
+            for r in 0..repeats {
                 jobs.push((12u8, d, n, 1.0, r));
             }
         }
     }
     for &alpha in &[0.2, 0.5, 1.0, 2.0, 5.0] {
         for &n in &prof.e1_ns_alpha {
-            for r in 0..prof.e1_repeats {
+            for r in 0..repeats {
                 jobs.push((3u8, 10, n, alpha, r));
             }
         }
     }
-    let bar = progress(args, jobs.len() as u64, "ch8 e1");
-    let results: Vec<_> = jobs
-        .par_iter()
+    let ids: Vec<JobId> = jobs
+        .iter()
         .map(|&(tab, d, n, alpha, r)| {
-            let out = chain_stats(
+            let fseed = e1_function_seed(args.seed, d, n, r);
+            let table = if tab == 3 { "8.3" } else { "8.1-8.2" };
+            Ok(JobId {
+                stem: stem(&[
+                    &format!("t{table}"),
+                    &format!("D{d}"),
+                    &format!("N{n}"),
+                    &format!("a{alpha}"),
+                    &format!("r{r}"),
+                ]),
+                key: serde_json::json!({
+                    "experiment": "e1", "profile": profile_name(args.profile),
+                    "master_seed": args.seed, "table": table, "D": d, "N": n, "alpha": alpha,
+                    "repeat": r, "split_merge": args.split_merge,
+                    "noise_free_support": args.noise_free_support,
+                    "function": format!("{:?}", e1_draw_config(d, args.noise_free_support)),
+                    "function_seed": fseed,
+                    "gibbs": serde_json::to_value(e1_gibbs(alpha, prof, args.seed, fseed,
+                        args.split_merge))?,
+                }),
+            })
+        })
+        .collect::<anyhow::Result<_>>()?;
+    // Cheapest chains first (by D·N: a chain's cost rises with both, from ~0.03 s per sweep at
+    // D = 2-5, N = 450 to several s at D = 100, N = 450), so a process stopped early leaves
+    // as many finished chains as it can. Only the order of running: results are per job.
+    let mut order: Vec<usize> = (0..jobs.len()).collect();
+    order.sort_by_key(|&i| jobs[i].1 * jobs[i].2);
+    let bar = progress(args, jobs.len() as u64, "ch8 e1");
+    let results = store.run_all(
+        &ids,
+        &order,
+        |_| Ok(()),
+        |_, i| {
+            let (_, d, n, alpha, r) = jobs[i];
+            let (together, apart, rand) = chain_stats(
                 d,
                 n,
                 alpha,
@@ -139,25 +226,47 @@ pub fn run(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
                 args.seed,
                 args.split_merge,
                 args.noise_free_support,
-            );
-            bar.inc(1);
-            (tab, d, n, alpha, r, out)
-        })
-        .collect();
+            )?;
+            Ok(ChainResult {
+                together,
+                apart,
+                rand,
+            })
+        },
+        || bar.inc(1),
+    )?;
     bar.finish_and_clear();
     type Cells = std::collections::BTreeMap<(u8, usize, usize, u64), Vec<(f64, f64, f64)>>;
     let mut cells: Cells = Default::default();
-    for (tab, d, n, alpha, r, out) in results {
-        let (t, a, ri) = out?;
+    let mut tally = Tally::default();
+    for (&(tab, d, n, alpha, r), done) in jobs.iter().zip(&results) {
+        let ChainResult {
+            together: t,
+            apart: a,
+            rand: ri,
+        } = done.result;
         log.write(
             &serde_json::json!({"table": if tab == 3 {"8.3"} else {"8.1/8.2"}, "D": d, "N": n,
-            "alpha": alpha, "repeat": r, "together": t, "apart": a, "rand": ri}),
+            "alpha": alpha, "repeat": r, "together": t, "apart": a, "rand": ri,
+            "cpu_s": done.cpu_s, "loaded": done.loaded}),
         )?;
+        let group = if tab == 3 {
+            "Table 8.3 (D = 10)".to_string()
+        } else {
+            format!("Tables 8.1/8.2 D = {d}")
+        };
+        tally.add(&group, done);
         cells
             .entry((tab, d, n, alpha.to_bits()))
             .or_default()
             .push((t, a, ri));
     }
+    // A cell computed on a prefix of the profile's repeats says so.
+    let partial = if repeats < prof.e1_repeats {
+        format!(" ({repeats} of {} repeats)", prof.e1_repeats)
+    } else {
+        String::new()
+    };
     let stat = |tab: u8, d: usize, n: usize, alpha: f64, which: usize| {
         let v: Vec<f64> = cells
             .get(&(tab, d, n, alpha.to_bits()))
@@ -175,8 +284,11 @@ pub fn run(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
     let mut body = format!(
         "Gibbs: {} sweeps, {} burn-in (thesis 100/50), {} repeats (thesis 10 [I]), α = 1, \
          M = D, no size cap, all N points, noise-free observations of §5.1 functions (each with at \
-         least two groups, thesis §8.5.1).\n\n",
-        prof.e1_sweeps, prof.e1_burn_in, prof.e1_repeats
+         least two groups, thesis §8.5.1).\n\n{}",
+        prof.e1_sweeps,
+        prof.e1_burn_in,
+        of_n(repeats, prof.e1_repeats),
+        tally.note(&store)
     );
     if args.split_merge > 0 {
         body.push_str(&format!(
@@ -219,7 +331,7 @@ pub fn run(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
             let mut row = vec![d.to_string()];
             for &n in &prof.e1_ns {
                 let (m, s) = stat(12, d, n, 1.0, which);
-                row.push(pm(m, s));
+                row.push(format!("{}{partial}", pm(m, s)));
                 let th = thesis
                     .iter()
                     .find(|(td, _)| *td == d)
@@ -261,7 +373,7 @@ pub fn run(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
         let mut row = vec![format!("{alpha}")];
         for &n in &prof.e1_ns_alpha {
             let (m, s) = stat(3, 10, n, alpha, 2);
-            row.push(format!("{m:.3}±{s:.3}"));
+            row.push(format!("{m:.3}±{s:.3}{partial}"));
             match t83_ns.iter().position(|&x| x == n) {
                 Some(i) => {
                     let (tm, ts) = THESIS_T83[ai][i];
@@ -366,15 +478,15 @@ pub fn run(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
         rule: "spread ≤ 0.02 and rises with N".into(),
         pass: spread_max <= 0.02 && rand_rise,
     });
-    write_report(
+    finish_gated(
         &dir,
         "Chapter 8 — E1: decomposition recovery (Tables 8.1–8.3)",
         args,
         &body,
-        &claims,
+        claims,
+        (repeats, prof.e1_repeats),
         t0.elapsed().as_secs_f64(),
-    )?;
-    Ok(claims)
+    )
 }
 
 #[cfg(test)]

@@ -12,25 +12,43 @@
 //! Metrics (§6): simple regret `r_t = f* − max_{τ≤t} f(x_τ)` and averaged cumulative regret
 //! `R_t`, with noise-free values; `t` counts queries including the initial one.
 
+use super::jobs::{
+    finish_gated, nan_f64, nan_vec, of_n, prefix_repeats, profile_name, stem, JobId, Store, Tally,
+};
 use super::util::{
     band_of, labels_of, md_table, mean_sd, plot_bands, pm, regrets, write_csv, BandPanel, JsonlSink,
 };
 use super::Prof;
-use crate::reproduce::{experiment_dir, progress, sub_seed, write_report, Claim, ReproduceArgs};
+use crate::reproduce::{experiment_dir, progress, sub_seed, Claim, ReproduceArgs};
+use anyhow::Context;
 use bo_acquisition::Objective;
 use bo_benchmarks::synthetic::{AdditiveDrawConfig, AdditiveGpDraw};
 use ebo_ensemble::skl::{gibbs_visits, Ml2Settings, StructureSource};
 use ebo_ensemble::{BatchOptimizer, SklConfig, SklOptimizer};
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::time::Instant;
 
-/// One finished run: the noise-free value of every query.
+/// One finished run: the noise-free value of every query (a job of the E2/E3 store).
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub(crate) struct SeqRun {
+    #[serde(with = "nan_vec")]
     pub values: Vec<f64>,
     pub failures: usize,
+    #[serde(with = "nan_f64")]
     pub secs: f64,
     pub final_z: Option<Vec<usize>>,
+}
+
+/// An E2 job's result: the run and what the report needs of its function (so a loaded job
+/// does not redraw it).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct E2Job {
+    run: SeqRun,
+    #[serde(with = "nan_f64")]
+    f_star: f64,
+    true_z: Vec<usize>,
 }
 
 /// Runs `opt` for `t_max` queries on `obj`: observations from `eval_noisy` with the noise
@@ -165,6 +183,7 @@ fn tables(
     key_name: &str,
     runs: &BTreeMap<(usize, String), Vec<SeqRun>>,
     f_star: &BTreeMap<(usize, usize), f64>,
+    profile_repeats: usize,
 ) -> (Vec<String>, Vec<Vec<String>>, Vec<Vec<String>>, Finals) {
     let header = vec![
         key_name.to_string(),
@@ -198,7 +217,7 @@ fn tables(
         rows.push(vec![
             key.to_string(),
             arm.clone(),
-            rs.len().to_string(),
+            of_n(rs.len(), profile_repeats),
             pm(rm, rs_),
             pm(bm, bs),
             rs.iter().map(|r| r.failures).sum::<usize>().to_string(),
@@ -280,30 +299,76 @@ pub(crate) fn skl_function(
     seed: u64,
     tag: &str,
 ) -> anyhow::Result<AdditiveGpDraw> {
-    let mut fc = AdditiveDrawConfig::ch8_skl(d);
-    fc.n_support = support;
-    fc.grid_points = grid;
     Ok(AdditiveGpDraw::new(
-        &fc,
-        sub_seed(seed, tag, (d * 1000 + repeat) as u64),
+        &skl_function_config(d, support, grid),
+        skl_function_seed(seed, tag, d, repeat),
     )?)
 }
 
+/// The draw settings of [`skl_function`].
+pub(crate) fn skl_function_config(
+    d: usize,
+    support: usize,
+    grid: [usize; 4],
+) -> AdditiveDrawConfig {
+    let mut fc = AdditiveDrawConfig::ch8_skl(d);
+    fc.n_support = support;
+    fc.grid_points = grid;
+    fc
+}
+
+/// The seed of [`skl_function`]'s draw.
+pub(crate) fn skl_function_seed(seed: u64, tag: &str, d: usize, repeat: usize) -> u64 {
+    sub_seed(seed, tag, (d * 1000 + repeat) as u64)
+}
+
+/// The §5.1 functions `fjobs[i]` (`(D, repeat)`) for every `i` that some pending job in
+/// `pending` needs (`fn_of(job)`), drawn in parallel; the others stay `None`.
+pub(crate) fn draw_needed(
+    fjobs: &[(usize, usize)],
+    pending: &[usize],
+    fn_of: impl Fn(usize) -> usize,
+    draw: impl Fn(usize, usize) -> anyhow::Result<AdditiveGpDraw> + Sync,
+) -> anyhow::Result<Vec<Option<AdditiveGpDraw>>> {
+    let needed: std::collections::BTreeSet<usize> = pending.iter().map(|&j| fn_of(j)).collect();
+    (0..fjobs.len())
+        .into_par_iter()
+        .map(|fi| {
+            needed
+                .contains(&fi)
+                .then(|| draw(fjobs[fi].0, fjobs[fi].1))
+                .transpose()
+        })
+        .collect()
+}
+
 /// E2: Add-GP-UCB with Known / NP / FP / Gibbs / PL-1 / PL-2 structures on §5.1 functions.
+/// At `--profile full` every run is a job of the experiment's store ([`super::jobs`]);
+/// `--repeats k` runs the first `k` functions per D (claims NOT RUN below the profile's).
 pub fn e2(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
+    e2_with(args, prof, args.profile == crate::reproduce::Profile::Full)
+}
+
+/// [`e2`] with the job store on or off (`store`).
+pub(crate) fn e2_with(
+    args: &ReproduceArgs,
+    prof: &Prof,
+    store: bool,
+) -> anyhow::Result<Vec<Claim>> {
     let t0 = Instant::now();
+    let repeats = prefix_repeats(args, "e2", prof.e2_repeats)?;
     let dir = experiment_dir(args, "ch8", "e2")?;
+    let store = Store::open(args, "e2", "", store)?;
     let log = JsonlSink::create(&dir.join("runs.jsonl"))?;
     let fjobs: Vec<(usize, usize)> = prof
         .e2_dims
         .iter()
-        .flat_map(|&d| (0..prof.e2_repeats).map(move |r| (d, r)))
+        .flat_map(|&d| (0..repeats).map(move |r| (d, r)))
         .collect();
-    let funcs: Vec<AdditiveGpDraw> = fjobs
-        .par_iter()
-        .map(|&(d, r)| skl_function(d, r, prof.e2_support, prof.e2_grid, args.seed, "e2-fn"))
-        .collect::<anyhow::Result<_>>()?;
+    // Known's structure is the function's own, filled in when the job runs (the key names
+    // the function instead).
     let mut jobs = Vec::new();
+    let mut ids = Vec::new();
     for (fi, &(d, r)) in fjobs.iter().enumerate() {
         let mut cfg = SklConfig::new(d)?;
         cfg.relearn_every = prof.e2_relearn;
@@ -311,42 +376,83 @@ pub fn e2(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
         cfg.gibbs.burn_in = prof.e2_sweeps / 2;
         cfg.acq.n_random = prof.e2_acq_random;
         cfg.seed = sub_seed(args.seed, "e2-run", (d * 1000 + r) as u64);
-        let truth = labels_of(funcs[fi].groups(), d);
-        for (label, source) in arms(d, Some(truth), &cfg) {
+        for (label, source) in arms(d, Some(Vec::new()), &cfg) {
             let c = SklConfig {
                 source,
                 ..cfg.clone()
             };
+            let mut config = serde_json::to_value(&c)?;
+            if label == "Known" {
+                config["source"] = serde_json::json!("Fixed(the function's true z)");
+            }
+            ids.push(JobId {
+                stem: stem(&[&format!("D{d}"), &format!("r{r}"), &label]),
+                key: serde_json::json!({
+                    "experiment": "e2", "profile": profile_name(args.profile),
+                    "master_seed": args.seed, "D": d, "repeat": r, "method": label,
+                    "iterations": prof.e2_iterations,
+                    "function": format!("{:?}", skl_function_config(d, prof.e2_support,
+                        prof.e2_grid)),
+                    "function_seed": skl_function_seed(args.seed, "e2-fn", d, r),
+                    "config": config,
+                }),
+            });
             jobs.push((fi, d, r, label, c));
         }
     }
     let bar = progress(args, jobs.len() as u64, "ch8 e2");
-    let done: Vec<_> = jobs
-        .into_par_iter()
-        .map(|(fi, d, r, label, cfg)| {
-            let f = &funcs[fi];
-            let out = SklOptimizer::new(f.bounds(), cfg.clone())
+    let order: Vec<usize> = (0..jobs.len()).collect();
+    let done = store.run_all(
+        &ids,
+        &order,
+        |pending| {
+            draw_needed(
+                &fjobs,
+                pending,
+                |j| jobs[j].0,
+                |d, r| skl_function(d, r, prof.e2_support, prof.e2_grid, args.seed, "e2-fn"),
+            )
+        },
+        |funcs, i| {
+            let (fi, d, _, label, cfg) = &jobs[i];
+            let f = funcs[*fi].as_ref().context("E2 function not drawn")?;
+            let true_z = labels_of(f.groups(), *d);
+            let mut cfg = cfg.clone();
+            if label == "Known" {
+                cfg.source = StructureSource::Fixed(true_z.clone());
+            }
+            let run = SklOptimizer::new(f.bounds(), cfg.clone())
                 .map_err(anyhow::Error::from)
-                .and_then(|mut o| run_seq(&mut o, f, prof.e2_iterations, cfg.seed));
-            bar.inc(1);
-            (fi, d, r, label, out)
-        })
-        .collect();
+                .and_then(|mut o| run_seq(&mut o, f, prof.e2_iterations, cfg.seed))?;
+            Ok(E2Job {
+                run,
+                f_star: f.optimum().unwrap_or(f64::NAN),
+                true_z,
+            })
+        },
+        || bar.inc(1),
+    )?;
     bar.finish_and_clear();
     let mut runs: BTreeMap<(usize, String), Vec<SeqRun>> = BTreeMap::new();
     let mut f_star = BTreeMap::new();
-    for (fi, d, r, label, out) in done {
-        let run = out?;
-        let fs = funcs[fi].optimum().unwrap_or(f64::NAN);
+    let mut tally = Tally::default();
+    for ((_, d, r, label, _), job) in jobs.into_iter().zip(done) {
+        tally.add(&format!("D = {d}"), &job);
+        let E2Job {
+            run,
+            f_star: fs,
+            true_z,
+        } = job.result;
         f_star.insert((d, r), fs);
         log.write(&serde_json::json!({
             "exp": "e2", "D": d, "repeat": r, "method": label, "f_star": fs,
             "values": run.values, "failures": run.failures, "seconds": run.secs,
-            "final_z": run.final_z, "true_z": labels_of(funcs[fi].groups(), d),
+            "final_z": run.final_z, "true_z": true_z, "cpu_s": job.cpu_s,
+            "loaded": job.loaded,
         }))?;
         runs.entry((d, label)).or_default().push(run);
     }
-    let (header, rows, curves, finals) = tables("D", &runs, &f_star);
+    let (header, rows, curves, finals) = tables("D", &runs, &f_star, prof.e2_repeats);
     write_csv(&dir.join("summary.csv"), &header, &rows)?;
     write_csv(&dir.join("curves.csv"), &curve_header("D"), &curves)?;
     let mut figs = Vec::new();
@@ -423,9 +529,10 @@ pub fn e2(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
          Spec (full): D ∈ {{2,5,10,20,30,50}}, 50 repeats, T = 500, 100 sweeps.\n\n\
          Regret at T (mean±sd over repeats):\n\n{}\n\nFigure: `fig8-8.png` (mean ± 1 sd bands); \
          curves in `curves.csv`; one JSON line per run in `runs.jsonl`.\n\n\
-         Rules: the §6 orderings are figure-only; we compare means over repeats at T ([A]).",
+         Rules: the §6 orderings are figure-only; we compare means over repeats at T ([A]).\n\n\
+         {}",
         prof.e2_dims,
-        prof.e2_repeats,
+        of_n(repeats, prof.e2_repeats),
         prof.e2_iterations,
         prof.e2_relearn,
         prof.e2_sweeps,
@@ -433,29 +540,44 @@ pub fn e2(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
         prof.e2_acq_random,
         prof.e2_support,
         prof.e2_grid,
-        md_table(&header, &rows)
+        md_table(&header, &rows),
+        tally.note(&store)
     );
-    write_report(
+    finish_gated(
         &dir,
         "Chapter 8 — E2: Add-GP-UCB with learned structure (Figs 8-8, 8-10)",
         args,
         &body,
-        &claims,
+        claims,
+        (repeats, prof.e2_repeats),
         t0.elapsed().as_secs_f64(),
-    )?;
-    Ok(claims)
+    )
 }
 
-/// E3: NP / FP / Gibbs / PL-1 / PL-2 on push 14-D with ML-II at each re-learning.
+/// E3: NP / FP / Gibbs / PL-1 / PL-2 on push 14-D with ML-II at each re-learning. At
+/// `--profile full` every run is a job of the experiment's store ([`super::jobs`]);
+/// `--repeats k` runs the first `k` repeats (the claim NOT RUN below the profile's).
 pub fn e3(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
+    e3_with(args, prof, args.profile == crate::reproduce::Profile::Full)
+}
+
+/// [`e3`] with the job store on or off (`store`).
+pub(crate) fn e3_with(
+    args: &ReproduceArgs,
+    prof: &Prof,
+    store: bool,
+) -> anyhow::Result<Vec<Claim>> {
     let t0 = Instant::now();
+    let repeats = prefix_repeats(args, "e3", prof.e3_repeats)?;
     let dir = experiment_dir(args, "ch8", "e3")?;
+    let store = Store::open(args, "e3", "", store)?;
     let log = JsonlSink::create(&dir.join("runs.jsonl"))?;
     let obj = bo_benchmarks::push14();
     let d = obj.dim();
     let f_star_push = obj.optimum().unwrap_or(11.073);
     let mut jobs = Vec::new();
-    for r in 0..prof.e3_repeats {
+    let mut ids = Vec::new();
+    for r in 0..repeats {
         let mut cfg = SklConfig::new(d)?;
         cfg.relearn_every = prof.e2_relearn;
         cfg.gibbs.sweeps = prof.e3_sweeps;
@@ -467,41 +589,52 @@ pub fn e3(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
         });
         cfg.seed = sub_seed(args.seed, "e3-run", r as u64);
         for (label, source) in arms(d, None, &cfg) {
-            jobs.push((
-                r,
-                label,
-                SklConfig {
-                    source,
-                    ..cfg.clone()
-                },
-            ));
+            let c = SklConfig {
+                source,
+                ..cfg.clone()
+            };
+            ids.push(JobId {
+                stem: stem(&[&format!("r{r}"), &label]),
+                key: serde_json::json!({
+                    "experiment": "e3", "profile": profile_name(args.profile),
+                    "master_seed": args.seed, "problem": "push 14-D", "repeat": r,
+                    "method": label, "iterations": prof.e3_iterations,
+                    "config": serde_json::to_value(&c)?,
+                }),
+            });
+            jobs.push((r, label, c));
         }
     }
     let bar = progress(args, jobs.len() as u64, "ch8 e3");
-    let done: Vec<_> = jobs
-        .into_par_iter()
-        .map(|(r, label, cfg)| {
-            let out = SklOptimizer::new(obj.bounds(), cfg.clone())
+    let order: Vec<usize> = (0..jobs.len()).collect();
+    let done = store.run_all(
+        &ids,
+        &order,
+        |_| Ok(()),
+        |_, i| {
+            let cfg = &jobs[i].2;
+            SklOptimizer::new(obj.bounds(), cfg.clone())
                 .map_err(anyhow::Error::from)
-                .and_then(|mut o| run_seq(&mut o, &obj, prof.e3_iterations, cfg.seed));
-            bar.inc(1);
-            (r, label, out)
-        })
-        .collect();
+                .and_then(|mut o| run_seq(&mut o, &obj, prof.e3_iterations, cfg.seed))
+        },
+        || bar.inc(1),
+    )?;
     bar.finish_and_clear();
     let mut runs: BTreeMap<(usize, String), Vec<SeqRun>> = BTreeMap::new();
     let mut f_star = BTreeMap::new();
-    for (r, label, out) in done {
-        let run = out?;
+    let mut tally = Tally::default();
+    for ((r, label, _), job) in jobs.into_iter().zip(done) {
+        tally.add(&label, &job);
+        let run = job.result;
         f_star.insert((0, r), f_star_push);
         log.write(&serde_json::json!({
             "exp": "e3", "repeat": r, "method": label, "f_star": f_star_push,
             "values": run.values, "failures": run.failures, "seconds": run.secs,
-            "final_z": run.final_z,
+            "final_z": run.final_z, "cpu_s": job.cpu_s, "loaded": job.loaded,
         }))?;
         runs.entry((0, label)).or_default().push(run);
     }
-    let (header, mut rows, curves, _) = tables("problem", &runs, &f_star);
+    let (header, mut rows, curves, _) = tables("problem", &runs, &f_star, prof.e3_repeats);
     for row in &mut rows {
         row[0] = "push 14-D".into();
     }
@@ -559,21 +692,22 @@ pub fn e3(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
          points + L-BFGS-B, [C] bounds) right after each structure choice [I]. Sizes of this \
          profile: {} repeats, T = {} queries (1 uniform initial point), re-learning every {} \
          iterations, Gibbs {} sweeps, PL-1 = `sweeps·D` draws, PL-2 = 5. Spec (full): \
-         T = 500.\n\nRegret at T (mean±sd over repeats):\n\n{}\n\nFigure: `fig8-11.png`.",
+         T = 500.\n\nRegret at T (mean±sd over repeats):\n\n{}\n\nFigure: `fig8-11.png`.\n\n{}",
         prof.e3_ml2_random,
-        prof.e3_repeats,
+        of_n(repeats, prof.e3_repeats),
         prof.e3_iterations,
         prof.e2_relearn,
         prof.e3_sweeps,
-        md_table(&header, &rows)
+        md_table(&header, &rows),
+        tally.note(&store)
     );
-    write_report(
+    finish_gated(
         &dir,
         "Chapter 8 — E3: Add-GP-UCB with learned structure on robot pushing (Fig. 8-11)",
         args,
         &body,
-        &claims,
+        claims,
+        (repeats, prof.e3_repeats),
         t0.elapsed().as_secs_f64(),
-    )?;
-    Ok(claims)
+    )
 }

@@ -77,9 +77,34 @@ fn finish(
         .collect())
 }
 
+/// E5's arms for a function with optimum `f_star` and EBO configuration `cfg` (`None`: the
+/// EBO/PBO arms as labels only, for checking `--methods` before anything is drawn).
+fn e5_methods(prof: &Prof, f_star: f64, cfg: Option<&EboConfig>) -> Vec<Method> {
+    let mut methods = super::svi_methods(prof, 0.01, f_star, 100);
+    for (label, pbo) in [("PBO", true), ("EBO", false)] {
+        methods.push(match cfg {
+            Some(c) => Method::Run {
+                label: label.into(),
+                make: ebo_factory(if pbo { c.clone().pbo() } else { c.clone() }),
+            },
+            None => Method::NotRun {
+                label: label.into(),
+                reason: "label only".into(),
+            },
+        });
+    }
+    methods
+}
+
 /// E5: regret `r_t = f* − max f(x)` (noise-free values) vs iteration and algorithm time.
 pub fn e5(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
     let t0 = Instant::now();
+    // `--methods` is checked against E5's arms before any function is drawn.
+    select_methods(
+        e5_methods(prof, 0.0, None),
+        args.method_filter().as_deref(),
+        "e5",
+    )?;
     let dir = experiment_dir(args, "ch8", "e5")?;
     let mut problems: Vec<(String, Box<dyn Objective>)> = Vec::new();
     let mut cfgs = Vec::new();
@@ -108,15 +133,7 @@ pub fn e5(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
     let mut all_log = String::new();
     for (i, ((name, obj), cfg)) in problems.into_iter().zip(cfgs).enumerate() {
         let f_star = obj.optimum().unwrap_or(0.0);
-        let mut methods = super::svi_methods(prof, 0.01, f_star, 100);
-        methods.push(Method::Run {
-            label: "PBO".into(),
-            make: ebo_factory(cfg.clone().pbo()),
-        });
-        methods.push(Method::Run {
-            label: "EBO".into(),
-            make: ebo_factory(cfg.clone()),
-        });
+        let methods = e5_methods(prof, f_star, Some(&cfg));
         let methods = select_methods(methods, args.method_filter().as_deref(), "e5")?;
         arms = Arms::of(&methods);
         let sub = dir.join(format!("f{i}"));

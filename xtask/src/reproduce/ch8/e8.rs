@@ -13,11 +13,17 @@
 //! Every arm starts from the same uniform initial point (per function) and observes the
 //! noise-free function; metric: simple regret `r_t = f* − max_{τ≤t} f(x_τ)`.
 
-use super::e2e3::{skl_function, within_noise};
+use super::e2e3::{
+    draw_needed, skl_function, skl_function_config, skl_function_seed, within_noise,
+};
+use super::jobs::{
+    finish_gated, nan_f64, nan_vec, of_n, prefix_repeats, profile_name, stem, JobId, Store, Tally,
+};
 use super::util::{band_of, labels_of, md_table, mean_sd, plot_bands, pm, regrets, write_csv};
 use super::util::{BandPanel, JsonlSink};
 use super::Prof;
-use crate::reproduce::{experiment_dir, progress, sub_seed, write_report, Claim, ReproduceArgs};
+use crate::reproduce::{experiment_dir, progress, sub_seed, Claim, ReproduceArgs};
+use anyhow::Context;
 use bo_acquisition::{AdditiveModel, BoConfig, BoOptimizer, Method, Objective, ProblemSpec};
 use bo_benchmarks::synthetic::AdditiveGpDraw;
 use faer::Mat;
@@ -26,7 +32,7 @@ use gp_core::structure::{fit_structure, groups_from_labels, StructureHypers};
 use gp_core::{AdditiveGp, FitOptions, SeArd, Surrogate};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::time::Instant;
 
@@ -180,54 +186,119 @@ fn run_arm(
     Ok((values, t0.elapsed().as_secs_f64()))
 }
 
-/// E8: BlockOpt vs Add-GP-UCB, Add-MES-R, Add-MES-G for every D of the profile.
+/// An E8 job's result: the run and what the report needs of its function (so a loaded job
+/// does not redraw it).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct E8Job {
+    #[serde(with = "nan_vec")]
+    values: Vec<f64>,
+    #[serde(with = "nan_f64")]
+    seconds: f64,
+    #[serde(with = "nan_f64")]
+    f_star: f64,
+    /// The function's decomposition as labels (`z`).
+    z: Vec<usize>,
+}
+
+/// E8: BlockOpt vs Add-GP-UCB, Add-MES-R, Add-MES-G for every D of the profile. At
+/// `--profile full` every run is a job of the experiment's store ([`super::jobs`]);
+/// `--repeats k` runs the first `k` functions per D (claims NOT RUN below the profile's).
 pub fn run(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
+    run_with(args, prof, args.profile == crate::reproduce::Profile::Full)
+}
+
+/// [`run`] with the job store on or off (`store`).
+pub(crate) fn run_with(
+    args: &ReproduceArgs,
+    prof: &Prof,
+    store: bool,
+) -> anyhow::Result<Vec<Claim>> {
     let t0 = Instant::now();
+    let functions = prefix_repeats(args, "e8", prof.e8_functions)?;
     let dir = experiment_dir(args, "ch8", "e8")?;
+    let store = Store::open(args, "e8", "", store)?;
     let log = JsonlSink::create(&dir.join("runs.jsonl"))?;
     let fjobs: Vec<(usize, usize)> = prof
         .e8_dims
         .iter()
-        .flat_map(|&d| (0..prof.e8_functions).map(move |r| (d, r)))
+        .flat_map(|&d| (0..functions).map(move |r| (d, r)))
         .collect();
-    let funcs: Vec<AdditiveGpDraw> = fjobs
-        .par_iter()
-        .map(|&(d, r)| skl_function(d, r, prof.e2_support, prof.e2_grid, args.seed, "e8-fn"))
-        .collect::<anyhow::Result<_>>()?;
-    let jobs: Vec<(usize, &str)> = (0..funcs.len())
+    let jobs: Vec<(usize, &str)> = (0..fjobs.len())
         .flat_map(|fi| ARMS.iter().map(move |&a| (fi, a)))
         .collect();
-    let bar = progress(args, jobs.len() as u64, "ch8 e8");
-    let done: Vec<_> = jobs
-        .into_par_iter()
-        .map(|(fi, arm)| {
+    let ids: Vec<JobId> = jobs
+        .iter()
+        .map(|&(fi, arm)| {
             let (d, r) = fjobs[fi];
-            let f = &funcs[fi];
-            let z = labels_of(f.groups(), d);
-            let seed = sub_seed(args.seed, "e8-run", (d * 1000 + r) as u64);
-            let out = run_arm(arm, f, &z, prof, seed);
-            bar.inc(1);
-            (fi, arm, out)
+            JobId {
+                stem: stem(&[&format!("D{d}"), &format!("f{r}"), arm]),
+                key: serde_json::json!({
+                    "experiment": "e8", "profile": profile_name(args.profile),
+                    "master_seed": args.seed, "D": d, "function": r, "method": arm,
+                    "iterations": prof.e8_iterations, "opt_n": prof.e8_opt_n,
+                    "local_evals": prof.e8_local_evals, "candidates": prof.e8_candidates,
+                    "rff_features": prof.e8_rff_features,
+                    "function_config": format!("{:?}", skl_function_config(d, prof.e2_support,
+                        prof.e2_grid)),
+                    "function_seed": skl_function_seed(args.seed, "e8-fn", d, r),
+                    "run_seed": sub_seed(args.seed, "e8-run", (d * 1000 + r) as u64),
+                }),
+            }
         })
         .collect();
+    let bar = progress(args, jobs.len() as u64, "ch8 e8");
+    let order: Vec<usize> = (0..jobs.len()).collect();
+    let done = store.run_all(
+        &ids,
+        &order,
+        |pending| {
+            draw_needed(
+                &fjobs,
+                pending,
+                |j| jobs[j].0,
+                |d, r| skl_function(d, r, prof.e2_support, prof.e2_grid, args.seed, "e8-fn"),
+            )
+        },
+        |funcs, i| {
+            let (fi, arm) = jobs[i];
+            let (d, r) = fjobs[fi];
+            let f = funcs[fi].as_ref().context("E8 function not drawn")?;
+            let z = labels_of(f.groups(), d);
+            let seed = sub_seed(args.seed, "e8-run", (d * 1000 + r) as u64);
+            let (values, seconds) = run_arm(arm, f, &z, prof, seed)?;
+            Ok(E8Job {
+                values,
+                seconds,
+                f_star: f.optimum().unwrap_or(f64::NAN),
+                z,
+            })
+        },
+        || bar.inc(1),
+    )?;
     bar.finish_and_clear();
     // (D, arm) -> regret curves over functions.
     let mut curves: BTreeMap<(usize, &str), Vec<Vec<f64>>> = BTreeMap::new();
     let mut secs: BTreeMap<(usize, &str), Vec<f64>> = BTreeMap::new();
-    for (fi, arm, out) in done {
-        let (values, s) = out?;
+    let mut tally = Tally::default();
+    for (&(fi, arm), job) in jobs.iter().zip(&done) {
         let (d, r) = fjobs[fi];
-        let fs = funcs[fi].optimum().unwrap_or(f64::NAN);
+        tally.add(&format!("D = {d} {arm}"), job);
+        let E8Job {
+            values,
+            seconds: s,
+            f_star: fs,
+            z,
+        } = &job.result;
         log.write(&serde_json::json!({
             "exp": "e8", "D": d, "function": r, "method": arm, "f_star": fs,
             "values": values, "seconds": s,
-            "groups": groups_from_labels(&labels_of(funcs[fi].groups(), d)),
+            "groups": groups_from_labels(z), "cpu_s": job.cpu_s, "loaded": job.loaded,
         }))?;
         curves
             .entry((d, arm))
             .or_default()
-            .push(regrets(fs, &values).0);
-        secs.entry((d, arm)).or_default().push(s);
+            .push(regrets(*fs, values).0);
+        secs.entry((d, arm)).or_default().push(*s);
     }
     let header: Vec<String> = ["D", "method", "functions", "r_T", "seconds/run"]
         .iter()
@@ -256,7 +327,7 @@ pub fn run(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
             rows.push(vec![
                 d.to_string(),
                 arm.to_string(),
-                c.len().to_string(),
+                of_n(c.len(), prof.e8_functions),
                 pm(m, s),
                 format!("{:.2}", mean_sd(&secs[&(d, arm)]).0),
             ]);
@@ -310,26 +381,27 @@ pub fn run(args: &ReproduceArgs, prof: &Prof) -> anyhow::Result<Vec<Claim>> {
          Spec (full): D ∈ {{10,20,30,50,100}}, 20 functions, T = 200.\n\n\
          Regret at T (mean±sd over functions):\n\n{}\n\nFigure: `fig8-17.png` (mean ± 1 sd). \
          BlockOpt is §3.5's block-coordinate search re-implemented on the SE additive GP \
-         (EBO's version is bound to its Laplace leaf GP).",
+         (EBO's version is bound to its Laplace leaf GP).\n\n{}",
         prof.e8_dims,
-        prof.e8_functions,
+        of_n(functions, prof.e8_functions),
         prof.e8_iterations,
         prof.e8_opt_n,
         prof.e8_local_evals,
         prof.e8_candidates,
         prof.e8_rff_features,
         prof.e2_support,
-        md_table(&header, &rows)
+        md_table(&header, &rows),
+        tally.note(&store)
     );
-    write_report(
+    finish_gated(
         &dir,
         "Chapter 8 — E8: BlockOpt vs per-component acquisitions (Fig. 8-17)",
         args,
         &body,
-        &claims,
+        claims,
+        (functions, prof.e8_functions),
         t0.elapsed().as_secs_f64(),
-    )?;
-    Ok(claims)
+    )
 }
 
 #[cfg(test)]

@@ -17,6 +17,8 @@
 //! meaningful), `full` (the thesis' budgets; E6/E7 take hours). Every reduction is printed
 //! in the experiment's report.
 
+#[cfg(test)]
+mod accumulate_tests;
 mod bo;
 mod e1;
 mod e2e3;
@@ -24,6 +26,7 @@ mod e4;
 mod e5e6e7;
 mod e8;
 mod e9e10;
+mod jobs;
 mod util;
 
 use super::{Outcome, Profile, ReproduceArgs};
@@ -65,6 +68,20 @@ pub const EXTRA_RUNS: &[(&str, &str)] = &[
         "e6ebo with the §3.10 table's leaf overlap ε = 0.05 (the thesis ran ε = 0)",
     ),
 ];
+
+/// The experiments that take `--repeats` (a prefix of the profile's repeats, or functions per
+/// D for E2/E8; E5-E7 also more): E1-E3 and E8 accumulate their jobs at `--profile full`
+/// ([`jobs`]), E5-E7 their checkpointed runs.
+pub const REPEATS_EXPERIMENTS: &[&str] = &["e1", "e2", "e3", "e5", "e6", "e7", "e8"];
+
+/// Whether `--exp` (a comma-separated list; `None` = all) names only experiments of
+/// [`REPEATS_EXPERIMENTS`], i.e. whether `--repeats` may be used with it.
+pub fn takes_repeats(exp: Option<&str>) -> bool {
+    exp.is_some_and(|list| {
+        list.split(',')
+            .all(|e| REPEATS_EXPERIMENTS.contains(&e.trim().to_lowercase().as_str()))
+    })
+}
 
 /// The thesis' Table 8.1 (D → mean±sd at N = 50, 150, 250, 450).
 pub(crate) const THESIS_T81: &[(usize, [(f64, f64); 4])] = &[
@@ -686,7 +703,7 @@ mod tests {
             };
             let e = super::super::run(&a).unwrap_err().to_string();
             assert!(
-                e.contains("--repeats is a ch6 option and a ch8 E5-E7"),
+                e.contains("--repeats is a ch6 option and a ch8 option of e1, e2"),
                 "{e}"
             );
         }
@@ -711,6 +728,23 @@ mod tests {
         assert!(!out.join("ch8/e6ebo/runs.jsonl").exists());
         drop(held);
         std::fs::remove_dir_all(&out).ok();
+    }
+
+    /// E5 checks `--methods` against its arms before it draws any function or creates its
+    /// folder.
+    #[test]
+    fn e5_refuses_an_unknown_arm_before_any_work() {
+        let out = std::env::temp_dir().join(format!("sp-ch8-e5m-{}", std::process::id()));
+        let a = ReproduceArgs {
+            methods: Some("EBO,XYZ".into()),
+            ..args("e5", &out)
+        };
+        let e = run(&a).unwrap_err().to_string();
+        assert!(
+            e.contains("\"XYZ\"") && e.contains("BO-SVI, BO-Add-SVI, PBO, EBO"),
+            "{e}"
+        );
+        assert!(!out.join("ch8/e5").exists());
     }
 
     #[test]
