@@ -12,6 +12,7 @@ pub mod ch8;
 pub mod doc;
 pub mod lock;
 pub mod table;
+pub mod workers;
 
 /// Every chapter `reproduce` knows, with a one-line description.
 pub const CHAPTERS: &[(&str, &str)] = &[
@@ -164,8 +165,8 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
                 .all(|e| matches!(e.trim().to_lowercase().as_str(), "e5" | "e6" | "e7"))
         });
     let suite_option_ok = args.chapter == "ch6" || ch8_suites;
-    let repeats_ok = args.chapter == "ch6"
-        || (args.chapter == "ch8" && ch8::takes_repeats(args.exp.as_deref()));
+    let repeats_ok =
+        args.chapter == "ch6" || (args.chapter == "ch8" && ch8::takes_repeats(args.exp.as_deref()));
     if args.repeats == Some(0) {
         bail!("--repeats must be at least 1");
     }

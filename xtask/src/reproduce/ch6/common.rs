@@ -11,9 +11,13 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::path::Path;
 
-use super::jobs::{cost_rank, Fingerprint, JobCounts, JobFiles, JobRecord, JobStore, Origin};
+use super::jobs::{
+    cost_rank, Fingerprint, JobCounts, JobFiles, JobRecord, JobStore, Origin, RESULTS_REVISION,
+};
+use crate::reproduce::workers::largest_first_isolated;
 
 pub use crate::reproduce::table::{csv_table, md_table, mean_sd, pm, JsonlSink, RunTag};
+use ebo_ensemble::cpu_time::thread_cpu_seconds;
 use std::time::Instant;
 
 /// A method of a ch. 6 table: a BO acquisition that runs, or one reported as not run.
@@ -146,15 +150,26 @@ pub struct Trace {
     pub f_x: Vec<f64>,
     /// `f(x̃_t)` where evaluated.
     pub f_rec: Vec<Option<f64>>,
-    /// Seconds per selection (§6.4): one `ask`, i.e. the GP posterior on `D_{t−1}` (Cholesky
+    /// Wall seconds per selection (§6.4): one `ask`, i.e. the GP posterior on `D_{t−1}` (Cholesky
     /// of every hyperparameter sample), the acquisition's preparation (`y*` samples, `m̂`, `x*`
     /// samples) and its optimisation. This is the [C] `choose_time` less the function
     /// evaluation (thesis footnote 4) and less hyperparameter learning (§6.4).
     pub select_s: Vec<f64>,
-    /// Seconds per `tell`, reported beside the selection time but not part of it: the
+    /// Wall seconds per `tell`, reported beside the selection time but not part of it: the
     /// hyperparameter or structure refresh when due and the recommendation `x̃_t = argmax μ_t`
     /// (the [C] `extra_time`).
     pub update_s: Vec<f64>,
+    /// Thread CPU seconds of each selection in [`Trace::select_s`] (same index): the work of
+    /// that `ask` alone, since [`run_suite`] runs each job on a one-thread pool of its own
+    /// ([`super::workers`]), so neither other processes nor other jobs count. `None` for an
+    /// iteration run by a build that did not record it (a job resumed or loaded from an older
+    /// record) or where the thread clock is not available (not Linux). Absent in older
+    /// records (empty).
+    #[serde(default)]
+    pub select_cpu_s: Vec<Option<f64>>,
+    /// Thread CPU seconds of each `tell` in [`Trace::update_s`], likewise.
+    #[serde(default)]
+    pub update_cpu_s: Vec<Option<f64>>,
 }
 
 impl Trace {
@@ -216,6 +231,11 @@ pub struct JobIo<'a> {
 /// record's last iteration, so its trace and lines equal an uninterrupted run's (the times of
 /// each iteration are those of the process that ran it). The last save marks the record
 /// complete. Returns the record as far as it got, with the error that stopped it, if any.
+///
+/// Each `ask` and `tell` is timed twice (§6.4): wall seconds and the calling thread's CPU
+/// seconds. The CPU time is the call's own work only when nothing else can run on that thread
+/// meanwhile, i.e. when the nested rayon loops of the call cannot steal other work: call this
+/// on a one-thread pool of its own, as [`run_suite`] does ([`super::workers`]).
 #[allow(clippy::too_many_arguments)]
 pub fn run_bo(
     obj: &dyn Objective,
@@ -279,6 +299,10 @@ pub fn run_bo(
             }
         };
         let done = record.trace.f_x.len();
+        // An older record has no CPU times: its iterations get `None`, so the CPU vectors stay
+        // aligned with the wall ones.
+        record.trace.select_cpu_s.resize(done, None);
+        record.trace.update_cpu_s.resize(done, None);
         if done < budget.iterations && !record.builds.contains(&store.build) {
             record.builds.push(store.build.clone());
         }
@@ -286,12 +310,18 @@ pub fn run_bo(
             if let Some(k) = store.stop_after.filter(|&k| t > k) {
                 anyhow::bail!("stopped after {k} iterations (interruption test hook)");
             }
+            // The CPU clock is read inside the wall interval, so CPU ≤ wall up to the two
+            // clocks' rates.
             let start = Instant::now();
+            let cpu = thread_cpu_seconds();
             let x = opt.ask()?;
+            let select_cpu = cpu_since(cpu);
             let select = start.elapsed().as_secs_f64();
             let (y, f) = observe(&x, init.len() + t)?;
             let start = Instant::now();
+            let cpu = thread_cpu_seconds();
             opt.tell(&x, y)?;
+            let update_cpu = cpu_since(cpu);
             let update = start.elapsed().as_secs_f64();
             let rec_f = if t % budget.rec_every == 0 || t == budget.iterations {
                 match opt.recommendation() {
@@ -305,9 +335,12 @@ pub fn run_bo(
             record.trace.f_rec.push(rec_f);
             record.trace.select_s.push(select);
             record.trace.update_s.push(update);
+            record.trace.select_cpu_s.push(select_cpu);
+            record.trace.update_cpu_s.push(update_cpu);
             let line = serde_json::json!({
                 "problem": tag.problem, "method": tag.method, "repeat": tag.repeat, "t": t,
                 "x": x, "y": y, "f_x": f, "f_rec": rec_f, "select_s": select, "update_s": update,
+                "select_cpu_s": select_cpu, "update_cpu_s": update_cpu,
             });
             log.write(&line)?;
             record.log.push(line);
@@ -324,6 +357,12 @@ pub fn run_bo(
         Ok(())
     })();
     (result, record)
+}
+
+/// Thread CPU seconds since `start` (a [`thread_cpu_seconds`] reading), `None` without the
+/// clock.
+fn cpu_since(start: Option<f64>) -> Option<f64> {
+    start.zip(thread_cpu_seconds()).map(|(a, b)| b - a)
 }
 
 /// Per-iteration mean and SD over runs of equal length.
@@ -482,8 +521,8 @@ pub type CurveRow = (String, String, Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>);
 /// The thesis cell of (method label, problem index).
 pub type ThesisCell<'a> = &'a dyn Fn(&str, usize) -> Option<String>;
 
-/// A set of BO runs: problems × repeats × methods, run in parallel over jobs (never inside a
-/// run), with the regret statistics the tables and figures need.
+/// A set of BO runs: problems × repeats × methods, run in parallel over jobs (a run's own
+/// nested loops run on its one thread), with the regret statistics the tables and figures need.
 pub struct Suite {
     /// Problem names (table columns).
     pub problems: Vec<String>,
@@ -519,6 +558,23 @@ pub struct CellStats {
     pub select: (f64, f64),
     /// Mean/SD of the seconds per `tell` (refresh + recommendation) likewise.
     pub update: (f64, f64),
+    /// Mean/SD of the thread CPU seconds per selection over the selections that have one
+    /// (NaN when none has).
+    pub select_cpu: (f64, f64),
+    /// Mean/SD of the thread CPU seconds per `tell` likewise.
+    pub update_cpu: (f64, f64),
+    /// Selections of the successful runs (the count behind [`CellStats::select`]).
+    pub n_select: usize,
+    /// Of those, the selections with a CPU time (behind [`CellStats::select_cpu`]).
+    pub n_select_cpu: usize,
+}
+
+impl CellStats {
+    /// Whether every selection of the row has a CPU time (and there is one), so that
+    /// [`CellStats::select_cpu`] speaks for the whole row.
+    pub fn cpu_complete(&self) -> bool {
+        self.n_select > 0 && self.n_select_cpu == self.n_select
+    }
 }
 
 /// Everything [`run_suite`] needs.
@@ -539,16 +595,17 @@ pub struct SuiteSpec<'a> {
     pub noise_seed: &'a (dyn Fn(usize, usize) -> u64 + Sync),
 }
 
-/// Runs every (problem, repeat, method) job of `spec` on the rayon pool, checkpointed in
-/// `store` (see [`super::jobs`]).
+/// Runs every (problem, repeat, method) job of `spec` side by side on as many workers as the
+/// current rayon pool has threads, checkpointed in `store` (see [`super::jobs`]).
 ///
 /// Before anything runs, every job's file is read and its fingerprint checked (a mismatch is
 /// an error naming the file and the field): complete jobs are loaded, incomplete ones resumed
 /// after their last iteration, the others run from scratch. The jobs to run are scheduled
-/// longest first ([`super::jobs::cost_rank`]), each its own stealable task; every job is
-/// seeded by its own configuration, so the results depend neither on the thread count nor on
-/// the order. Lines
-/// stream to `log` while jobs run; at the end `runs.jsonl` is rewritten with every reported
+/// longest first ([`super::jobs::cost_rank`]), a free worker taking the next one; each worker
+/// runs its jobs in a one-thread rayon pool of its own ([`super::workers`]), so a job's
+/// nested parallel loops never run another job and its per-selection thread CPU times
+/// ([`Trace::select_cpu_s`]) are its own work. Every job is seeded by its own configuration,
+/// so the results depend neither on the thread count nor on the order. Lines stream to `log` while jobs run; at the end `runs.jsonl` is rewritten with every reported
 /// job's lines exactly once, ordered by (problem, method row, repeat, t).
 #[allow(clippy::needless_range_loop)]
 pub fn run_suite(
@@ -592,6 +649,7 @@ pub fn run_suite(
                     f_star: spec.objectives[p][r].optimum(),
                     init: spec.init[p][r].clone(),
                     config: config.clone(),
+                    results_revision: RESULTS_REVISION,
                 };
                 let files = store.files(&spec.problems[p], label, r);
                 let (record, origin) = match store.load(&files, &fp)? {
@@ -629,7 +687,10 @@ pub fn run_suite(
         .map(|j| std::sync::Mutex::new(Some(j)))
         .collect();
     bar.inc(done.len() as u64);
-    let ran: Vec<(Job, RunResult)> = ebo_ensemble::executor::largest_first(&costs, |i| {
+    // Each worker runs its jobs on a one-thread rayon pool of its own, so the thread CPU time
+    // of an `ask` is that selection's work (see `super::workers`).
+    let workers = rayon::current_num_threads();
+    let ran: Vec<(Job, RunResult)> = largest_first_isolated(&costs, workers, |i| {
         let job = todo[i]
             .lock()
             .unwrap_or_else(|e| e.into_inner())
@@ -681,7 +742,7 @@ pub fn run_suite(
             method,
         };
         (job, out)
-    });
+    })?;
     let mut all: Vec<(Job, RunResult)> = done
         .into_iter()
         .map(|j| {
@@ -745,6 +806,7 @@ impl Suite {
         }
         let mut s = CellStats::default();
         let (mut rs, mut bigs, mut times, mut updates) = (vec![], vec![], vec![], vec![]);
+        let (mut cpu_times, mut cpu_updates) = (vec![], vec![]);
         for (r, t) in self.traces[p][m].iter().enumerate() {
             match t {
                 Some(Ok(t)) => {
@@ -752,6 +814,10 @@ impl Suite {
                     bigs.push(t.inference_regret(self.f_star[p][r]));
                     times.extend(t.select_s.iter().copied());
                     updates.extend(t.update_s.iter().copied());
+                    // Only entries aligned with a wall time count (a malformed longer vector
+                    // cannot make a row look complete).
+                    cpu_times.extend(t.select_cpu_s.iter().take(t.select_s.len()).flatten());
+                    cpu_updates.extend(t.update_cpu_s.iter().take(t.update_s.len()).flatten());
                 }
                 Some(Err(e)) => s.failures.push(e.clone()),
                 None => {}
@@ -766,6 +832,10 @@ impl Suite {
         s.big_r_final = mean_sd(&last(&bigs));
         s.select = mean_sd(&times);
         s.update = mean_sd(&updates);
+        s.select_cpu = mean_sd(&cpu_times);
+        s.update_cpu = mean_sd(&cpu_updates);
+        s.n_select = times.len();
+        s.n_select_cpu = cpu_times.len();
         Some(s)
     }
 

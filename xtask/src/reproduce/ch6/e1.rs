@@ -136,51 +136,7 @@ pub fn run_with(args: &ReproduceArgs, s: Settings) -> anyhow::Result<Vec<ClaimRo
     let suite = &run.suite;
 
     // Table 6.1 (timing) and the final regrets.
-    let header: Vec<String> = [
-        "method",
-        "ours s/selection",
-        "thesis s/selection",
-        "ours s/tell (not timed)",
-        "ours r_T",
-        "ours R_T",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
-    let mut rows = Vec::new();
-    let mut time_of = std::collections::HashMap::new();
-    for (m, ms) in suite.methods.iter().enumerate() {
-        let thesis = THESIS_TIME
-            .iter()
-            .find(|(l, _, _)| *l == ms.label())
-            .map(|(_, a, b)| format!("{a:.2}±{b:.2}"))
-            .unwrap_or_else(|| "–".into());
-        let cells = match suite.stats(0, m) {
-            None => [
-                "not run".to_string(),
-                "not run".into(),
-                "not run".into(),
-                "not run".into(),
-            ],
-            Some(s) if s.n == 0 => [
-                "failed".to_string(),
-                "failed".into(),
-                "failed".into(),
-                "failed".into(),
-            ],
-            Some(s) => {
-                time_of.insert(ms.label().to_string(), s.select.0);
-                [
-                    format!("{:.4}±{:.4}", s.select.0, s.select.1),
-                    format!("{:.4}±{:.4}", s.update.0, s.update.1),
-                    pm(s.r_final.0, s.r_final.1),
-                    pm(s.big_r_final.0, s.big_r_final.1),
-                ]
-            }
-        };
-        let [sel, upd, r, big_r] = cells;
-        rows.push(vec![ms.label().into(), sel, thesis, upd, r, big_r]);
-    }
+    let (header, rows) = table_6_1(suite);
     plot_panels(
         &run.dir.join("fig6-2-k-sensitivity.png"),
         &suite.panels(Some(&[
@@ -196,7 +152,7 @@ pub fn run_with(args: &ReproduceArgs, s: Settings) -> anyhow::Result<Vec<ClaimRo
         ])),
         2,
     )?;
-    let claims = claims(suite, &time_of);
+    let claims = claims(suite);
     let setting = format!(
         "{repeats} GP draws (3-D, s² = 5, ℓ = 0.0625, {n_features} random features, exact maximum \
          on a {grid}³ grid + L-BFGS), observation noise N(0, 0.01²), H-fixed (true \
@@ -208,11 +164,16 @@ pub fn run_with(args: &ReproduceArgs, s: Settings) -> anyhow::Result<Vec<ClaimRo
          posterior refit (`chol2invchol`), and keeps the mean optimisation for x̃ apart \
          (`extra_time`). Our *s/selection* is one `BoOptimizer::ask`: the GP posterior on the \
          data so far (Cholesky of every hyperparameter sample), the `y*`/`x*`/`m̂` sampling and \
-         the acquisition optimisation, i.e. the same work for every method. The *s/tell* column \
-         is what `tell` costs after the evaluation (hyperparameter refresh when due, none in \
-         E1; the recommendation x̃_t = argmax μ_t): shown, not part of the selection time. Runs \
-         are parallel over (repeat, method) on the rayon pool of a shared 2-core machine, so \
-         absolute times include contention; compare ratios.",
+         the acquisition optimisation, i.e. the same work for every method. The *s/tell* columns \
+         are what `tell` costs after the evaluation (hyperparameter refresh when due, none in \
+         E1; the recommendation x̃_t = argmax μ_t): shown, not part of the selection time. Jobs \
+         run side by side, one per worker thread, each on a one-thread rayon pool of its own, \
+         so a selection's nested loops never run another job's work. *CPU* is the thread CPU \
+         time of the selection: its own work only, whatever else loads the machine. *Wall* \
+         also holds the waits for the cores (other processes, the other workers) and so grows \
+         with the machine's load. The ratio claims use CPU times where every selection of \
+         both rows has one (the *CPU-timed* column counts them; jobs resumed or loaded from \
+         records of older builds lack them), else wall times of both rows, as the claim says.",
         budget.iterations, budget.candidates,
     );
     run.write(
@@ -231,7 +192,7 @@ pub fn run_with(args: &ReproduceArgs, s: Settings) -> anyhow::Result<Vec<ClaimRo
     Ok(claims)
 }
 
-fn claims(suite: &Suite, time_of: &std::collections::HashMap<String, f64>) -> Vec<ClaimRow> {
+fn claims(suite: &Suite) -> Vec<ClaimRow> {
     let mut out = Vec::new();
     let all: Vec<String> = methods().iter().map(|m| m.label().to_string()).collect();
     let all: Vec<&str> = all.iter().map(String::as_str).collect();
@@ -351,8 +312,7 @@ fn claims(suite: &Suite, time_of: &std::collections::HashMap<String, f64>) -> Ve
             pass: p100 < p10 && p10 < p1,
         },
     ));
-    let t = |l: &str| time_of.get(l).copied().unwrap_or(f64::NAN);
-    let ratio = |a: &str, b: &str| t(a) / t(b);
+    let ratio = |a: &str, b: &str| selection_ratio(suite, a, b).value;
     for (claim, a, b, rule, pass) in [
         (
             "Table 6.1: MES-G(100)/EI",
@@ -410,11 +370,298 @@ fn claims(suite: &Suite, time_of: &std::collections::HashMap<String, f64>) -> Ve
             Claim {
                 claim: claim.into(),
                 reference: format!("thesis {:.2}", th(a) / th(b)),
-                ours: format!("{:.2} ({:.4} s / {:.4} s)", ratio(a, b), t(a), t(b)),
+                ours: selection_ratio(suite, a, b).text(),
                 rule: rule.into(),
                 pass,
             },
         ));
     }
     out
+}
+
+/// The clock of a Table 6.1 time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Clock {
+    /// Thread CPU seconds (every selection of both rows has one).
+    Cpu,
+    /// Wall seconds (the fallback).
+    Wall,
+}
+
+/// A ratio of mean seconds per selection of two rows (§6.4, Table 6.1) with the clock used.
+#[derive(Debug, Clone)]
+struct SelectionRatio {
+    /// `a / b`.
+    value: f64,
+    /// Mean seconds per selection of `a` and `b` on [`SelectionRatio::clock`].
+    seconds: (f64, f64),
+    clock: Clock,
+    /// Why wall time, naming the rows whose CPU times are incomplete (empty for CPU).
+    why_wall: String,
+}
+
+impl SelectionRatio {
+    /// The claim's *ours* cell: `CPU 2.04 (0.0040 s / 0.0020 s)`, or the wall ratio with the
+    /// reason for the fallback.
+    fn text(&self) -> String {
+        let (a, b) = self.seconds;
+        let clock = match self.clock {
+            Clock::Cpu => "CPU",
+            Clock::Wall => "wall",
+        };
+        let mut t = format!("{clock} {:.2} ({a:.4} s / {b:.4} s)", self.value);
+        if self.clock == Clock::Wall {
+            t.push_str(&format!(
+                "; wall time, not CPU: {} (CPU-timed selections / all)",
+                self.why_wall
+            ));
+        }
+        t
+    }
+}
+
+/// The ratio of the mean per-selection times of rows `a` and `b`: thread CPU times when every
+/// selection of both rows has one ([`CellStats::cpu_complete`]), else the wall times of both
+/// (never one clock over the other). NaN when a row did not run.
+fn selection_ratio(suite: &Suite, a: &str, b: &str) -> SelectionRatio {
+    let stats = |l: &str| {
+        suite
+            .method(l)
+            .and_then(|m| suite.stats(0, m))
+            .filter(|s| s.n > 0)
+    };
+    let (sa, sb) = (stats(a), stats(b));
+    let complete = |s: &Option<CellStats>| s.as_ref().is_some_and(CellStats::cpu_complete);
+    let clock = if complete(&sa) && complete(&sb) {
+        Clock::Cpu
+    } else {
+        Clock::Wall
+    };
+    let mean = |s: &Option<CellStats>| {
+        s.as_ref().map_or(f64::NAN, |s| match clock {
+            Clock::Cpu => s.select_cpu.0,
+            Clock::Wall => s.select.0,
+        })
+    };
+    let why_wall = [(a, &sa), (b, &sb)]
+        .iter()
+        .filter(|(_, s)| !complete(s))
+        .map(|(l, s)| match s {
+            Some(s) => format!("{l} {}/{}", s.n_select_cpu, s.n_select),
+            None => format!("{l} did not run"),
+        })
+        .collect::<Vec<_>>()
+        .join(", ");
+    let seconds = (mean(&sa), mean(&sb));
+    SelectionRatio {
+        value: seconds.0 / seconds.1,
+        seconds,
+        clock,
+        why_wall,
+    }
+}
+
+/// Table 6.1 (seconds per selection: thread CPU, wall, the thesis's, and how many selections
+/// carry a CPU time; seconds per tell, CPU and wall) beside the final regrets, one row per
+/// method of `suite` ("not run" / "failed" where it has no run).
+fn table_6_1(suite: &Suite) -> (Vec<String>, Vec<Vec<String>>) {
+    let header: Vec<String> = [
+        "method",
+        "ours CPU s/selection",
+        "ours wall s/selection",
+        "thesis s/selection",
+        "CPU-timed selections",
+        "ours CPU s/tell (not timed)",
+        "ours wall s/tell (not timed)",
+        "ours r_T",
+        "ours R_T",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let time = |(m, sd): (f64, f64)| {
+        if m.is_finite() {
+            format!("{m:.4}±{sd:.4}")
+        } else {
+            "–".to_string()
+        }
+    };
+    let mut rows = Vec::new();
+    for (m, ms) in suite.methods.iter().enumerate() {
+        let thesis = THESIS_TIME
+            .iter()
+            .find(|(l, _, _)| *l == ms.label())
+            .map(|(_, a, b)| format!("{a:.2}±{b:.2}"))
+            .unwrap_or_else(|| "–".into());
+        let cells: [String; 7] = match suite.stats(0, m) {
+            None => std::array::from_fn(|_| "not run".to_string()),
+            Some(s) if s.n == 0 => std::array::from_fn(|_| "failed".to_string()),
+            Some(s) => {
+                let mut cpu = time(s.select_cpu);
+                if !s.cpu_complete() && s.n_select_cpu > 0 {
+                    cpu.push_str(" (partial)");
+                }
+                [
+                    cpu,
+                    time(s.select),
+                    format!("{}/{}", s.n_select_cpu, s.n_select),
+                    time(s.update_cpu),
+                    time(s.update),
+                    pm(s.r_final.0, s.r_final.1),
+                    pm(s.big_r_final.0, s.big_r_final.1),
+                ]
+            }
+        };
+        let [cpu, wall, n_cpu, upd_cpu, upd, r, big_r] = cells;
+        rows.push(vec![
+            ms.label().into(),
+            cpu,
+            wall,
+            thesis,
+            n_cpu,
+            upd_cpu,
+            upd,
+            r,
+            big_r,
+        ]);
+    }
+    (header, rows)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::jobs::JobCounts;
+    use super::*;
+
+    /// A 3-iteration trace with every selection taking `wall` s and the CPU times `cpu`.
+    fn trace(wall: f64, cpu: [Option<f64>; 3]) -> Trace {
+        Trace {
+            best_init: 0.0,
+            f_x: vec![0.0; 3],
+            f_rec: vec![Some(0.0); 3],
+            select_s: vec![wall; 3],
+            update_s: vec![0.5 * wall; 3],
+            select_cpu_s: cpu.to_vec(),
+            update_cpu_s: cpu.iter().map(|c| c.map(|c| 0.5 * c)).collect(),
+        }
+    }
+
+    /// E1 with EI, MES-G 100 and MES-G 1 run (two repeats each, given traces), the other
+    /// rows left out.
+    fn suite(rows: &[(&str, [Trace; 2])]) -> Suite {
+        let keep: Vec<String> = rows.iter().map(|r| r.0.to_string()).collect();
+        let methods = runner::apply_filter(methods(), Some(&keep));
+        let traces = methods
+            .iter()
+            .map(|m| match rows.iter().find(|r| r.0 == m.label()) {
+                Some((_, t)) => t.iter().map(|t| Some(Ok(t.clone()))).collect(),
+                None => vec![None, None],
+            })
+            .collect();
+        Suite {
+            problems: vec!["GP 3-D".into()],
+            methods,
+            traces: vec![traces],
+            f_star: vec![vec![1.0, 1.0]],
+            jobs: JobCounts::default(),
+            builds: Vec::new(),
+        }
+    }
+
+    /// The *ours* cell and verdict of the claim named `name`.
+    fn claim<'a>(rows: &'a [ClaimRow], name: &str) -> &'a Claim {
+        &rows
+            .iter()
+            .find(|(c, _)| c.claim == name)
+            .unwrap_or_else(|| panic!("no claim {name}"))
+            .0
+    }
+
+    /// A row whose selections all carry CPU times enters a ratio by its CPU mean; a row with
+    /// one selection lacking it (an iteration of an older build) makes the ratio fall back to
+    /// the wall times of both rows, and the claim and the table say so, with the counts.
+    /// The expected ratios are the hand quotients of the traces' (exact binary) times.
+    #[test]
+    fn ratios_use_cpu_times_only_where_every_selection_has_one() {
+        let c = |v: f64| [Some(v); 3];
+        let s = suite(&[
+            ("EI", [trace(0.125, c(0.0625)), trace(0.125, c(0.0625))]),
+            ("MES-G 100", [trace(0.5, c(0.125)), trace(0.5, c(0.125))]),
+            (
+                "MES-G 1",
+                [
+                    trace(0.25, [None, Some(0.125), Some(0.125)]),
+                    trace(0.25, c(0.125)),
+                ],
+            ),
+        ]);
+        let rows = claims(&s);
+        // CPU 0.125 / 0.0625 = 2 ≤ 2.5 passes; the wall ratio 0.5 / 0.125 = 4 would fail.
+        let g_ei = claim(&rows, "Table 6.1: MES-G(100)/EI");
+        assert!(
+            g_ei.ours.starts_with("CPU 2.00 (0.1250 s / 0.0625 s)"),
+            "{}",
+            g_ei.ours
+        );
+        assert!(!g_ei.ours.contains("wall"), "{}", g_ei.ours);
+        assert!(g_ei.pass);
+        // MES-G 1 has 5 of 6 CPU times: wall 0.5 / 0.25 = 2 > 1.5 fails, and says why.
+        let g_g = claim(&rows, "Table 6.1: MES-G(100)/MES-G(1)");
+        assert!(
+            g_g.ours.starts_with("wall 2.00 (0.5000 s / 0.2500 s)"),
+            "{}",
+            g_g.ours
+        );
+        assert!(
+            g_g.ours.contains("wall time, not CPU: MES-G 1 5/6"),
+            "{}",
+            g_g.ours
+        );
+        assert!(!g_g.ours.contains("MES-G 100 "), "{}", g_g.ours);
+        assert!(!g_g.pass);
+        let (header, table) = table_6_1(&s);
+        let col = |name: &str| header.iter().position(|h| h == name).expect(name);
+        let row = |l: &str| table.iter().find(|r| r[0] == l).expect(l);
+        let (cpu, wall, n) = (
+            col("ours CPU s/selection"),
+            col("ours wall s/selection"),
+            col("CPU-timed selections"),
+        );
+        assert_eq!(row("EI")[cpu], "0.0625±0.0000");
+        assert_eq!(row("EI")[wall], "0.1250±0.0000");
+        assert_eq!(row("EI")[n], "6/6");
+        assert_eq!(row("MES-G 1")[n], "5/6");
+        assert!(
+            row("MES-G 1")[cpu].ends_with("(partial)"),
+            "{:?}",
+            row("MES-G 1")
+        );
+        assert_eq!(row("UCB")[cpu], "not run");
+    }
+
+    /// Loaded records of a build before CPU times (no CPU entries at all) fall back to wall
+    /// time, counted as 0 of all selections, and the CPU cell shows no number.
+    #[test]
+    fn rows_without_any_cpu_time_fall_back_to_wall() {
+        let old = |w: f64| {
+            let mut t = trace(w, [None; 3]);
+            t.select_cpu_s.clear();
+            t.update_cpu_s.clear();
+            t
+        };
+        let s = suite(&[
+            ("EI", [old(0.125), old(0.125)]),
+            ("MES-G 100", [old(0.25), old(0.25)]),
+        ]);
+        let rows = claims(&s);
+        let g_ei = claim(&rows, "Table 6.1: MES-G(100)/EI");
+        assert!(g_ei.ours.starts_with("wall 2.00"), "{}", g_ei.ours);
+        assert!(g_ei.ours.contains("MES-G 100 0/6, EI 0/6"), "{}", g_ei.ours);
+        let (header, table) = table_6_1(&s);
+        let cpu = header
+            .iter()
+            .position(|h| h == "ours CPU s/selection")
+            .unwrap();
+        assert_eq!(table.iter().find(|r| r[0] == "EI").unwrap()[cpu], "–");
+    }
 }

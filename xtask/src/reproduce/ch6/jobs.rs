@@ -59,7 +59,23 @@ pub struct Fingerprint {
     pub init: Vec<Vec<f64>>,
     /// The job's full configuration (method, kernel, regime, seed, optimisers, …).
     pub config: BoConfig,
+    /// The code's [`RESULTS_REVISION`] when the job ran. Absent in files written before it
+    /// existed, which read as 0 (today's code), so they still match.
+    #[serde(default)]
+    pub results_revision: u32,
 }
+
+/// The revision of the code that computes a job's results, kept in every job's
+/// [`Fingerprint`]: the settings alone do not tell a job run by older code from one run by
+/// today's, so a finished job would otherwise be reused silently after a change to its
+/// method. **Bump it** in the commit that changes what any ch. 6 job computes, i.e. the
+/// `x`, `y`, regret or recommendation sequence of some job for the same settings: an
+/// acquisition or its sampling, the GP posterior or hyperparameter code, an inner optimiser,
+/// an objective, the runner's seeds or noise streams. Do not bump it for changes that only
+/// move the measured times, the reports or the file layout. Every job file of another
+/// revision is then refused with an error naming it and both revisions. 0: the code of the
+/// records written before the field existed.
+pub const RESULTS_REVISION: u32 = 0;
 
 /// The run file of a job (`<slug>.run.json`).
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -189,6 +205,7 @@ const FIELD_ORDER: &[&str] = &[
     "f_star",
     "init",
     "config",
+    "results_revision",
 ];
 
 /// The paths (`a.b`, `a.c[2].d`) where `found` differs from `expected`, at most `cap` of them:
@@ -321,7 +338,24 @@ impl JobStore {
             )
         })?;
         let expected = serde_json::to_value(fp)?;
-        let found = raw.get("fingerprint").cloned().unwrap_or(Value::Null);
+        let mut found = raw.get("fingerprint").cloned().unwrap_or(Value::Null);
+        // A file from before the revision field reads as revision 0 (as `serde(default)`
+        // loads it).
+        if let Value::Object(o) = &mut found {
+            o.entry("results_revision").or_insert(Value::from(0u32));
+        }
+        let file_revision = found.get("results_revision").and_then(Value::as_u64);
+        if found.is_object() && file_revision != Some(u64::from(fp.results_revision)) {
+            anyhow::bail!(
+                "{} was computed by code of results revision {} but this build is at revision \
+                 {} (RESULTS_REVISION: a method's code changed since, so its results may \
+                 differ). Delete that file (and its .optimizer.json) to rerun the job with this \
+                 code, or use another --out",
+                files.run.display(),
+                short(found.get("results_revision")),
+                fp.results_revision,
+            );
+        }
         let mut fields = Vec::new();
         diff_paths(&expected, &found, "", &mut fields, 6);
         if !fields.is_empty() {
@@ -464,6 +498,134 @@ mod tests {
         let mut none = Vec::new();
         diff_paths(&a, &a, "", &mut none, 10);
         assert!(none.is_empty());
+    }
+
+    /// A job store in a fresh temporary folder, with one job's fingerprint and files.
+    fn store_with_job(name: &str) -> (JobStore, Fingerprint, JobFiles) {
+        let dir = std::env::temp_dir().join(format!("sp-ch6j-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let store = JobStore {
+            exp_dir: dir,
+            experiment: "e1".into(),
+            master_seed: 3,
+            profile: "smoke".into(),
+            latent_variance: false,
+            build: "test".into(),
+            stop_after: None,
+        };
+        let fp = Fingerprint {
+            experiment: "e1".into(),
+            master_seed: 3,
+            profile: "smoke".into(),
+            problem: "GP 3-D".into(),
+            method: "EI".into(),
+            repeat: 0,
+            iterations: 2,
+            candidates: 40,
+            rec_every: 1,
+            latent_variance: false,
+            noise_free: false,
+            noise_seed: 9,
+            f_star: Some(1.5),
+            init: vec![vec![0.25, 0.5, 0.75]],
+            config: BoConfig::new(Method::Ei, 3),
+            results_revision: RESULTS_REVISION,
+        };
+        let files = store.files("GP 3-D", "EI", 0);
+        std::fs::create_dir_all(store.dir()).expect("job folder");
+        (store, fp, files)
+    }
+
+    /// A complete record of `fp` with two iterations, as JSON.
+    fn record_json(fp: &Fingerprint) -> Value {
+        let mut rec = JobRecord::fresh(fp.clone());
+        rec.complete = true;
+        rec.n_obs = 3;
+        rec.trace = Trace {
+            best_init: 0.5,
+            f_x: vec![0.75, 1.0],
+            f_rec: vec![Some(0.75), Some(1.0)],
+            select_s: vec![0.25, 0.5],
+            update_s: vec![0.125, 0.0625],
+            select_cpu_s: vec![Some(0.2), Some(0.4)],
+            update_cpu_s: vec![Some(0.1), Some(0.05)],
+        };
+        serde_json::to_value(&rec).expect("record")
+    }
+
+    /// A record written before `results_revision` and the CPU times existed (those fields
+    /// removed from the JSON) still matches today's fingerprint and loads with no CPU times;
+    /// one written with them round-trips them.
+    #[test]
+    fn records_without_revision_or_cpu_times_still_load() {
+        let (store, fp, files) = store_with_job("old");
+        let new = record_json(&fp);
+        std::fs::write(&files.run, new.to_string()).unwrap();
+        let rec = store.load(&files, &fp).expect("loads").expect("exists");
+        assert_eq!(rec.trace.select_cpu_s, [Some(0.2), Some(0.4)]);
+        assert_eq!(rec.trace.update_cpu_s, [Some(0.1), Some(0.05)]);
+        let mut old = new.clone();
+        old["fingerprint"]
+            .as_object_mut()
+            .unwrap()
+            .remove("results_revision")
+            .expect("field written");
+        for f in ["select_cpu_s", "update_cpu_s"] {
+            old["trace"].as_object_mut().unwrap().remove(f).expect(f);
+        }
+        std::fs::write(&files.run, old.to_string()).unwrap();
+        let rec = store.load(&files, &fp).expect("loads").expect("exists");
+        assert_eq!(rec.fingerprint, fp);
+        assert_eq!(rec.trace.select_s, [0.25, 0.5]);
+        assert!(rec.trace.select_cpu_s.is_empty() && rec.trace.update_cpu_s.is_empty());
+        std::fs::remove_dir_all(&store.exp_dir).ok();
+    }
+
+    /// A job file of another results revision is refused with an error naming the file and
+    /// both revisions, whether the file says its revision (1 here, 0 in this build) or is an
+    /// older file without the field, read as 0, met by a bumped build (1); the file is left
+    /// as it was.
+    #[test]
+    fn another_results_revision_is_refused_naming_file_and_revisions() {
+        let (store, fp, files) = store_with_job("revision");
+        let bumped = RESULTS_REVISION + 1;
+        let mut v = record_json(&fp);
+        v["fingerprint"]["results_revision"] = bumped.into();
+        std::fs::write(&files.run, v.to_string()).unwrap();
+        let e = store.load(&files, &fp).unwrap_err().to_string();
+        let name = files.run.display().to_string();
+        assert!(e.contains(&name), "{e}");
+        assert!(
+            e.contains(&format!("results revision {bumped} "))
+                && e.contains(&format!("at revision {RESULTS_REVISION} ")),
+            "{e}"
+        );
+        assert_eq!(
+            std::fs::read_to_string(&files.run).unwrap(),
+            v.to_string(),
+            "file untouched"
+        );
+        // An old file (no field) met by a build whose revision was bumped.
+        let mut old = record_json(&fp);
+        old["fingerprint"]
+            .as_object_mut()
+            .unwrap()
+            .remove("results_revision");
+        std::fs::write(&files.run, old.to_string()).unwrap();
+        let later = Fingerprint {
+            results_revision: bumped,
+            ..fp.clone()
+        };
+        let e = store.load(&files, &later).unwrap_err().to_string();
+        assert!(e.contains(&name), "{e}");
+        assert!(
+            e.contains(&format!("results revision {RESULTS_REVISION} "))
+                && e.contains(&format!("at revision {bumped} ")),
+            "{e}"
+        );
+        // The same file matches the build of its own revision.
+        assert!(store.load(&files, &fp).expect("matches").is_some());
+        std::fs::remove_dir_all(&store.exp_dir).ok();
     }
 
     #[test]

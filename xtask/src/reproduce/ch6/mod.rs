@@ -15,7 +15,9 @@
 //! budgets and pass criteria; every BO job checkpoints after each iteration under
 //! `<out>/ch6/<exp>/jobs/` (`jobs`), so a rerun resumes and loads finished jobs; the job
 //! folder is locked by one process at a time (`lock`) and keeps the set-up a later process
-//! loads instead of recomputing (`setup`: E2's H-once fits). PES and ES
+//! loads instead of recomputing (`setup`: E2's H-once fits). Each worker runs its jobs on a
+//! one-thread rayon pool of its own (`workers`), so every selection is timed by wall and by
+//! thread CPU clock with nothing but its own work on that thread. PES and ES
 //! (§2.7) run when xtask is built with its feature `entropy-baselines` (default-on); without
 //! it their rows say "not run".
 
@@ -233,6 +235,16 @@ mod tests {
             let v: serde_json::Value = serde_json::from_str(line).expect("JSON line");
             assert!(v["select_s"].as_f64().is_some_and(|t| t > 0.0), "{line}");
             assert!(v["update_s"].as_f64().is_some_and(|t| t >= 0.0), "{line}");
+            if cfg!(target_os = "linux") {
+                assert!(
+                    v["select_cpu_s"].as_f64().is_some_and(|t| t > 0.0),
+                    "{line}"
+                );
+                assert!(
+                    v["update_cpu_s"].as_f64().is_some_and(|t| t >= 0.0),
+                    "{line}"
+                );
+            }
             methods.insert(v["method"].as_str().expect("method").to_string());
         }
         if cfg!(feature = "entropy-baselines") {

@@ -472,7 +472,9 @@ mod tests {
             .map(|l| {
                 let mut v: serde_json::Value = serde_json::from_str(l).expect("JSON line");
                 let o = v.as_object_mut().expect("object line");
-                assert!(o.remove("select_s").is_some() && o.remove("update_s").is_some());
+                for k in ["select_s", "update_s", "select_cpu_s", "update_cpu_s"] {
+                    assert!(o.remove(k).is_some(), "{k} missing");
+                }
                 v
             })
             .collect()
@@ -630,6 +632,113 @@ mod tests {
         std::fs::remove_dir_all(&b).ok();
     }
 
+    /// Every selection and tell of the tiny suite, on one worker and on two, has a thread CPU
+    /// time (on Linux): positive for a selection, not negative for a tell, and never above the
+    /// wall time around it beyond the two clocks' rounding and rate difference (each job runs
+    /// on one thread of its own, so its CPU time cannot exceed the elapsed time); the log
+    /// lines carry the same values. Where the clock is missing every entry is `None`.
+    #[test]
+    fn cpu_times_are_recorded_and_bounded_by_wall_time() {
+        for threads in [1, 2] {
+            let dir = tmp(&format!("cpu-{threads}"));
+            let (suite, _) = tiny_suite(&dir, None, threads).expect("suite");
+            let within = |cpu: f64, wall: f64| cpu <= wall * (1.0 + 1e-3) + 1e-6;
+            let mut n = 0;
+            for t in suite.traces.iter().flatten().flatten().flatten() {
+                let t = t.as_ref().expect("ran");
+                assert_eq!(t.select_cpu_s.len(), t.select_s.len());
+                assert_eq!(t.update_cpu_s.len(), t.update_s.len());
+                for (i, (&wall, cpu)) in t.select_s.iter().zip(&t.select_cpu_s).enumerate() {
+                    if cfg!(target_os = "linux") {
+                        let cpu = cpu.unwrap_or_else(|| panic!("selection {i}: no CPU time"));
+                        assert!(cpu > 0.0 && within(cpu, wall), "{cpu} s CPU, {wall} s wall");
+                        n += 1;
+                    } else {
+                        assert_eq!(*cpu, None);
+                    }
+                }
+                for (&wall, cpu) in t.update_s.iter().zip(&t.update_cpu_s) {
+                    if let Some(cpu) = *cpu {
+                        assert!(
+                            cpu >= 0.0 && within(cpu, wall),
+                            "{cpu} s CPU, {wall} s wall"
+                        );
+                    }
+                }
+            }
+            if cfg!(target_os = "linux") {
+                assert_eq!(n, 3 * 5);
+                let logged: Vec<f64> = std::fs::read_to_string(dir.join("runs.jsonl"))
+                    .expect("log")
+                    .lines()
+                    .map(|l| {
+                        let v: serde_json::Value = serde_json::from_str(l).expect("line");
+                        v["select_cpu_s"].as_f64().expect("CPU time logged")
+                    })
+                    .collect();
+                let mut want: Vec<f64> = suite
+                    .traces
+                    .iter()
+                    .flatten()
+                    .flatten()
+                    .flatten()
+                    .flat_map(|t| t.as_ref().unwrap().select_cpu_s.iter().flatten().copied())
+                    .collect();
+                let mut got = logged;
+                want.sort_by(f64::total_cmp);
+                got.sort_by(f64::total_cmp);
+                assert_eq!(got, want);
+            }
+            std::fs::remove_dir_all(&dir).ok();
+        }
+    }
+
+    /// A job resumed from a record without CPU times (an older build's: the fields removed
+    /// from its file) gets `None` for the iterations that record holds and CPU times for the
+    /// ones this process runs, aligned with the wall times, and the same results as an
+    /// uninterrupted run.
+    #[test]
+    fn a_job_resumed_from_an_old_record_has_cpu_times_for_new_iterations_only() {
+        let (a, b) = (tmp("oldcpu-a"), tmp("oldcpu-b"));
+        let (whole, _) = tiny_suite(&a, None, 1).expect("uninterrupted");
+        let (_, store) = tiny_suite(&b, Some(2), 1).expect("interrupted");
+        for m in ["UCB", "EI", "MES-G 1"] {
+            let f = store.files("GP 2-D", m, 0).run;
+            let mut v: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(&f).unwrap()).unwrap();
+            for k in ["select_cpu_s", "update_cpu_s"] {
+                v["trace"].as_object_mut().unwrap().remove(k).expect(k);
+            }
+            v["fingerprint"]
+                .as_object_mut()
+                .unwrap()
+                .remove("results_revision")
+                .expect("revision");
+            std::fs::write(&f, v.to_string()).unwrap();
+        }
+        let (resumed, _) = tiny_suite(&b, None, 1).expect("resumed");
+        assert_eq!(resumed.jobs.resumed, 3);
+        assert_eq!(untimed(&resumed), untimed(&whole));
+        for t in resumed.traces.iter().flatten().flatten().flatten() {
+            let t = t.as_ref().expect("ran");
+            assert_eq!(t.select_cpu_s.len(), 5);
+            assert_eq!(t.update_cpu_s.len(), 5);
+            assert!(t.select_cpu_s[..2].iter().all(Option::is_none));
+            assert!(t.update_cpu_s[..2].iter().all(Option::is_none));
+            if cfg!(target_os = "linux") {
+                assert!(t.select_cpu_s[2..].iter().all(Option::is_some));
+            }
+        }
+        let s = resumed.stats(0, 0).expect("UCB ran");
+        assert_eq!(
+            (s.n_select, s.n_select_cpu),
+            (5, if cfg!(target_os = "linux") { 3 } else { 0 })
+        );
+        assert!(!s.cpu_complete());
+        std::fs::remove_dir_all(&a).ok();
+        std::fs::remove_dir_all(&b).ok();
+    }
+
     fn tiny_args(out: &std::path::Path, seed: u64, methods: &str) -> ReproduceArgs {
         ReproduceArgs {
             methods: Some(methods.into()),
@@ -662,7 +771,8 @@ mod tests {
         (n[0], n[1], n[2])
     }
 
-    /// `summary.csv` less its measured time columns (E1: s/selection, s/tell).
+    /// `summary.csv` less its measured time columns (E1: CPU and wall s/selection and
+    /// s/tell; the count of CPU-timed selections stays).
     fn untimed_summary(dir: &std::path::Path) -> Vec<Vec<String>> {
         std::fs::read_to_string(dir.join("summary.csv"))
             .expect("summary.csv")
@@ -670,7 +780,7 @@ mod tests {
             .map(|l| {
                 l.split(',')
                     .enumerate()
-                    .filter(|(i, _)| *i != 1 && *i != 3)
+                    .filter(|(i, _)| ![1, 2, 5, 6].contains(i))
                     .map(|(_, c)| c.to_string())
                     .collect()
             })

@@ -29,8 +29,6 @@ use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Mutex;
 use std::time::Instant;
 
 /// One job of an experiment: its file name (without `.json`) and its key.
@@ -333,47 +331,26 @@ fn normalise(v: &Value) -> anyhow::Result<Value> {
 }
 
 /// Runs `f(i)` for every `i` of `items`, in that order of starting, on
-/// `rayon::current_num_threads()` plain threads that each install a one-thread rayon pool (so
-/// a job's nested parallel loops stay on its thread and its thread CPU clock is its cost).
-/// Results come back in `items` order.
+/// `rayon::current_num_threads()` workers that each run their jobs in a one-thread rayon pool
+/// of their own ([`crate::reproduce::workers`]), so a job's nested parallel loops stay on its
+/// thread and its thread CPU clock is its cost. Results come back in `items` order.
 fn run_on_own_threads<R: Send>(
     items: &[usize],
     f: impl Fn(usize) -> anyhow::Result<R> + Sync,
 ) -> Vec<anyhow::Result<R>> {
-    let workers = rayon::current_num_threads().clamp(1, items.len().max(1));
-    let next = AtomicUsize::new(0);
-    let slots: Mutex<Vec<Option<anyhow::Result<R>>>> =
-        Mutex::new((0..items.len()).map(|_| None).collect());
-    std::thread::scope(|s| {
-        for _ in 0..workers {
-            s.spawn(|| {
-                let pool = match rayon::ThreadPoolBuilder::new().num_threads(1).build() {
-                    Ok(p) => Some(p),
-                    Err(e) => {
-                        eprintln!("ch8 jobs: no one-thread pool ({e}); running on this thread");
-                        None
-                    }
-                };
-                loop {
-                    let k = next.fetch_add(1, Ordering::SeqCst);
-                    if k >= items.len() {
-                        break;
-                    }
-                    let r = match &pool {
-                        Some(p) => p.install(|| f(items[k])),
-                        None => f(items[k]),
-                    };
-                    slots.lock().expect("job slots")[k] = Some(r);
-                }
-            });
-        }
-    });
-    slots
-        .into_inner()
-        .expect("job slots")
-        .into_iter()
-        .map(|r| r.unwrap_or_else(|| Err(anyhow::anyhow!("a job worker stopped"))))
-        .collect()
+    // The workers start jobs in decreasing cost: rank the items so that `items[0]` goes first.
+    let costs: Vec<f64> = (0..items.len()).map(|k| (items.len() - k) as f64).collect();
+    match crate::reproduce::workers::largest_first_isolated(
+        &costs,
+        rayon::current_num_threads(),
+        |k| f(items[k]),
+    ) {
+        Ok(results) => results,
+        Err(e) => items
+            .iter()
+            .map(|_| Err(anyhow::anyhow!("{e:#}")))
+            .collect(),
+    }
 }
 
 /// A file-name-safe stem: ASCII letters, digits, `-`, `.` kept, every other character `_`.
@@ -582,6 +559,7 @@ pub fn finish_gated(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::sync::atomic::{AtomicUsize, Ordering};
 
     #[derive(Debug, PartialEq, Serialize, Deserialize)]
     struct R {
