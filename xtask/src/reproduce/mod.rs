@@ -10,6 +10,7 @@ pub mod ch2;
 pub mod ch6;
 pub mod ch8;
 pub mod doc;
+pub mod keys;
 pub mod lock;
 pub mod table;
 pub mod workers;

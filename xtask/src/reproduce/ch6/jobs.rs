@@ -208,96 +208,12 @@ const FIELD_ORDER: &[&str] = &[
     "results_revision",
 ];
 
-/// The paths (`a.b`, `a.c[2].d`) where `found` differs from `expected`, at most `cap` of them:
-/// top-level fields in [`FIELD_ORDER`], nested ones by name; an array of numbers is named as a
-/// whole.
-pub(super) fn diff_paths(
-    expected: &Value,
-    found: &Value,
-    path: &str,
-    out: &mut Vec<String>,
-    cap: usize,
-) {
-    if out.len() >= cap || expected == found {
-        return;
-    }
-    let at = |k: &str| {
-        if path.is_empty() {
-            k.to_string()
-        } else {
-            format!("{path}.{k}")
-        }
-    };
-    match (expected, found) {
-        (Value::Object(a), Value::Object(b)) => {
-            let mut keys: Vec<&String> = Vec::new();
-            if path.is_empty() {
-                keys.extend(FIELD_ORDER.iter().filter_map(|f| a.keys().find(|k| k == f)));
-            }
-            keys.extend(a.keys().filter(|k| !keys.contains(k)).collect::<Vec<_>>());
-            for k in keys {
-                match b.get(k) {
-                    Some(w) => diff_paths(&a[k], w, &at(k), out, cap),
-                    None if out.len() < cap => out.push(at(k)),
-                    None => {}
-                }
-            }
-            for k in b.keys().filter(|k| !a.contains_key(*k)) {
-                if out.len() < cap {
-                    out.push(at(k));
-                }
-            }
-        }
-        (Value::Array(a), Value::Array(b))
-            if a.len() == b.len() && a.iter().any(|v| v.is_object()) =>
-        {
-            for (i, (v, w)) in a.iter().zip(b).enumerate() {
-                diff_paths(v, w, &format!("{path}[{i}]"), out, cap);
-            }
-        }
-        _ => out.push(if path.is_empty() {
-            "(the whole fingerprint)".into()
-        } else {
-            path.to_string()
-        }),
-    }
-}
+pub(super) use crate::reproduce::keys::{short, value_at};
 
-/// The value at a diff path (`a.b[2]`), for the error message.
-pub(super) fn value_at<'a>(v: &'a Value, path: &str) -> Option<&'a Value> {
-    let mut cur = v;
-    for part in path.split('.') {
-        let (key, idx) = match part.find('[') {
-            Some(i) => (&part[..i], &part[i..]),
-            None => (part, ""),
-        };
-        if !key.is_empty() {
-            cur = cur.get(key)?;
-        }
-        for i in idx
-            .split(['[', ']'])
-            .filter(|s| !s.is_empty())
-            .map(|s| s.parse::<usize>().ok())
-        {
-            cur = cur.get(i?)?;
-        }
-    }
-    Some(cur)
-}
-
-/// A shortened rendering of a JSON value for an error message.
-pub(super) fn short(v: Option<&Value>) -> String {
-    match v {
-        None => "absent".into(),
-        Some(v) => {
-            let s = v.to_string();
-            if s.chars().count() > 80 {
-                format!("{}…", s.chars().take(80).collect::<String>())
-            } else {
-                s
-            }
-        }
-    }
+/// The differing fields of two fingerprints (or set-up keys), top-level ones in
+/// [`FIELD_ORDER`] ([`crate::reproduce::keys::diff_paths`]).
+pub(super) fn diff_paths(expected: &Value, found: &Value, out: &mut Vec<String>, cap: usize) {
+    crate::reproduce::keys::diff_paths(expected, found, FIELD_ORDER, out, cap);
 }
 
 impl JobStore {
@@ -357,7 +273,7 @@ impl JobStore {
             );
         }
         let mut fields = Vec::new();
-        diff_paths(&expected, &found, "", &mut fields, 6);
+        diff_paths(&expected, &found, &mut fields, 6);
         if !fields.is_empty() {
             let first = &fields[0];
             anyhow::bail!(
@@ -487,7 +403,7 @@ mod tests {
         let b = serde_json::json!({"master_seed": 2, "config": {"n": 2, "k": [1.0, 2.5],
             "h": [{"a": 1}, {"a": 3}]}, "init": [[0.5]], "y": 3});
         let mut out = Vec::new();
-        diff_paths(&a, &b, "", &mut out, 10);
+        diff_paths(&a, &b, &mut out, 10);
         // Top level in FIELD_ORDER (master_seed before config), then the rest by name.
         assert_eq!(out, ["master_seed", "config.h[1].a", "config.k", "x", "y"]);
         assert_eq!(value_at(&b, "config.h[1].a"), Some(&serde_json::json!(3)));
@@ -496,7 +412,7 @@ mod tests {
             Some(&serde_json::json!([1.0, 2.5]))
         );
         let mut none = Vec::new();
-        diff_paths(&a, &a, "", &mut none, 10);
+        diff_paths(&a, &a, &mut none, 10);
         assert!(none.is_empty());
     }
 

@@ -135,7 +135,7 @@ impl SetupCache {
             return Err(format!("it is a {:?} entry, not {kind:?}", raw.kind));
         }
         let mut fields = Vec::new();
-        diff_paths(want, &raw.key, "", &mut fields, 6);
+        diff_paths(want, &raw.key, &mut fields, 6);
         if let Some(first) = fields.first() {
             return Err(format!(
                 "it was computed from other inputs: {} differ (first: file has {}, this run has {})",

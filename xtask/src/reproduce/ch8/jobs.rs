@@ -21,6 +21,7 @@
 //! CPU cost, whatever else runs at the same time. Results do not depend on the number of
 //! threads (every job has its own seeds), so they are those of the former one-process runs.
 
+use crate::reproduce::keys::{diff_paths, short, value_at};
 use crate::reproduce::lock::JobLock;
 use crate::reproduce::table::write_atomic;
 use crate::reproduce::{write_report_rows, Claim, Profile, ReproduceArgs};
@@ -135,7 +136,7 @@ impl Store {
         let file: JobFile = serde_json::from_str(&text).with_context(not_a_job)?;
         let expected = normalise(&job.key)?;
         let mut fields = Vec::new();
-        diff_paths(&expected, &file.key, "", &mut fields, 6);
+        diff_paths(&expected, &file.key, &[], &mut fields, 6);
         if !fields.is_empty() {
             let first = &fields[0];
             anyhow::bail!(
@@ -241,81 +242,6 @@ impl Store {
             cpu_s,
             loaded: false,
         })
-    }
-}
-
-/// The paths (`a.b`, `a.c[2].d`) where `found` differs from `expected`, at most `cap`; an
-/// array of numbers (or of unequal length) is named as a whole.
-fn diff_paths(expected: &Value, found: &Value, path: &str, out: &mut Vec<String>, cap: usize) {
-    if out.len() >= cap || expected == found {
-        return;
-    }
-    let at = |k: &str| {
-        if path.is_empty() {
-            k.to_string()
-        } else {
-            format!("{path}.{k}")
-        }
-    };
-    match (expected, found) {
-        (Value::Object(a), Value::Object(b)) => {
-            for (k, v) in a {
-                match b.get(k) {
-                    Some(w) => diff_paths(v, w, &at(k), out, cap),
-                    None if out.len() < cap => out.push(at(k)),
-                    None => {}
-                }
-            }
-            for k in b.keys().filter(|k| !a.contains_key(*k)) {
-                if out.len() < cap {
-                    out.push(at(k));
-                }
-            }
-        }
-        (Value::Array(a), Value::Array(b))
-            if a.len() == b.len() && a.iter().any(|v| v.is_object() || v.is_array()) =>
-        {
-            for (i, (v, w)) in a.iter().zip(b).enumerate() {
-                diff_paths(v, w, &format!("{path}[{i}]"), out, cap);
-            }
-        }
-        _ => out.push(if path.is_empty() {
-            "(the whole key)".into()
-        } else {
-            path.to_string()
-        }),
-    }
-}
-
-/// The value at a path of [`diff_paths`] (`a.b[2]`).
-fn value_at<'a>(v: &'a Value, path: &str) -> Option<&'a Value> {
-    let mut cur = v;
-    for part in path.split('.') {
-        let (key, idx) = part
-            .find('[')
-            .map_or((part, ""), |i| (&part[..i], &part[i..]));
-        if !key.is_empty() && !key.starts_with('(') {
-            cur = cur.get(key)?;
-        }
-        for i in idx.split(['[', ']']).filter(|s| !s.is_empty()) {
-            cur = cur.get(i.parse::<usize>().ok()?)?;
-        }
-    }
-    Some(cur)
-}
-
-/// A JSON value shortened for an error message.
-fn short(v: Option<&Value>) -> String {
-    match v {
-        None => "absent".into(),
-        Some(v) => {
-            let s = v.to_string();
-            if s.chars().count() > 80 {
-                format!("{}…", s.chars().take(80).collect::<String>())
-            } else {
-                s
-            }
-        }
     }
 }
 
