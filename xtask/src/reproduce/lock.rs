@@ -254,6 +254,19 @@ impl Drop for JobLock {
     }
 }
 
+/// For tests: the record a pre-`flock` build left behind when its holder (a finished child
+/// process of this one, so a pid that is gone) died on this host.
+#[cfg(test)]
+pub(crate) fn legacy_dead_holder_record() -> String {
+    let mut child = std::process::Command::new("true").spawn().expect("true");
+    let dead = child.id();
+    child.wait().expect("child exits");
+    format!(
+        r#"{{"pid":{dead},"hostname":{:?},"started_unix_s":0}}"#,
+        hostname()
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -344,14 +357,7 @@ mod tests {
         let e = JobLock::acquire(&dir).unwrap_err().to_string();
         assert!(e.contains(&format!("pid {} ", std::process::id())), "{e}");
 
-        let mut child = std::process::Command::new("true").spawn().expect("true");
-        let dead = child.id();
-        child.wait().expect("child exits");
-        let legacy_dead = format!(
-            r#"{{"pid":{dead},"hostname":{:?},"started_unix_s":0}}"#,
-            hostname()
-        );
-        std::fs::write(&path, legacy_dead).unwrap();
+        std::fs::write(&path, legacy_dead_holder_record()).unwrap();
         drop(JobLock::acquire(&dir).expect("a gone pre-flock holder is taken over"));
         assert!(!path.exists());
         std::fs::remove_dir_all(&dir).ok();

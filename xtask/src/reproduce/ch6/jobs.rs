@@ -339,7 +339,7 @@ impl JobStore {
 }
 
 /// A static cost rank of a method for the runner's schedule (longest jobs first,
-/// `ebo_ensemble::executor::largest_first`): its seconds per
+/// [`crate::reproduce::workers::largest_first_isolated`]): its seconds per
 /// selection in thesis Table 6.1 (ES 8.07, PES 100 15.24, MES-R 100 5.85, the others ≈ 0.1),
 /// linear in `K` for PES and MES-R/MES-exact. Only the order matters, never the results.
 pub fn cost_rank(m: &Method) -> f64 {

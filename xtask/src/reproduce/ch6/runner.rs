@@ -454,7 +454,7 @@ mod tests {
     use super::super::jobs::JobCounts;
     use super::super::{e1, e2};
     use super::*;
-    use crate::reproduce::lock::{hostname, JobLock};
+    use crate::reproduce::lock::JobLock;
     use bo_benchmarks::synthetic::{GpDrawConfig, GpPriorDraw, MaxSearch};
 
     fn tmp(name: &str) -> PathBuf {
@@ -1004,14 +1004,7 @@ mod tests {
         assert!(!dir.join("runs.jsonl").exists());
         assert_eq!(std::fs::read_dir(&jobs).unwrap().count(), 1);
         drop(held);
-        let mut child = std::process::Command::new("true").spawn().expect("true");
-        let dead = child.id();
-        child.wait().expect("child exits");
-        let stale = format!(
-            r#"{{"pid":{dead},"hostname":{:?},"started_unix_s":0}}"#,
-            hostname()
-        );
-        std::fs::write(&lock, stale).unwrap();
+        std::fs::write(&lock, crate::reproduce::lock::legacy_dead_holder_record()).unwrap();
         e1::run_with(&tiny_args(&out, 5, "EI"), tiny_e1(1, 40)).expect("takes over");
         assert_eq!(job_counts(&dir), (0, 0, 1));
         assert!(!lock.exists());
