@@ -116,28 +116,55 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
+thread_local! {
+    /// Scratch for [`eval_point`]: the arguments, sines and cosines of one block. One buffer
+    /// per thread, so that the L-BFGS stage (hundreds of `value_grad` calls per sample, on
+    /// every rayon worker) does not allocate per call.
+    static EVAL_SCRATCH: std::cell::RefCell<Vec<f64>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
 /// The sample's value (model units) and, when `grad` is given, its gradient added into it.
-fn eval_point(blocks: &[Block], x: &[f64], mut grad: Option<&mut [f64]>) -> f64 {
+fn eval_point(blocks: &[Block], x: &[f64], grad: Option<&mut [f64]>) -> f64 {
+    EVAL_SCRATCH.with(|cell| match cell.try_borrow_mut() {
+        Ok(mut scratch) => eval_point_with(blocks, x, grad, &mut scratch),
+        // Not reachable (nothing below calls back into here), but never panic for it.
+        Err(_) => eval_point_with(blocks, x, grad, &mut Vec::new()),
+    })
+}
+
+/// [`eval_point`] with the caller's scratch buffer (grown to `3 × widest block` on first use).
+fn eval_point_with(
+    blocks: &[Block],
+    x: &[f64],
+    mut grad: Option<&mut [f64]>,
+    scratch: &mut Vec<f64>,
+) -> f64 {
+    let width = blocks.iter().map(|b| b.phase.len()).max().unwrap_or(0);
+    if scratch.len() < 3 * width {
+        scratch.resize(3 * width, 0.0);
+    }
     let mut value = 0.0;
     for blk in blocks {
         let n = blk.phase.len();
-        let mut arg = vec![0.0; n];
-        blk.arguments(|j| x[j], &mut arg);
+        let (arg, rest) = scratch.split_at_mut(width);
+        let arg = &mut arg[..n];
+        blk.arguments(|j| x[j], arg);
         match grad.as_deref_mut() {
             None => {
-                trig::cos_in_place(&mut arg);
-                value += dot(&blk.aw, &arg);
+                trig::cos_in_place(arg);
+                value += dot(&blk.aw, arg);
             }
             Some(g) => {
-                let (mut sin, mut cos) = (vec![0.0; n], vec![0.0; n]);
-                trig::sin_cos_into(&arg, &mut sin, &mut cos);
-                value += dot(&blk.aw, &cos);
+                let (sin, cos) = rest.split_at_mut(width);
+                let (sin, cos) = (&mut sin[..n], &mut cos[..n]);
+                trig::sin_cos_into(arg, sin, cos);
+                value += dot(&blk.aw, cos);
                 // ∂/∂x_j of a_i amp cos(ω_iᵀx + c_i) = −a_i amp sin(·) ω_ij.
                 for (s, a) in sin.iter_mut().zip(&blk.aw) {
                     *s *= a;
                 }
                 for (col, &dim) in blk.omega.iter().zip(&blk.dims) {
-                    g[dim] -= dot(&sin, col);
+                    g[dim] -= dot(sin, col);
                 }
             }
         }
