@@ -13,9 +13,10 @@
 //!   semantics: step `δ = −(JᵀJ + μI)⁻¹Jᵀe`; accept and set `μ ← μ·μ_dec` if the training MSE
 //!   drops, else `μ ← μ·μ_inc` and retry; stop at `μ > 10¹⁰`, `‖Jᵀe‖ < 10⁻¹⁵`, 10 consecutive
 //!   validation failures, or the epoch cap). The network's forward pass and its Jacobian are
-//!   `candle` tensor programs; the damped normal equations are solved with faer through one
-//!   symmetric eigendecomposition per epoch of the smaller Gram matrix (`JᵀJ` or `JJᵀ`, the
-//!   two give the same step by the push-through identity), so every `μ` retry is cheap.
+//!   `candle` tensor programs; the damped normal equations of the smaller Gram matrix (`JᵀJ` or
+//!   `JJᵀ`, the two give the same step by the push-through identity; lower triangle only) are
+//!   solved with faer by a Cholesky factorisation per `μ` retry, switching to one symmetric
+//!   eigendecomposition per epoch for epochs with many retries ([`DampedSolver`]).
 //! * Boston housing (506 × 13): interleaved 80/10/10 split (MATLAB `divideint`), score
 //!   `20 − best validation MSE` in the original target units (k$²).
 //! * Breast cancer, original Wisconsin (699 × 9, features `∈ {1..10}` scaled to `[0.1, 1]`,
@@ -32,8 +33,9 @@
 use crate::datasets::{self, Dataset, DatasetError};
 use bo_acquisition::objective::{check_input, EvalError, Objective};
 use candle_core::{DType, Device, Tensor};
+use faer::linalg::matmul::triangular::{self, BlockStructure};
 use faer::linalg::solvers::Solve;
-use faer::{Mat, Side};
+use faer::{Accum, Mat, MatRef, Side};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use thiserror::Error;
@@ -669,69 +671,141 @@ fn class_error(net: &Mlp, x: &Tensor, t: &[f64]) -> Result<f64> {
     Ok(wrong as f64 / out.len() as f64)
 }
 
+/// Cholesky solves of `G + μI` an epoch makes before it switches to one symmetric
+/// eigendecomposition of `G` for its remaining `μ` retries. On the 2-core VM (faer, one
+/// thread, session 13) the eigendecomposition costs 9-25 Choleskys at n = 300-722, and most
+/// epochs accept their first or second step: paying for Choleskys first and switching once
+/// they have cost about one eigendecomposition (the ski-rental rule) is never much worse
+/// than the better of the two.
+pub(crate) const CHOLESKY_SOLVES_BEFORE_EIGEN: usize = 8;
+
 /// Solves the damped normal equations `(G + μI) w = r` of one Levenberg–Marquardt epoch for
-/// every `μ` retry: through one symmetric eigendecomposition `G = U Λ Uᵀ` (then each retry is
-/// `U (Uᵀr ⊘ (λ + μ))`), or, where the eigensolver does not converge, through one Cholesky
-/// factorisation of `G + μI` per retry. A training whose eigensolver failed once goes
-/// straight to the Cholesky path for its remaining epochs (`try_eigen = false`): the failing
-/// eigensolver runs to its iteration limit before it gives up, and the next epoch's Gram
-/// matrix is close to this one.
-pub(crate) enum DampedSolver {
-    /// `U`, `max(λ, 0)` and `Uᵀ r`.
-    Eigen {
-        u: Mat<f64>,
-        lam: Vec<f64>,
-        proj: Mat<f64>,
-    },
-    /// `G` and `r`.
-    Direct { gram: Mat<f64>, rhs: Mat<f64> },
+/// every `μ` retry (MATLAB `trainlm`'s `(JJ + μI) \ je`). The first
+/// [`CHOLESKY_SOLVES_BEFORE_EIGEN`] retries factor `G + μI` by Cholesky; after them, or as soon
+/// as `G + μI` is not numerically positive definite, one symmetric eigendecomposition
+/// `G = U Λ Uᵀ` serves every further retry as `U (Uᵀr ⊘ (max(λ, 0) + μ))`. Only the lower
+/// triangle of `G` is read. Where the eigensolver does not converge the epoch stays on the
+/// Cholesky path, and the training skips the eigen path for its remaining epochs
+/// ([`DampedSolver::eigen_failed`]): the failing eigensolver runs to its iteration limit before
+/// it gives up, and the next epoch's Gram matrix is close to this one.
+pub(crate) struct DampedSolver {
+    /// `G` (lower triangle read).
+    gram: Mat<f64>,
+    /// `r`.
+    rhs: Mat<f64>,
+    /// Whether this epoch may use the eigen path.
+    try_eigen: bool,
+    /// Cholesky solves made so far.
+    cholesky_solves: usize,
+    /// `(U, max(λ, 0), Uᵀr)` once built.
+    eigen: Option<(Mat<f64>, Vec<f64>, Mat<f64>)>,
+    /// The eigensolver was tried and did not converge.
+    eigen_failed: bool,
 }
 
 impl DampedSolver {
-    /// `None` when `G` or `r` holds a non-finite entry; the eigen path only when `try_eigen`.
+    /// `None` when `G`'s lower triangle or `r` holds a non-finite entry; the eigen path only
+    /// when `try_eigen`.
     pub(crate) fn new(gram: Mat<f64>, rhs: &Mat<f64>, try_eigen: bool) -> Option<Self> {
-        let finite =
-            |m: &Mat<f64>| (0..m.ncols()).all(|c| (0..m.nrows()).all(|r| m[(r, c)].is_finite()));
-        if !finite(&gram) || !finite(rhs) {
+        let lower_finite =
+            (0..gram.ncols()).all(|c| (c..gram.nrows()).all(|r| gram[(r, c)].is_finite()));
+        let rhs_finite =
+            (0..rhs.ncols()).all(|c| (0..rhs.nrows()).all(|r| rhs[(r, c)].is_finite()));
+        if !lower_finite || !rhs_finite {
             return None;
         }
-        let evd = if try_eigen {
-            gram.self_adjoint_eigen(Side::Lower).ok()
-        } else {
-            None
-        };
-        Some(match evd {
-            Some(evd) => {
-                let u = evd.U().to_owned();
-                let s_diag = evd.S().column_vector();
-                let lam = (0..u.ncols()).map(|i| s_diag[i].max(0.0)).collect();
-                let proj = u.transpose() * rhs;
-                Self::Eigen { u, lam, proj }
-            }
-            None => Self::Direct {
-                gram,
-                rhs: rhs.clone(),
-            },
+        Some(Self {
+            gram,
+            rhs: rhs.clone(),
+            try_eigen,
+            cholesky_solves: 0,
+            eigen: None,
+            eigen_failed: false,
         })
     }
 
-    /// `(G + μI)⁻¹ r`; `None` if the direct path's `G + μI` is not numerically positive
-    /// definite (the caller raises `μ`).
-    pub(crate) fn solve(&self, mu: f64) -> Option<Mat<f64>> {
-        match self {
-            Self::Eigen { u, lam, proj } => {
-                let scaled = Mat::from_fn(lam.len(), 1, |i, _| proj[(i, 0)] / (lam[i] + mu));
-                Some(u * &scaled)
-            }
-            Self::Direct { gram, rhs } => {
-                let n = gram.nrows();
-                let damped =
-                    Mat::from_fn(n, n, |r, c| gram[(r, c)] + if r == c { mu } else { 0.0 });
-                let llt = damped.llt(Side::Lower).ok()?;
-                Some(llt.solve(rhs))
+    /// Whether the eigensolver was tried in this epoch and did not converge.
+    pub(crate) fn eigen_failed(&self) -> bool {
+        self.eigen_failed
+    }
+
+    /// Whether the eigen path is built (the solves from now on use it).
+    #[cfg(test)]
+    pub(crate) fn uses_eigen(&self) -> bool {
+        self.eigen.is_some()
+    }
+
+    /// Builds the eigen path if allowed and not built yet; whether it is available.
+    fn ensure_eigen(&mut self) -> bool {
+        if self.eigen.is_none() && self.try_eigen && !self.eigen_failed {
+            match self.gram.self_adjoint_eigen(Side::Lower) {
+                Ok(evd) => {
+                    let u = evd.U().to_owned();
+                    let s_diag = evd.S().column_vector();
+                    let lam = (0..u.ncols()).map(|i| s_diag[i].max(0.0)).collect();
+                    let proj = u.transpose() * &self.rhs;
+                    self.eigen = Some((u, lam, proj));
+                }
+                Err(_) => self.eigen_failed = true,
             }
         }
+        self.eigen.is_some()
     }
+
+    /// `(G + μI)⁻¹ r`; `None` if `G + μI` is not numerically positive definite and the eigen
+    /// path is not available (the caller raises `μ`).
+    pub(crate) fn solve(&mut self, mu: f64) -> Option<Mat<f64>> {
+        let cholesky_first =
+            self.eigen.is_none() && self.cholesky_solves < CHOLESKY_SOLVES_BEFORE_EIGEN;
+        if cholesky_first || !self.ensure_eigen() {
+            if let Some(w) = self.cholesky_solve(mu) {
+                return Some(w);
+            }
+            // Not positive definite at this μ: the eigen path (λ clamped at 0) still solves.
+            if !self.ensure_eigen() {
+                return None;
+            }
+        }
+        Some(self.eigen_solve(mu))
+    }
+
+    /// `(G + μI)⁻¹ r` by a Cholesky factorisation of the lower triangle, counted.
+    fn cholesky_solve(&mut self, mu: f64) -> Option<Mat<f64>> {
+        self.cholesky_solves += 1;
+        let g = &self.gram;
+        let damped = Mat::from_fn(g.nrows(), g.ncols(), |r, c| match r.cmp(&c) {
+            std::cmp::Ordering::Less => 0.0,
+            std::cmp::Ordering::Equal => g[(r, c)] + mu,
+            std::cmp::Ordering::Greater => g[(r, c)],
+        });
+        let llt = damped.llt(Side::Lower).ok()?;
+        Some(llt.solve(&self.rhs))
+    }
+
+    /// `U (Uᵀr ⊘ (λ + μ))` (the eigen path must be built).
+    fn eigen_solve(&self, mu: f64) -> Mat<f64> {
+        let (u, lam, proj) = self.eigen.as_ref().expect("eigen path built");
+        let scaled = Mat::from_fn(lam.len(), proj.ncols(), |i, c| proj[(i, c)] / (lam[i] + mu));
+        u * &scaled
+    }
+}
+
+/// The lower triangle of `A Aᵀ` (the strict upper triangle is left zero): half the flops of
+/// the full product, and all that [`DampedSolver`] reads.
+fn lower_gram(a: MatRef<'_, f64>) -> Mat<f64> {
+    let mut out = Mat::zeros(a.nrows(), a.nrows());
+    triangular::matmul(
+        &mut out,
+        BlockStructure::TriangularLower,
+        Accum::Replace,
+        a,
+        BlockStructure::Rectangular,
+        a.transpose(),
+        BlockStructure::Rectangular,
+        1.0,
+        faer::get_global_parallelism(),
+    );
+    out
 }
 
 /// Trains `net` on `data` by Levenberg–Marquardt with early stopping on the validation MSE
@@ -792,15 +866,14 @@ pub fn train_lm(
         // Smaller Gram matrix, and the damped solver for it.
         let primal = np <= rows;
         let gram = if primal {
-            j.transpose() * &j
+            lower_gram(j.transpose())
         } else {
-            &j * j.transpose()
+            lower_gram(j.as_ref())
         };
         let rhs = if primal { &g } else { &ecol };
-        let Some(solver) = DampedSolver::new(gram, rhs, try_eigen) else {
+        let Some(mut solver) = DampedSolver::new(gram, rhs, try_eigen) else {
             break StopReason::NonFinite;
         };
-        try_eigen = matches!(solver, DampedSolver::Eigen { .. });
         let mut accepted = false;
         while mu <= cfg.mu_max {
             if let Some(w) = solver.solve(mu) {
@@ -824,6 +897,7 @@ pub fn train_lm(
             }
             mu *= hyper.mu_inc;
         }
+        try_eigen &= !solver.eigen_failed();
         if !accepted {
             break StopReason::MuMax;
         }

@@ -208,39 +208,76 @@ fn a_score_is_deterministic_for_a_seed() {
     );
 }
 
-/// The damped LM solve: the eigendecomposition path and the Cholesky fallback (used when the
-/// eigensolver does not converge, and for the rest of that training) both solve `(G + μI) w = r` (checked by the residual) on a
-/// random rank-deficient Gram `JᵀJ`, and a Gram with a non-finite entry is refused (training
-/// then stops with `StopReason::NonFinite`).
+/// The damped LM solve: the Cholesky solves of an epoch's first
+/// [`super::CHOLESKY_SOLVES_BEFORE_EIGEN`] retries, the eigendecomposition path after them,
+/// and the Cholesky-only path of a training whose eigensolver failed all solve
+/// `(G + μI) w = r` (checked by the residual against the full `G`) on a random rank-deficient
+/// Gram `JᵀJ` of which the solver is given only the lower triangle; a `G + μI` that is not
+/// positive definite goes to the eigen path (λ clamped at 0), or is refused without it; a
+/// Gram with a non-finite entry is refused (training then stops with `StopReason::NonFinite`).
 #[test]
 fn damped_solver_paths_solve_the_damped_normal_equations() {
-    use super::DampedSolver;
+    use super::{DampedSolver, CHOLESKY_SOLVES_BEFORE_EIGEN};
     use faer::Mat;
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let (rows, np) = (6, 9); // rank 6 < 9
     let j = Mat::from_fn(rows, np, |_, _| rng.random::<f64>() * 2.0 - 1.0);
     let gram = j.transpose() * &j;
+    let lower = Mat::from_fn(np, np, |r, c| if r >= c { gram[(r, c)] } else { 0.0 });
     let rhs = Mat::from_fn(np, 1, |_, _| rng.random::<f64>() - 0.5);
-    let eig = DampedSolver::new(gram.clone(), &rhs, true).expect("finite");
-    assert!(matches!(eig, DampedSolver::Eigen { .. }));
-    // After a failed eigensolve the training asks for the Cholesky path directly.
-    let direct = DampedSolver::new(gram.clone(), &rhs, false).expect("finite");
-    assert!(matches!(direct, DampedSolver::Direct { .. }));
-    for mu in [1e-6, 1e-2, 1.0, 1e3] {
-        for solver in [&eig, &direct] {
+    let mut adaptive = DampedSolver::new(lower.clone(), &rhs, true).expect("finite");
+    // After a failed eigensolve the training asks for the Cholesky path only.
+    let mut cholesky_only = DampedSolver::new(lower.clone(), &rhs, false).expect("finite");
+    let mus = [
+        1e-6, 1e-2, 1.0, 1e3, 3e-5, 0.3, 7.0, 2e-4, 5e-3, 11.0, 0.05, 1e-1,
+    ];
+    assert!(mus.len() > CHOLESKY_SOLVES_BEFORE_EIGEN + 2);
+    for (i, &mu) in mus.iter().enumerate() {
+        for (name, solver) in [
+            ("adaptive", &mut adaptive),
+            ("cholesky", &mut cholesky_only),
+        ] {
             let w = solver.solve(mu).expect("positive definite");
             let lhs = &gram * &w;
             for r in 0..np {
                 let res = lhs[(r, 0)] + mu * w[(r, 0)] - rhs[(r, 0)];
-                assert!(res.abs() < 1e-8, "mu {mu}: residual {res} at row {r}");
+                assert!(
+                    res.abs() < 1e-8,
+                    "{name} solve {i}, mu {mu}: residual {res} at row {r}"
+                );
             }
         }
+        assert_eq!(
+            adaptive.uses_eigen(),
+            i + 1 > CHOLESKY_SOLVES_BEFORE_EIGEN,
+            "solve {i}"
+        );
+        assert!(!cholesky_only.uses_eigen() && !adaptive.eigen_failed());
     }
-    let mut bad = gram.clone();
-    bad[(2, 3)] = f64::NAN;
+    // G = diag(1, −1e-3) + μ = 1e-4 is not positive definite: the eigen path solves with
+    // max(λ, 0) = (1, 0), the Cholesky-only path refuses.
+    let indefinite = Mat::from_fn(2, 2, |r, c| match (r, c) {
+        (0, 0) => 1.0,
+        (1, 1) => -1e-3,
+        _ => 0.0,
+    });
+    let r2 = Mat::from_fn(2, 1, |r, _| [0.5, -0.25][r]);
+    let mut s = DampedSolver::new(indefinite.clone(), &r2, true).expect("finite");
+    let w = s.solve(1e-4).expect("eigen path");
+    assert!(s.uses_eigen());
+    assert!((w[(0, 0)] - 0.5 / (1.0 + 1e-4)).abs() < 1e-12);
+    assert!((w[(1, 0)] + 0.25 / 1e-4).abs() < 1e-8);
+    let mut s = DampedSolver::new(indefinite, &r2, false).expect("finite");
+    assert!(s.solve(1e-4).is_none());
+    // Only the lower triangle is read: a NaN there is refused, one above it is never seen.
+    let mut bad = lower.clone();
+    bad[(3, 2)] = f64::NAN;
     assert!(DampedSolver::new(bad.clone(), &rhs, true).is_none());
     assert!(DampedSolver::new(bad, &rhs, false).is_none());
+    let mut above = lower.clone();
+    above[(2, 3)] = f64::NAN;
+    assert!(DampedSolver::new(above, &rhs, true).is_some());
     let mut bad_rhs = rhs.clone();
     bad_rhs[(0, 0)] = f64::INFINITY;
-    assert!(DampedSolver::new(gram, &bad_rhs, true).is_none());
+    assert!(DampedSolver::new(lower, &bad_rhs, true).is_none());
 }

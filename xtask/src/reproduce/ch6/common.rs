@@ -12,7 +12,7 @@ use rand_chacha::ChaCha8Rng;
 use std::path::Path;
 
 use super::jobs::{
-    cost_rank, Fingerprint, JobCounts, JobFiles, JobRecord, JobStore, Origin, RESULTS_REVISION,
+    cost_rank, results_revision, Fingerprint, JobCounts, JobFiles, JobRecord, JobStore, Origin,
 };
 use crate::reproduce::workers::largest_first_isolated;
 
@@ -649,7 +649,7 @@ pub fn run_suite(
                     f_star: spec.objectives[p][r].optimum(),
                     init: spec.init[p][r].clone(),
                     config: config.clone(),
-                    results_revision: RESULTS_REVISION,
+                    results_revision: results_revision(&store.experiment),
                 };
                 let files = store.files(&spec.problems[p], label, r);
                 let (record, origin) = match store.load(&files, &fp)? {

@@ -59,23 +59,34 @@ pub struct Fingerprint {
     pub init: Vec<Vec<f64>>,
     /// The job's full configuration (method, kernel, regime, seed, optimisers, …).
     pub config: BoConfig,
-    /// The code's [`RESULTS_REVISION`] when the job ran. Absent in files written before it
+    /// The code's [`results_revision`] of the job's experiment when the job ran. Absent in files written before it
     /// existed, which read as 0 (today's code), so they still match.
     #[serde(default)]
     pub results_revision: u32,
 }
 
-/// The revision of the code that computes a job's results, kept in every job's
-/// [`Fingerprint`]: the settings alone do not tell a job run by older code from one run by
-/// today's, so a finished job would otherwise be reused silently after a change to its
-/// method. **Bump it** in the commit that changes what any ch. 6 job computes, i.e. the
-/// `x`, `y`, regret or recommendation sequence of some job for the same settings: an
-/// acquisition or its sampling, the GP posterior or hyperparameter code, an inner optimiser,
-/// an objective, the runner's seeds or noise streams. Do not bump it for changes that only
-/// move the measured times, the reports or the file layout. Every job file of another
-/// revision is then refused with an error naming it and both revisions. 0: the code of the
-/// records written before the field existed.
-pub const RESULTS_REVISION: u32 = 0;
+/// The revision of the code that computes the results of experiment `experiment`'s jobs,
+/// kept in every job's [`Fingerprint`]: the settings alone do not tell a job run by older
+/// code from one run by today's, so a finished job would otherwise be reused silently after a
+/// change to its method. **Bump** an experiment's number in the commit that changes what any
+/// of its jobs computes, i.e. the `x`, `y`, regret or recommendation sequence of some job for
+/// the same settings: an acquisition or its sampling, the GP posterior or hyperparameter code,
+/// an inner optimiser, an objective, the runner's seeds or noise streams (a change shared by
+/// every experiment bumps every number). Do not bump it for changes that only move the
+/// measured times, the reports or the file layout. Every job file of another revision is then
+/// refused with an error naming it and both revisions. Per experiment, so that a change to one
+/// objective keeps the finished jobs of the others.
+///
+/// History: 0 is the code of the records written before the field existed (up to session
+/// 12). E3 1 (session 13): the NN objectives' Levenberg–Marquardt solve by Cholesky first and
+/// on the Gram's lower triangle ([`bo_benchmarks::nn_tuning`]): the same steps to round-off,
+/// so the trainings, scores and hence BO sequences may differ in the last bits.
+pub fn results_revision(experiment: &str) -> u32 {
+    match experiment {
+        "e3" => 1,
+        _ => 0,
+    }
+}
 
 /// The run file of a job (`<slug>.run.json`).
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -264,7 +275,7 @@ impl JobStore {
         if found.is_object() && file_revision != Some(u64::from(fp.results_revision)) {
             anyhow::bail!(
                 "{} was computed by code of results revision {} but this build is at revision \
-                 {} (RESULTS_REVISION: a method's code changed since, so its results may \
+                 {} (results_revision(): a method's code changed since, so its results may \
                  differ). Delete that file (and its .optimizer.json) to rerun the job with this \
                  code, or use another --out",
                 files.run.display(),
@@ -445,7 +456,7 @@ mod tests {
             f_star: Some(1.5),
             init: vec![vec![0.25, 0.5, 0.75]],
             config: BoConfig::new(Method::Ei, 3),
-            results_revision: RESULTS_REVISION,
+            results_revision: results_revision("e1"),
         };
         let files = store.files("GP 3-D", "EI", 0);
         std::fs::create_dir_all(store.dir()).expect("job folder");
@@ -504,7 +515,8 @@ mod tests {
     #[test]
     fn another_results_revision_is_refused_naming_file_and_revisions() {
         let (store, fp, files) = store_with_job("revision");
-        let bumped = RESULTS_REVISION + 1;
+        let current = fp.results_revision;
+        let bumped = current + 1;
         let mut v = record_json(&fp);
         v["fingerprint"]["results_revision"] = bumped.into();
         std::fs::write(&files.run, v.to_string()).unwrap();
@@ -513,7 +525,7 @@ mod tests {
         assert!(e.contains(&name), "{e}");
         assert!(
             e.contains(&format!("results revision {bumped} "))
-                && e.contains(&format!("at revision {RESULTS_REVISION} ")),
+                && e.contains(&format!("at revision {current} ")),
             "{e}"
         );
         assert_eq!(
@@ -535,7 +547,7 @@ mod tests {
         let e = store.load(&files, &later).unwrap_err().to_string();
         assert!(e.contains(&name), "{e}");
         assert!(
-            e.contains(&format!("results revision {RESULTS_REVISION} "))
+            e.contains(&format!("results revision {current} "))
                 && e.contains(&format!("at revision {bumped} ")),
             "{e}"
         );
