@@ -1,25 +1,17 @@
 //! Cost of the E3 objectives (thesis ch. 6 §6.4, Table 6.3): trains the Boston and cancer
 //! networks at `n` seeded random points of the 4-D hyperparameter box and prints, per
-//! training, the hidden units, epochs, stop reason and thread-CPU seconds, then the totals:
+//! training, the hidden units, epochs, stop reason and process CPU seconds (run it with
+//! `RAYON_NUM_THREADS=1`), then the totals:
 //! `cargo run --release -p bo-benchmarks --example nn_train_time -- [n] [max_epochs]`
 //! (defaults 10 points, the full profile's 1000-epoch cap).
 
 use bo_benchmarks::nn_tuning::{LmConfig, NnTuning, NN_BOUNDS};
 use rand::{Rng, SeedableRng};
 
-/// CPU time of the whole process (all threads) in seconds, from `/proc/self/stat` (Linux; NaN
-/// elsewhere), at the clock-tick resolution of 10 ms.
+/// CPU seconds of the whole process (all threads; NaN where the clock is missing), from the
+/// project's one CPU clock (`CLOCK_PROCESS_CPUTIME_ID`).
 fn cpu_s() -> f64 {
-    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-    // Fields 14 and 15 (utime, stime) in clock ticks, after the `(comm)` field.
-    let rest = stat.rsplit(')').next().unwrap_or("");
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks = |i: usize| {
-        f.get(i)
-            .and_then(|v| v.parse::<f64>().ok())
-            .unwrap_or(f64::NAN)
-    };
-    (ticks(11) + ticks(12)) / 100.0
+    ebo_ensemble::cpu_time::process_cpu_seconds().unwrap_or(f64::NAN)
 }
 
 fn main() {
