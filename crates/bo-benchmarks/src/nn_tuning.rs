@@ -12,8 +12,8 @@
 //! * Training ([`train_lm`]): Levenberg–Marquardt on the mean squared error (MATLAB `trainlm`
 //!   semantics: step `δ = −(JᵀJ + μI)⁻¹Jᵀe`; accept and set `μ ← μ·μ_dec` if the training MSE
 //!   drops, else `μ ← μ·μ_inc` and retry; stop at `μ > 10¹⁰`, `‖Jᵀe‖ < 10⁻¹⁵`, 10 consecutive
-//!   validation failures, or the epoch cap). The network's forward pass and its Jacobian are
-//!   `candle` tensor programs; the damped normal equations of the smaller Gram matrix (`JᵀJ` or
+//!   validation failures, or the epoch cap). The network's forward pass is a `candle` tensor
+//!   program; its Jacobian is written in closed form straight into a faer matrix; the damped normal equations of the smaller Gram matrix (`JᵀJ` or
 //!   `JJᵀ`, the two give the same step by the push-through identity; lower triangle only) are
 //!   solved with faer by a Cholesky factorisation per `μ` retry, switching to one symmetric
 //!   eigendecomposition per epoch for epochs with many retries ([`DampedSolver`]).
@@ -32,7 +32,7 @@
 
 use crate::datasets::{self, Dataset, DatasetError};
 use bo_acquisition::objective::{check_input, EvalError, Objective};
-use candle_core::{DType, Device, Tensor};
+use candle_core::{Device, Tensor};
 use faer::linalg::matmul::triangular::{self, BlockStructure};
 use faer::linalg::solvers::Solve;
 use faer::{Accum, Mat, MatRef, Side};
@@ -226,58 +226,129 @@ impl Mlp {
         Ok(self.forward_t(&xt)?.1.flatten_all()?.to_vec1::<f64>()?)
     }
 
-    /// Outputs and the Jacobian of the outputs with respect to [`Mlp::params`], both as
-    /// tensors: outputs `n × K`, Jacobian `(n·K) × P` with row `i·K + c` = `∂out_{ic}/∂θ`.
+    /// The Jacobian of the outputs with respect to [`Mlp::params`], times `scale`, written into
+    /// `jac` (`(n·K) × P`, row `i·K + c` = `scale · ∂out_{ic}/∂θ`), from the inputs `x`
+    /// (row-major `n × n_in`) and the hidden activations `hid` (`n × H`) and outputs `out`
+    /// (`n × K`) of [`Mlp::forward_t`] at them. `g` is scratch of `n·K·H` values.
+    ///
     /// Closed form for the one-hidden-layer net: with `S_i = ∂out_i/∂z_i` (identity, or
     /// `diag(p) − ppᵀ` for softmax) and `D = 1 − h²`, `∂out_c/∂W2_{kj} = S_{ck} h_j`,
     /// `∂out_c/∂b2_k = S_{ck}`, `∂out_c/∂W1_{jl} = g_{cj} x_l` and `∂out_c/∂b1_j = g_{cj}` with
-    /// `g_{cj} = (Σ_k S_{ck} W2_{kj}) D_j`.
-    fn jacobian_t(&self, x: &Tensor) -> Result<(Tensor, Tensor)> {
-        let (n, p) = x.dims2()?;
-        let (h, k) = (self.hidden, self.n_out);
-        let dev = x.device();
-        let [_, _, w2, _] = self.tensors(dev)?;
-        let (hid, out) = self.forward_t(x)?;
-        let s = match self.output {
-            OutputKind::Linear => Tensor::eye(k, DType::F64, dev)?
-                .unsqueeze(0)?
-                .broadcast_as((n, k, k))?
-                .contiguous()?,
+    /// `g_{cj} = (Σ_k S_{ck} W2_{kj}) D_j`. Written column by column straight into faer's
+    /// column-major storage: the training loop's Gram products read `jac` as it is, with no
+    /// intermediate tensors or copies (session 14; the candle broadcast form it replaces
+    /// allocated four `(n·K) × P`-sized buffers per epoch).
+    fn jacobian_into(
+        &self,
+        x: &[f64],
+        hid: &[f64],
+        out: &[f64],
+        scale: f64,
+        g: &mut Vec<f64>,
+        mut jac: faer::MatMut<'_, f64>,
+    ) {
+        let (p, h, k) = (self.n_in, self.hidden, self.n_out);
+        let n = x.len() / p;
+        let rows = n * k;
+        debug_assert_eq!((jac.nrows(), jac.ncols()), (rows, self.params.len()));
+        let w2 = &self.params[h * p + h..h * p + h + k * h];
+        // S_{i,c,m}: the output Jacobian of sample i.
+        let s = |i: usize, c: usize, m: usize| match self.output {
+            OutputKind::Linear => f64::from(u8::from(c == m)),
             OutputKind::Softmax => {
-                let diag = out
-                    .unsqueeze(2)?
-                    .broadcast_mul(&Tensor::eye(k, DType::F64, dev)?.unsqueeze(0)?)?;
-                let outer = out.unsqueeze(2)?.broadcast_mul(&out.unsqueeze(1)?)?;
-                (diag - outer)?
+                let (pc, pm) = (out[i * k + c], out[i * k + m]);
+                if c == m {
+                    pc - pc * pm
+                } else {
+                    -(pc * pm)
+                }
             }
         };
-        let d = hid.sqr()?.affine(-1.0, 1.0)?; // n × H
-        let dw2 = s
-            .unsqueeze(3)?
-            .broadcast_mul(&hid.unsqueeze(1)?.unsqueeze(1)?)?
-            .reshape((n * k, k * h))?;
-        let db2 = s.reshape((n * k, k))?;
-        // g = S · W2 (n × K × H), times D.
-        let g = s
-            .reshape((n * k, k))?
-            .matmul(&w2)?
-            .reshape((n, k, h))?
-            .broadcast_mul(&d.unsqueeze(1)?)?;
-        let dw1 = g
-            .unsqueeze(3)?
-            .broadcast_mul(&x.unsqueeze(1)?.unsqueeze(1)?)?
-            .reshape((n * k, h * p))?;
-        let db1 = g.reshape((n * k, h))?;
-        let jac = Tensor::cat(&[&dw1, &db1, &dw2, &db2], 1)?;
-        Ok((out, jac))
+        g.clear();
+        g.resize(rows * h, 0.0);
+        for i in 0..n {
+            for c in 0..k {
+                for j in 0..h {
+                    let sw: f64 = (0..k).map(|m| s(i, c, m) * w2[m * h + j]).sum();
+                    let hij = hid[i * h + j];
+                    g[(i * k + c) * h + j] = sw * (1.0 - hij * hij);
+                }
+            }
+        }
+        // W1_{jl} at column j·p + l, then b1, W2, b2.
+        for j in 0..h {
+            for l in 0..p {
+                let col = column(jac.as_mut(), j * p + l);
+                for i in 0..n {
+                    let xil = x[i * p + l];
+                    for c in 0..k {
+                        let r = i * k + c;
+                        col[r] = g[r * h + j] * xil * scale;
+                    }
+                }
+            }
+        }
+        for j in 0..h {
+            let col = column(jac.as_mut(), h * p + j);
+            for r in 0..rows {
+                col[r] = g[r * h + j] * scale;
+            }
+        }
+        let w2_at = h * p + h;
+        for m in 0..k {
+            for j in 0..h {
+                let col = column(jac.as_mut(), w2_at + m * h + j);
+                for i in 0..n {
+                    for c in 0..k {
+                        col[i * k + c] = s(i, c, m) * hid[i * h + j] * scale;
+                    }
+                }
+            }
+        }
+        let b2_at = w2_at + k * h;
+        for m in 0..k {
+            let col = column(jac.as_mut(), b2_at + m);
+            for i in 0..n {
+                for c in 0..k {
+                    col[i * k + c] = s(i, c, m) * scale;
+                }
+            }
+        }
+    }
+
+    /// Outputs (`n × K`, row-major) and hidden activations (`n × H`) of the rows of `xt`, as
+    /// plain vectors.
+    fn forward_vecs(&self, xt: &Tensor) -> Result<(Vec<f64>, Vec<f64>)> {
+        let (hid, out) = self.forward_t(xt)?;
+        Ok((
+            hid.flatten_all()?.to_vec1::<f64>()?,
+            out.flatten_all()?.to_vec1::<f64>()?,
+        ))
     }
 
     /// The Jacobian `(n·K) × P` of the outputs at the rows of `x` (row-major), row-major.
     pub fn jacobian(&self, x: &[f64]) -> Result<Vec<f64>> {
         let n = rows_of(x.len(), self.n_in, "Mlp::jacobian input")?;
         let xt = Tensor::from_vec(x.to_vec(), (n, self.n_in), &Device::Cpu)?;
-        Ok(self.jacobian_t(&xt)?.1.flatten_all()?.to_vec1::<f64>()?)
+        let (hid, out) = self.forward_vecs(&xt)?;
+        let np = self.params.len();
+        let rows = n * self.n_out;
+        let mut jac = Mat::zeros(rows, np);
+        self.jacobian_into(x, &hid, &out, 1.0, &mut Vec::new(), jac.as_mut());
+        Ok((0..rows)
+            .flat_map(|r| (0..np).map(move |c| (r, c)))
+            .map(|(r, c)| jac[(r, c)])
+            .collect())
     }
+}
+
+/// Column `c` of a column-major matrix as a slice (faer's owned matrices are column-major with
+/// unit row stride).
+fn column(m: faer::MatMut<'_, f64>, c: usize) -> &mut [f64] {
+    m.col_mut(c)
+        .try_as_col_major_mut()
+        .expect("faer matrices store columns contiguously")
+        .as_slice_mut()
 }
 
 fn rows_of(len: usize, width: usize, what: &'static str) -> Result<usize> {
@@ -848,15 +919,16 @@ pub fn train_lm(
     let mut epochs = 0;
     let np = net.params.len();
     let mut try_eigen = true;
+    let rows = data.n_train() * data.n_out;
+    // The Jacobian and its scratch, reused by every epoch.
+    let mut j = Mat::<f64>::zeros(rows, np);
+    let mut g_scratch = Vec::new();
     let stop = loop {
         if epochs >= cfg.max_epochs {
             break StopReason::MaxEpochs;
         }
-        let (_, jac) = net.jacobian_t(&xt)?;
-        let jac = (jac * a)?; // loss units
-        let rows = jac.dims2()?.0;
-        let jv = jac.flatten_all()?.to_vec1::<f64>()?;
-        let j = Mat::from_fn(rows, np, |r, c| jv[r * np + c]);
+        let (hid, out) = net.forward_vecs(&xt)?;
+        net.jacobian_into(&data.x_train, &hid, &out, a, &mut g_scratch, j.as_mut()); // loss units
         let ecol = Mat::from_fn(rows, 1, |r, _| e[r]);
         let g = j.transpose() * &ecol; // Jᵀe
         let gnorm = (0..np).map(|i| g[(i, 0)] * g[(i, 0)]).sum::<f64>().sqrt();

@@ -80,10 +80,12 @@ pub struct Fingerprint {
 /// History: 0 is the code of the records written before the field existed (up to session
 /// 12). E3 1 (session 13): the NN objectives' Levenberg–Marquardt solve by Cholesky first and
 /// on the Gram's lower triangle ([`bo_benchmarks::nn_tuning`]): the same steps to round-off,
-/// so the trainings, scores and hence BO sequences may differ in the last bits.
+/// so the trainings, scores and hence BO sequences may differ in the last bits. E3 2 (session
+/// 14): the Jacobian written in closed form into faer's storage instead of candle tensors
+/// (`Mlp::jacobian_into`; the softmax sums may round differently).
 pub fn results_revision(experiment: &str) -> u32 {
     match experiment {
-        "e3" => 1,
+        "e3" => 2,
         _ => 0,
     }
 }
