@@ -13,10 +13,11 @@
 //!   semantics: step `δ = −(JᵀJ + μI)⁻¹Jᵀe`; accept and set `μ ← μ·μ_dec` if the training MSE
 //!   drops, else `μ ← μ·μ_inc` and retry; stop at `μ > 10¹⁰`, `‖Jᵀe‖ < 10⁻¹⁵`, 10 consecutive
 //!   validation failures, or the epoch cap). The network's forward pass is a `candle` tensor
-//!   program; its Jacobian is written in closed form straight into a faer matrix; the damped normal equations of the smaller Gram matrix (`JᵀJ` or
-//!   `JJᵀ`, the two give the same step by the push-through identity; lower triangle only) are
-//!   solved with faer by a Cholesky factorisation per `μ` retry, switching to one symmetric
-//!   eigendecomposition per epoch for epochs with many retries ([`DampedSolver`]).
+//!   program; its Jacobian is written in closed form straight into a faer matrix. The damped
+//!   normal equations of the smaller Gram matrix (`JᵀJ` or `JJᵀ`, the two give the same step
+//!   by the push-through identity; lower triangle only) are solved with faer by a Cholesky
+//!   factorisation per `μ` retry, switching to one symmetric eigendecomposition per epoch for
+//!   epochs with many retries ([`DampedSolver`]).
 //! * Boston housing (506 × 13): interleaved 80/10/10 split (MATLAB `divideint`), score
 //!   `20 − best validation MSE` in the original target units (k$²).
 //! * Breast cancer, original Wisconsin (699 × 9, features `∈ {1..10}` scaled to `[0.1, 1]`,
