@@ -22,7 +22,7 @@ use anyhow::{ensure, Result};
 use bo_acquisition::objective::Objective;
 use bo_benchmarks::{push14, push3, Rover60};
 use clap::Args;
-use ebo_ensemble::cpu_time::process_cpu_seconds;
+use gp_core::cpu_time::process_cpu_seconds;
 use kitchen_sim::k2d::{
     CupSpec, Liquid, ObjectKind, Pose, PourTask, PushTask, ScoopTask, ScoreTask, World,
     WorldSettings,

@@ -11,7 +11,7 @@ use rand::{Rng, SeedableRng};
 /// CPU seconds of the whole process (all threads; NaN where the clock is missing), from the
 /// project's one CPU clock (`CLOCK_PROCESS_CPUTIME_ID`).
 fn cpu_s() -> f64 {
-    ebo_ensemble::cpu_time::process_cpu_seconds().unwrap_or(f64::NAN)
+    gp_core::cpu_time::process_cpu_seconds().unwrap_or(f64::NAN)
 }
 
 fn main() {

@@ -20,7 +20,7 @@ use std::hint::black_box;
 
 /// CPU seconds of the calling thread.
 fn cpu_seconds() -> f64 {
-    ebo_ensemble::cpu_time::thread_cpu_seconds().expect("thread CPU clock (Linux)")
+    gp_core::cpu_time::thread_cpu_seconds().expect("thread CPU clock (Linux)")
 }
 
 /// Column-major `n × n` leaf-like Gram with leading dimension `ld` (lower triangle filled,

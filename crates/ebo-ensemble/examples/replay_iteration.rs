@@ -26,7 +26,7 @@ use std::time::Instant;
 
 /// CPU seconds of the calling thread.
 fn thread_cpu() -> f64 {
-    ebo_ensemble::cpu_time::thread_cpu_seconds().expect("thread CPU clock (Linux)")
+    gp_core::cpu_time::thread_cpu_seconds().expect("thread CPU clock (Linux)")
 }
 
 /// The CPU seconds of every thread of `pool`, by thread index.

@@ -28,7 +28,9 @@ pub mod acquisition;
 pub mod baselines;
 pub mod budget;
 pub mod config;
-pub mod cpu_time;
+/// The CPU clocks, re-exported from gp-core where they live (every crate of the workspace
+/// times its cost studies with them).
+pub use gp_core::cpu_time;
 pub mod ebo;
 pub mod error;
 pub mod executor;

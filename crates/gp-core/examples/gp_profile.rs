@@ -7,15 +7,9 @@ use gp_core::{
 use rand::{Rng, SeedableRng};
 use std::time::Instant;
 
+/// Process CPU seconds (all threads), from the project's CPU clock.
 fn cpu_time() -> f64 {
-    let mut ns = 0u64;
-    for e in std::fs::read_dir("/proc/self/task").unwrap() {
-        let p = e.unwrap().path().join("schedstat");
-        if let Ok(s) = std::fs::read_to_string(p) {
-            ns += s.split_whitespace().next().unwrap().parse::<u64>().unwrap();
-        }
-    }
-    ns as f64 * 1e-9
+    gp_core::cpu_time::process_cpu_seconds().unwrap_or(f64::NAN)
 }
 
 fn time<T>(label: &str, reps: usize, mut f: impl FnMut() -> T) -> f64 {

@@ -23,6 +23,7 @@
 
 pub mod additive;
 pub mod cholesky;
+pub mod cpu_time;
 pub mod error;
 pub mod exact;
 pub mod feature_gp;

@@ -16,7 +16,7 @@
 //! parallelism), and each of them runs its jobs inside a rayon pool of *one* thread of its
 //! own. A job's nested parallel loops then run on that one thread, in order, and nothing of
 //! another job can be queued in its pool, so the thread's CPU clock
-//! (`ebo_ensemble::cpu_time::thread_cpu_seconds`) read around an `ask` is exactly the
+//! (`gp_core::cpu_time::thread_cpu_seconds`) read around an `ask` is exactly the
 //! selection's work: robust to load (other processes' time is not counted) and to the jobs
 //! beside it. Wall time is kept beside it. Parallelism comes from jobs side by side only.
 //!

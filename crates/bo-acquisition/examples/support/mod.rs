@@ -1,17 +1,11 @@
 //! Helpers shared by the bo-acquisition examples (not an example itself: cargo only builds
 //! `examples/*.rs` and `examples/*/main.rs`).
 
-/// CPU time of the whole process (all threads) in ns, from `/proc/self/task/*/schedstat`
-/// (Linux; 0 elsewhere): on a loaded machine it tracks the work done, which wall time does not.
+/// CPU time of the whole process (all threads) in ns, from the project's process CPU clock
+/// (`gp_core::cpu_time`; 0 where it is missing): on a loaded machine it tracks the work done,
+/// which wall time does not.
 pub fn cpu_ns() -> u64 {
-    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
-        return 0;
-    };
-    tasks
-        .flatten()
-        .filter_map(|t| std::fs::read_to_string(t.path().join("schedstat")).ok())
-        .filter_map(|s| s.split_whitespace().next()?.parse::<u64>().ok())
-        .sum()
+    gp_core::cpu_time::process_cpu_seconds().map_or(0, |s| (s * 1e9) as u64)
 }
 
 /// A smooth test function on the scale of the ch. 6 E1 GP draws (s² = 5, short lengthscale).

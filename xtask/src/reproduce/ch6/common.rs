@@ -17,7 +17,7 @@ use super::jobs::{
 use crate::reproduce::workers::largest_first_isolated;
 
 pub use crate::reproduce::table::{csv_table, md_table, mean_sd, pm, JsonlSink, RunTag};
-use ebo_ensemble::cpu_time::thread_cpu_seconds;
+use gp_core::cpu_time::thread_cpu_seconds;
 use std::time::Instant;
 
 /// A method of a ch. 6 table: a BO acquisition that runs, or one reported as not run.

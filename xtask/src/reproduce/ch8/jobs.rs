@@ -17,7 +17,7 @@
 //!
 //! Jobs run on `rayon::current_num_threads()` worker threads, each with its own one-thread
 //! rayon pool, so the whole of a job (its inner parallel loops included) runs on one thread
-//! and that thread's CPU clock ([`ebo_ensemble::cpu_time::thread_cpu_seconds`]) is the job's
+//! and that thread's CPU clock ([`gp_core::cpu_time::thread_cpu_seconds`]) is the job's
 //! CPU cost, whatever else runs at the same time. Results do not depend on the number of
 //! threads (every job has its own seeds), so they are those of the former one-process runs.
 
@@ -220,11 +220,11 @@ impl Store {
         job: &JobId,
         work: impl FnOnce() -> anyhow::Result<R>,
     ) -> anyhow::Result<Done<R>> {
-        let cpu0 = ebo_ensemble::cpu_time::thread_cpu_seconds();
+        let cpu0 = gp_core::cpu_time::thread_cpu_seconds();
         let t0 = Instant::now();
         let result = work()?;
         let wall_s = t0.elapsed().as_secs_f64();
-        let cpu_s = ebo_ensemble::cpu_time::thread_cpu_seconds()
+        let cpu_s = gp_core::cpu_time::thread_cpu_seconds()
             .zip(cpu0)
             .map(|(b, a)| b - a);
         if let Some(path) = self.path(job) {

@@ -3,8 +3,8 @@
 //! records best value and algorithm wall time per iteration, and line/partition figures.
 
 use bo_acquisition::Objective;
-use ebo_ensemble::cpu_time::process_cpu_seconds;
 use ebo_ensemble::BatchOptimizer;
+use gp_core::cpu_time::process_cpu_seconds;
 use plotters::prelude::*;
 
 pub use crate::reproduce::PALETTE;

@@ -1,6 +1,7 @@
-//! CPU time of the calling thread, for the cost studies of ch. 8 (E4, the E6 protocol): wall
-//! time overstates a leaf's cost on a loaded machine or under nested parallelism, thread CPU
-//! time does not.
+//! CPU clocks of the calling thread and of the process, the project's one way to time work
+//! (ch. 6 per-selection times, ch. 8 E4 and the E6 protocol, the examples): wall time
+//! overstates the cost on a loaded machine or under nested parallelism, CPU time does not.
+//! Re-exported as `ebo_ensemble::cpu_time`.
 
 #[cfg(target_os = "linux")]
 #[repr(C)]
