@@ -12,7 +12,7 @@ use rand_chacha::ChaCha8Rng;
 use std::path::Path;
 
 use super::jobs::{
-    cost_rank, results_revision, Fingerprint, JobCounts, JobFiles, JobRecord, JobStore, Origin,
+    results_revision, schedule_rank, Fingerprint, JobCounts, JobFiles, JobRecord, JobStore, Origin,
 };
 use crate::reproduce::workers::largest_first_isolated;
 
@@ -601,7 +601,8 @@ pub struct SuiteSpec<'a> {
 /// Before anything runs, every job's file is read and its fingerprint checked (a mismatch is
 /// an error naming the file and the field): complete jobs are loaded, incomplete ones resumed
 /// after their last iteration, the others run from scratch. The jobs to run are scheduled
-/// longest first ([`super::jobs::cost_rank`]), a free worker taking the next one; each worker
+/// repeat by repeat and longest first inside a repeat ([`super::jobs::schedule_rank`]), a
+/// free worker taking the next one; each worker
 /// runs its jobs in a one-thread rayon pool of its own ([`super::workers`]), so a job's
 /// nested parallel loops never run another job and its per-selection thread CPU times
 /// ([`Trace::select_cpu_s`]) are its own work. Every job is seeded by its own configuration,
@@ -677,11 +678,15 @@ pub fn run_suite(
     for j in &jobs {
         counts.add(j.origin);
     }
-    // Loaded jobs need no task; the others start longest first (ties keep table order), each
-    // its own job, an idle thread taking the next one not yet started.
+    // Loaded jobs need no task; the others start repeat by repeat and, inside a repeat,
+    // longest first (ties keep table order), each its own job, an idle thread taking the next
+    // one not yet started.
     let (done, todo): (Vec<Job>, Vec<Job>) =
         jobs.into_iter().partition(|j| j.origin == Origin::Loaded);
-    let costs: Vec<f64> = todo.iter().map(|j| cost_rank(&j.method)).collect();
+    let costs: Vec<f64> = todo
+        .iter()
+        .map(|j| schedule_rank(&j.method, j.key.2))
+        .collect();
     let todo: Vec<std::sync::Mutex<Option<Job>>> = todo
         .into_iter()
         .map(|j| std::sync::Mutex::new(Some(j)))

@@ -367,9 +367,38 @@ pub fn cost_rank(m: &Method) -> f64 {
     }
 }
 
+/// The runner's schedule rank of a job (highest first): repeat-major, so that a run stopped
+/// part-way (a session ends, the machine goes) leaves whole repeats, i.e. every row of the
+/// table with the same number of repeats, instead of all repeats of the first rows and none
+/// of the last; within a repeat the slow rows first ([`cost_rank`], at most ≈ 31 for PES 200,
+/// far below the spacing of repeats). Only the order matters, never the results.
+pub fn schedule_rank(m: &Method, repeat: usize) -> f64 {
+    cost_rank(m) - 1e3 * repeat as f64
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Every job of repeat r runs before any of repeat r + 1; inside a repeat, the slow rows
+    /// first.
+    #[test]
+    fn schedule_is_repeat_major_and_slow_rows_first_within_a_repeat() {
+        let methods = [
+            Method::Ei,
+            Method::Pes { k: 200 },
+            Method::MesGumbel { k: 100 },
+        ];
+        let mut jobs: Vec<(usize, usize)> =
+            (0..3).flat_map(|m| (0..4).map(move |r| (m, r))).collect();
+        jobs.sort_by(|a, b| {
+            schedule_rank(&methods[b.0], b.1).total_cmp(&schedule_rank(&methods[a.0], a.1))
+        });
+        let repeats: Vec<usize> = jobs.iter().map(|j| j.1).collect();
+        assert_eq!(repeats, [0, 0, 0, 1, 1, 1, 2, 2, 2, 3, 3, 3]);
+        let first: Vec<usize> = jobs[..3].iter().map(|j| j.0).collect();
+        assert_eq!(first, [1, 2, 0]);
+    }
 
     /// Table 6.1's slow rows start first (PES 100, ES, MES-R 100, then PES 10 …), the cheap
     /// ones last in table order.
