@@ -7,7 +7,7 @@ use super::common::*;
 use super::runner::{
     self, gate_all, thesis_cell, thesis_text, ClaimRow, Experiment, Problem, ReportText,
 };
-use super::setup::hash_f64s;
+use crate::reproduce::keys::hash_f64s;
 use bo_acquisition::prelude::*;
 use bo_benchmarks::synthetic::{Eggholder, Hartmann6, Michalewicz, Shekel};
 use gp_core::fit::{fit_ml2, Ml2Options};

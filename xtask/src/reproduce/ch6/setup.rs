@@ -42,19 +42,6 @@ pub struct SetupCache {
     computed: AtomicUsize,
 }
 
-/// FNV-1a (64 bit) of the bits of `values`, as 16 hex digits: names a design in a key without
-/// copying it (a changed value changes the hash except with probability ≈ 2⁻⁶⁴).
-pub fn hash_f64s(values: impl IntoIterator<Item = f64>) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for v in values {
-        for b in v.to_bits().to_le_bytes() {
-            h ^= b as u64;
-            h = h.wrapping_mul(0x0000_0100_0000_01b3);
-        }
-    }
-    format!("{h:016x}")
-}
-
 impl SetupCache {
     /// The cache of job folder `dir` (created when the first entry is written).
     pub fn new(dir: PathBuf) -> Self {
@@ -209,21 +196,5 @@ mod tests {
             }
         );
         std::fs::remove_dir_all(&dir).ok();
-    }
-
-    /// The design hash changes with any one bit of any value, and not with nothing.
-    #[test]
-    fn the_design_hash_sees_every_bit() {
-        let v = [1.0, -2.5, 3e-8];
-        let h = hash_f64s(v);
-        assert_eq!(h, hash_f64s(v.to_vec()));
-        for i in 0..v.len() {
-            for bit in [0, 17, 52, 63] {
-                let mut w = v;
-                w[i] = f64::from_bits(w[i].to_bits() ^ (1 << bit));
-                assert_ne!(hash_f64s(w), h, "value {i} bit {bit}");
-            }
-        }
-        assert_ne!(hash_f64s(v[..2].iter().copied()), h);
     }
 }

@@ -11,6 +11,7 @@ pub use crate::reproduce::PALETTE;
 use rand::{Rng, RngCore};
 use std::path::Path;
 
+use crate::reproduce::keys::{diff_paths, hash_f64s, short, value_at};
 pub use crate::reproduce::table::{md_table, mean_sd, median, pm, write_csv, JsonlSink, RunTag};
 use std::time::Instant;
 
@@ -106,6 +107,64 @@ struct RunCheckpoint {
     n_obs: usize,
     /// The JSONL lines of the iterations done.
     log: Vec<serde_json::Value>,
+    /// Whether every asked iteration ran. A complete record also loads without its optimiser
+    /// file (see [`run_batch`]). Absent (false) in records before session 14.
+    #[serde(default)]
+    complete: bool,
+    /// The optimiser's own checkpoint before it was told anything: its configuration, bounds
+    /// and seed. A complete record loaded without its optimiser file must match a freshly made
+    /// optimiser's. Absent in records before session 14.
+    #[serde(default)]
+    fresh_state: Option<serde_json::Value>,
+    /// [`hash_f64s`] of the initial design (inputs, then values), checked likewise.
+    #[serde(default)]
+    init_digest: Option<String>,
+}
+
+/// What a run's record is checked against when it loads without its optimiser file: the
+/// optimiser's checkpoint before any observation (`None` for an optimiser without a checkpoint
+/// format) and the digest of the initial design.
+struct RunIdentity {
+    fresh_state: Option<serde_json::Value>,
+    init_digest: String,
+}
+
+impl RunIdentity {
+    /// Reads `opt`'s checkpoint through a temporary file beside `stem`; call it before `opt` is
+    /// told anything.
+    fn of(opt: &dyn BatchOptimizer, init: &[(Vec<f64>, f64)], stem: &Path) -> anyhow::Result<Self> {
+        use anyhow::Context;
+        let name = stem
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let tmp = stem.with_file_name(format!("{name}.fresh.tmp"));
+        if let Some(dir) = tmp.parent() {
+            std::fs::create_dir_all(dir)?;
+        }
+        let fresh_state = if opt.checkpoint(&tmp)? {
+            let text = std::fs::read_to_string(&tmp)
+                .with_context(|| format!("reading {}", tmp.display()))?;
+            std::fs::remove_file(&tmp).ok();
+            Some(serde_json::from_str(&text).with_context(|| {
+                format!(
+                    "{} is not JSON (a fresh optimiser's checkpoint)",
+                    tmp.display()
+                )
+            })?)
+        } else {
+            None
+        };
+        let init_digest = hash_f64s(
+            init.iter()
+                .flat_map(|(x, _)| x.iter().copied())
+                .chain(init.iter().map(|(_, y)| *y)),
+        );
+        Ok(Self {
+            fresh_state,
+            init_digest,
+        })
+    }
 }
 
 /// Paths of a run's checkpoint: the optimiser's state and the [`RunCheckpoint`].
@@ -121,17 +180,66 @@ fn checkpoint_paths(stem: &Path) -> (std::path::PathBuf, std::path::PathBuf) {
 }
 
 /// Restores `opt` and the run state from the checkpoint at `stem` if there is one and the
-/// optimiser has a checkpoint format (`Ok(None)`: start from the beginning).
-fn resume_run(opt: &mut dyn BatchOptimizer, stem: &Path) -> anyhow::Result<Option<RunCheckpoint>> {
+/// optimiser has a checkpoint format (`Ok(None)`: start from the beginning). A complete record
+/// whose optimiser file is absent (run folders kept in git leave it out: it holds every
+/// observation) is loaded on its own when it was written for this optimiser's configuration
+/// and this initial design (`id`); `opt` is then left as it is.
+fn resume_run(
+    opt: &mut dyn BatchOptimizer,
+    stem: &Path,
+    id: &RunIdentity,
+    iterations: usize,
+) -> anyhow::Result<Option<RunCheckpoint>> {
     use anyhow::Context;
     let (opt_path, run_path) = checkpoint_paths(stem);
-    if !opt_path.exists() || !run_path.exists() {
+    if !run_path.exists() {
         return Ok(None);
     }
     let text = std::fs::read_to_string(&run_path)
         .with_context(|| format!("reading {}", run_path.display()))?;
     let saved: RunCheckpoint = serde_json::from_str(&text)
         .with_context(|| format!("{} is not a run checkpoint", run_path.display()))?;
+    if !opt_path.exists() {
+        if !saved.complete || saved.fresh_state.is_none() {
+            // An unfinished run without its optimiser state cannot continue.
+            return Ok(None);
+        }
+        let null = serde_json::Value::Null;
+        let (found, expected) = (
+            saved.fresh_state.as_ref().unwrap_or(&null),
+            id.fresh_state.as_ref().unwrap_or(&null),
+        );
+        let mut fields = Vec::new();
+        diff_paths(expected, found, &[], &mut fields, 6);
+        if let Some(first) = fields.first() {
+            anyhow::bail!(
+                "{} is a finished run of another optimiser configuration than this run's: its \
+                 optimiser differs in {} (first: record has {}, this run has {}). Delete it to \
+                 rerun this run, or use another --out",
+                run_path.display(),
+                fields.join(", "),
+                short(value_at(found, first)),
+                short(value_at(expected, first)),
+            );
+        }
+        anyhow::ensure!(
+            saved.init_digest.as_deref() == Some(id.init_digest.as_str()),
+            "{} is a finished run of another initial design (digest {} against this run's {}): \
+             delete it to rerun this run, or use another --out",
+            run_path.display(),
+            saved.init_digest.as_deref().unwrap_or("none"),
+            id.init_digest
+        );
+        let done = saved.trace.best.len();
+        anyhow::ensure!(
+            done >= iterations,
+            "{} is a finished run of {done} iterations without its optimiser file, so it cannot \
+             be continued to the {iterations} this run asks for: delete it to rerun this run, \
+             or use another --out",
+            run_path.display()
+        );
+        return Ok(Some(saved));
+    }
     if !opt
         .restore(&opt_path)
         .with_context(|| format!("resuming {}", opt_path.display()))?
@@ -172,7 +280,9 @@ fn save_run(opt: &dyn BatchOptimizer, stem: &Path, saved: &RunCheckpoint) -> any
 /// restores: an interrupted run loses at most the iteration in progress. The files are kept
 /// when the run completes, so a later process loads a finished run (its optimiser checkpoint
 /// still checks the configuration) instead of repeating it; a checkpoint with more
-/// iterations than asked is an error.
+/// iterations than asked is an error. A finished run's record also loads without the
+/// optimiser file (which holds every observation, too large to keep in git: `runs/`), checked
+/// against a freshly made optimiser's checkpoint and the initial design's digest instead.
 #[allow(clippy::too_many_arguments)]
 pub fn run_batch(
     opt: &mut dyn BatchOptimizer,
@@ -188,9 +298,13 @@ pub fn run_batch(
     mut progress: impl FnMut(usize),
 ) -> anyhow::Result<BatchTrace> {
     use rayon::prelude::*;
-    let resumed = match checkpoint {
-        Some(stem) => resume_run(opt, stem)?,
+    let id = match checkpoint {
+        Some(stem) => Some(RunIdentity::of(opt, init, stem)?),
         None => None,
+    };
+    let resumed = match (checkpoint, &id) {
+        (Some(stem), Some(id)) => resume_run(opt, stem, id, iterations)?,
+        _ => None,
     };
     let mut saved = match resumed {
         Some(saved) => {
@@ -219,6 +333,9 @@ pub fn run_batch(
                 algo_cpu_s: 0.0,
                 n_obs: opt.n_obs(),
                 log: Vec::new(),
+                complete: false,
+                fresh_state: None,
+                init_digest: None,
             }
         }
     };
@@ -295,9 +412,12 @@ pub fn run_batch(
             "ask_cpu_s": cpu_ask, "algo_cpu_s": saved.algo_cpu_s,
         });
         log.write(&line)?;
-        if let Some(stem) = checkpoint {
+        if let (Some(stem), Some(id)) = (checkpoint, &id) {
             saved.log.push(line);
             saved.n_obs = opt.n_obs();
+            saved.complete = t == iterations;
+            saved.fresh_state.clone_from(&id.fresh_state);
+            saved.init_digest = Some(id.init_digest.clone());
             save_run(opt, stem, &saved)?;
         }
         progress(t);
@@ -547,6 +667,10 @@ mod tests {
     }
 
     fn ebo(fail_after: usize) -> Killed {
+        ebo_seeded(fail_after, 9)
+    }
+
+    fn ebo_seeded(fail_after: usize, seed: u64) -> Killed {
         let cfg = EboConfig {
             batch_size: 5,
             max_leaves: 4,
@@ -557,7 +681,7 @@ mod tests {
             local_max_evals: 10,
             gibbs_sweeps: 1,
             min_candidates_per_leaf: 3,
-            seed: 9,
+            seed,
             ..EboConfig::push14()
         };
         Killed {
@@ -638,6 +762,65 @@ mod tests {
         assert_eq!(loaded.asks, 0, "a finished run is loaded, not rerun");
         assert_eq!(finished.best, whole.best);
         assert_eq!(lines("loaded.jsonl"), lines("whole.jsonl"));
+        // A finished record loads on its own once its optimiser file is gone (run folders in
+        // git keep only the record) ...
+        std::fs::remove_file(&opt_file).unwrap();
+        let mut alone = ebo(usize::MAX);
+        let (finished, seen) = run(&mut alone, &dir.join("alone.jsonl"), Some(&stem));
+        assert_eq!(finished.unwrap().best, whole.best);
+        assert_eq!(seen, vec![1, 2, 3, 4]);
+        assert_eq!(
+            (alone.asks, alone.n_obs()),
+            (0, 0),
+            "loaded, not rerun or restored"
+        );
+        assert_eq!(lines("alone.jsonl"), lines("whole.jsonl"));
+        // ... but only for the optimiser and initial design it was written for, and only to
+        // the iterations it holds.
+        let mut other = ebo_seeded(usize::MAX, 10);
+        let e = run(&mut other, &dir.join("other.jsonl"), Some(&stem))
+            .0
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("another optimiser configuration") && e.contains("seed"),
+            "{e}"
+        );
+        let moved: Vec<(Vec<f64>, f64)> = init.iter().map(|(x, y)| (x.clone(), y + 1.0)).collect();
+        let sink = JsonlSink::create(&dir.join("moved.jsonl")).unwrap();
+        let e = run_batch(
+            &mut ebo(usize::MAX),
+            &f,
+            &moved,
+            4,
+            5,
+            3,
+            false,
+            &sink,
+            &tag,
+            Some(&stem),
+            |_| {},
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("another initial design"), "{e}");
+        let sink = JsonlSink::create(&dir.join("longer.jsonl")).unwrap();
+        let e = run_batch(
+            &mut ebo(usize::MAX),
+            &f,
+            &init,
+            6,
+            5,
+            3,
+            false,
+            &sink,
+            &tag,
+            Some(&stem),
+            |_| {},
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("cannot be continued to the 6"), "{e}");
         let sink = JsonlSink::create(&dir.join("short.jsonl")).unwrap();
         let e = run_batch(
             &mut ebo(usize::MAX),
