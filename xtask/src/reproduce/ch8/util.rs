@@ -786,57 +786,31 @@ mod tests {
             e.contains("another optimiser configuration") && e.contains("seed"),
             "{e}"
         );
+        // The error of a fresh EBO run on `design` for `iterations` against the record.
+        let refused = |design: &[(Vec<f64>, f64)], iterations: usize| {
+            let sink = JsonlSink::create(&dir.join("refused.jsonl")).unwrap();
+            run_batch(
+                &mut ebo(usize::MAX),
+                &f,
+                design,
+                iterations,
+                5,
+                3,
+                false,
+                &sink,
+                &tag,
+                Some(&stem),
+                |_| {},
+            )
+            .unwrap_err()
+            .to_string()
+        };
         let moved: Vec<(Vec<f64>, f64)> = init.iter().map(|(x, y)| (x.clone(), y + 1.0)).collect();
-        let sink = JsonlSink::create(&dir.join("moved.jsonl")).unwrap();
-        let e = run_batch(
-            &mut ebo(usize::MAX),
-            &f,
-            &moved,
-            4,
-            5,
-            3,
-            false,
-            &sink,
-            &tag,
-            Some(&stem),
-            |_| {},
-        )
-        .unwrap_err()
-        .to_string();
+        let e = refused(&moved, 4);
         assert!(e.contains("another initial design"), "{e}");
-        let sink = JsonlSink::create(&dir.join("longer.jsonl")).unwrap();
-        let e = run_batch(
-            &mut ebo(usize::MAX),
-            &f,
-            &init,
-            6,
-            5,
-            3,
-            false,
-            &sink,
-            &tag,
-            Some(&stem),
-            |_| {},
-        )
-        .unwrap_err()
-        .to_string();
+        let e = refused(&init, 6);
         assert!(e.contains("cannot be continued to the 6"), "{e}");
-        let sink = JsonlSink::create(&dir.join("short.jsonl")).unwrap();
-        let e = run_batch(
-            &mut ebo(usize::MAX),
-            &f,
-            &init,
-            3,
-            5,
-            3,
-            false,
-            &sink,
-            &tag,
-            Some(&stem),
-            |_| {},
-        )
-        .unwrap_err()
-        .to_string();
+        let e = refused(&init, 3);
         assert!(
             e.contains("holds 4 iterations") && e.contains("asks for 3"),
             "{e}"
