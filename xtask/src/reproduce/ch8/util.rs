@@ -111,22 +111,35 @@ struct RunCheckpoint {
     /// file (see [`run_batch`]). Absent (false) in records before session 14.
     #[serde(default)]
     complete: bool,
-    /// The optimiser's own checkpoint before it was told anything: its configuration, bounds
-    /// and seed. A complete record loaded without its optimiser file must match a freshly made
+    /// The `config` and `bounds` of the optimiser's own checkpoint (the fields its `restore`
+    /// checks; the whole checkpoint for one without them), written before it was told
+    /// anything. A complete record loaded without its optimiser file must match a freshly made
     /// optimiser's. Absent in records before session 14.
     #[serde(default)]
-    fresh_state: Option<serde_json::Value>,
+    optimiser_key: Option<serde_json::Value>,
     /// [`hash_f64s`] of the initial design (inputs, then values), checked likewise.
     #[serde(default)]
     init_digest: Option<String>,
 }
 
 /// What a run's record is checked against when it loads without its optimiser file: the
-/// optimiser's checkpoint before any observation (`None` for an optimiser without a checkpoint
-/// format) and the digest of the initial design.
+/// configuration and bounds in a fresh optimiser's checkpoint (`None` for an optimiser without
+/// a checkpoint format) and the digest of the initial design.
 struct RunIdentity {
-    fresh_state: Option<serde_json::Value>,
+    optimiser_key: Option<serde_json::Value>,
     init_digest: String,
+}
+
+/// The fields of an optimiser checkpoint that identify its run: `config` and `bounds` (what
+/// every arm's `restore` compares; the rest is run state), or the whole checkpoint where they
+/// are not both top-level fields.
+fn optimiser_key(checkpoint: serde_json::Value) -> serde_json::Value {
+    match (checkpoint.get("config"), checkpoint.get("bounds")) {
+        (Some(config), Some(bounds)) => {
+            serde_json::json!({ "config": config, "bounds": bounds })
+        }
+        _ => checkpoint,
+    }
 }
 
 impl RunIdentity {
@@ -142,16 +155,17 @@ impl RunIdentity {
         if let Some(dir) = tmp.parent() {
             std::fs::create_dir_all(dir)?;
         }
-        let fresh_state = if opt.checkpoint(&tmp)? {
+        let optimiser_key = if opt.checkpoint(&tmp)? {
             let text = std::fs::read_to_string(&tmp)
                 .with_context(|| format!("reading {}", tmp.display()))?;
             std::fs::remove_file(&tmp).ok();
-            Some(serde_json::from_str(&text).with_context(|| {
+            let fresh = serde_json::from_str(&text).with_context(|| {
                 format!(
                     "{} is not JSON (a fresh optimiser's checkpoint)",
                     tmp.display()
                 )
-            })?)
+            })?;
+            Some(optimiser_key(fresh))
         } else {
             None
         };
@@ -161,7 +175,7 @@ impl RunIdentity {
                 .chain(init.iter().map(|(_, y)| *y)),
         );
         Ok(Self {
-            fresh_state,
+            optimiser_key,
             init_digest,
         })
     }
@@ -200,14 +214,14 @@ fn resume_run(
     let saved: RunCheckpoint = serde_json::from_str(&text)
         .with_context(|| format!("{} is not a run checkpoint", run_path.display()))?;
     if !opt_path.exists() {
-        if !saved.complete || saved.fresh_state.is_none() {
+        if !saved.complete || saved.optimiser_key.is_none() {
             // An unfinished run without its optimiser state cannot continue.
             return Ok(None);
         }
         let null = serde_json::Value::Null;
         let (found, expected) = (
-            saved.fresh_state.as_ref().unwrap_or(&null),
-            id.fresh_state.as_ref().unwrap_or(&null),
+            saved.optimiser_key.as_ref().unwrap_or(&null),
+            id.optimiser_key.as_ref().unwrap_or(&null),
         );
         let mut fields = Vec::new();
         diff_paths(expected, found, &[], &mut fields, 6);
@@ -334,7 +348,7 @@ pub fn run_batch(
                 n_obs: opt.n_obs(),
                 log: Vec::new(),
                 complete: false,
-                fresh_state: None,
+                optimiser_key: None,
                 init_digest: None,
             }
         }
@@ -416,7 +430,7 @@ pub fn run_batch(
             saved.log.push(line);
             saved.n_obs = opt.n_obs();
             saved.complete = t == iterations;
-            saved.fresh_state.clone_from(&id.fresh_state);
+            saved.optimiser_key.clone_from(&id.optimiser_key);
             saved.init_digest = Some(id.init_digest.clone());
             save_run(opt, stem, &saved)?;
         }
