@@ -170,6 +170,12 @@ pub struct Trace {
     /// Thread CPU seconds of each `tell` in [`Trace::update_s`], likewise.
     #[serde(default)]
     pub update_cpu_s: Vec<Option<f64>>,
+    /// Thread CPU seconds of each iteration's objective evaluations (the observation and,
+    /// when due, the recommendation's value), likewise: not part of any method's time, but
+    /// where an expensive objective's run spends it (E3's trainings). Absent in records
+    /// before session 14 (empty).
+    #[serde(default)]
+    pub eval_cpu_s: Vec<Option<f64>>,
 }
 
 impl Trace {
@@ -303,6 +309,7 @@ pub fn run_bo(
         // aligned with the wall ones.
         record.trace.select_cpu_s.resize(done, None);
         record.trace.update_cpu_s.resize(done, None);
+        record.trace.eval_cpu_s.resize(done, None);
         if done < budget.iterations && !record.builds.contains(&store.build) {
             record.builds.push(store.build.clone());
         }
@@ -317,7 +324,9 @@ pub fn run_bo(
             let x = opt.ask()?;
             let select_cpu = cpu_since(cpu);
             let select = start.elapsed().as_secs_f64();
+            let cpu = thread_cpu_seconds();
             let (y, f) = observe(&x, init.len() + t)?;
+            let mut eval_cpu = cpu_since(cpu);
             let start = Instant::now();
             let cpu = thread_cpu_seconds();
             opt.tell(&x, y)?;
@@ -325,7 +334,12 @@ pub fn run_bo(
             let update = start.elapsed().as_secs_f64();
             let rec_f = if t % budget.rec_every == 0 || t == budget.iterations {
                 match opt.recommendation() {
-                    Some(r) => Some(obj.eval(&r)?),
+                    Some(r) => {
+                        let cpu = thread_cpu_seconds();
+                        let v = obj.eval(&r)?;
+                        eval_cpu = eval_cpu.zip(cpu_since(cpu)).map(|(a, b)| a + b);
+                        Some(v)
+                    }
                     None => None,
                 }
             } else {
@@ -337,10 +351,11 @@ pub fn run_bo(
             record.trace.update_s.push(update);
             record.trace.select_cpu_s.push(select_cpu);
             record.trace.update_cpu_s.push(update_cpu);
+            record.trace.eval_cpu_s.push(eval_cpu);
             let line = serde_json::json!({
                 "problem": tag.problem, "method": tag.method, "repeat": tag.repeat, "t": t,
                 "x": x, "y": y, "f_x": f, "f_rec": rec_f, "select_s": select, "update_s": update,
-                "select_cpu_s": select_cpu, "update_cpu_s": update_cpu,
+                "select_cpu_s": select_cpu, "update_cpu_s": update_cpu, "eval_cpu_s": eval_cpu,
             });
             log.write(&line)?;
             record.log.push(line);

@@ -543,6 +543,7 @@ mod tests {
             update_s: vec![0.5 * wall; 3],
             select_cpu_s: cpu.to_vec(),
             update_cpu_s: cpu.iter().map(|c| c.map(|c| 0.5 * c)).collect(),
+            eval_cpu_s: vec![None; 3],
         }
     }
 

@@ -507,6 +507,7 @@ mod tests {
             update_s: vec![0.125, 0.0625],
             select_cpu_s: vec![Some(0.2), Some(0.4)],
             update_cpu_s: vec![Some(0.1), Some(0.05)],
+            eval_cpu_s: vec![Some(0.01), Some(0.02)],
         };
         serde_json::to_value(&rec).expect("record")
     }
@@ -522,13 +523,14 @@ mod tests {
         let rec = store.load(&files, &fp).expect("loads").expect("exists");
         assert_eq!(rec.trace.select_cpu_s, [Some(0.2), Some(0.4)]);
         assert_eq!(rec.trace.update_cpu_s, [Some(0.1), Some(0.05)]);
+        assert_eq!(rec.trace.eval_cpu_s, [Some(0.01), Some(0.02)]);
         let mut old = new.clone();
         old["fingerprint"]
             .as_object_mut()
             .unwrap()
             .remove("results_revision")
             .expect("field written");
-        for f in ["select_cpu_s", "update_cpu_s"] {
+        for f in ["select_cpu_s", "update_cpu_s", "eval_cpu_s"] {
             old["trace"].as_object_mut().unwrap().remove(f).expect(f);
         }
         std::fs::write(&files.run, old.to_string()).unwrap();
@@ -536,6 +538,7 @@ mod tests {
         assert_eq!(rec.fingerprint, fp);
         assert_eq!(rec.trace.select_s, [0.25, 0.5]);
         assert!(rec.trace.select_cpu_s.is_empty() && rec.trace.update_cpu_s.is_empty());
+        assert!(rec.trace.eval_cpu_s.is_empty());
         std::fs::remove_dir_all(&store.exp_dir).ok();
     }
 

@@ -300,15 +300,49 @@ impl Finished {
     }
 }
 
+/// Thread CPU seconds summed over every iteration of every reported job, for the selections,
+/// the tells and the objective evaluations, each with the number of iterations that have a
+/// time (records of older builds lack some), and the number of iterations.
+pub fn cpu_totals(suite: &Suite) -> ([(f64, usize); 3], usize) {
+    let mut totals = [(0.0, 0); 3];
+    let mut iterations = 0;
+    for trace in suite.traces.iter().flatten().flatten().flatten() {
+        let Ok(t) = trace else { continue };
+        iterations += t.f_x.len();
+        for (total, times) in
+            totals
+                .iter_mut()
+                .zip([&t.select_cpu_s, &t.update_cpu_s, &t.eval_cpu_s])
+        {
+            for v in times.iter().flatten() {
+                total.0 += v;
+                total.1 += 1;
+            }
+        }
+    }
+    (totals, iterations)
+}
+
 /// The report's line on where the jobs came from (loaded finished, resumed, run from
-/// scratch), which builds ran them, and how many set-up entries were loaded or computed.
+/// scratch), which builds ran them, how many set-up entries were loaded or computed, and the
+/// thread CPU the jobs' iterations took ([`cpu_totals`]: what the run costs, evaluations
+/// included).
 pub fn jobs_note(suite: &Suite, setup: SetupCounts) -> String {
     let j = suite.jobs;
+    let ([select, update, eval], iterations) = cpu_totals(suite);
+    let part = |(total, n): (f64, usize)| {
+        if n == iterations {
+            format!("{total:.1}")
+        } else {
+            format!("{total:.1} (of the {n} iterations timed)")
+        }
+    };
     format!(
         "**Jobs:** {} loaded finished, {} resumed from a checkpoint, {} run from scratch \
          (checkpoints in `jobs/`); builds that ran them: {}. Per-selection and per-tell times \
          are those measured by the process that ran each iteration. Set-up: {} entries loaded \
-         from `jobs/`, {} computed.\n",
+         from `jobs/`, {} computed. Thread CPU seconds of the jobs' {} iterations: selections \
+         {}, tells {}, objective evaluations {}.\n",
         j.loaded,
         j.resumed,
         j.fresh,
@@ -324,6 +358,10 @@ pub fn jobs_note(suite: &Suite, setup: SetupCounts) -> String {
         },
         setup.loaded,
         setup.computed,
+        iterations,
+        part(select),
+        part(update),
+        part(eval),
     )
 }
 
@@ -472,7 +510,13 @@ mod tests {
             .map(|l| {
                 let mut v: serde_json::Value = serde_json::from_str(l).expect("JSON line");
                 let o = v.as_object_mut().expect("object line");
-                for k in ["select_s", "update_s", "select_cpu_s", "update_cpu_s"] {
+                for k in [
+                    "select_s",
+                    "update_s",
+                    "select_cpu_s",
+                    "update_cpu_s",
+                    "eval_cpu_s",
+                ] {
                     assert!(o.remove(k).is_some(), "{k} missing");
                 }
                 v
@@ -648,6 +692,10 @@ mod tests {
                 let t = t.as_ref().expect("ran");
                 assert_eq!(t.select_cpu_s.len(), t.select_s.len());
                 assert_eq!(t.update_cpu_s.len(), t.update_s.len());
+                assert_eq!(t.eval_cpu_s.len(), t.f_x.len());
+                assert!(t.eval_cpu_s.iter().all(
+                    |c| c.is_some() == cfg!(target_os = "linux") && c.is_none_or(|c| c >= 0.0)
+                ));
                 for (i, (&wall, cpu)) in t.select_s.iter().zip(&t.select_cpu_s).enumerate() {
                     if cfg!(target_os = "linux") {
                         let cpu = cpu.unwrap_or_else(|| panic!("selection {i}: no CPU time"));
@@ -665,6 +713,27 @@ mod tests {
                         );
                     }
                 }
+            }
+            // The report's totals are these times summed, every iteration timed.
+            let ([select, _, eval], iterations) = cpu_totals(&suite);
+            assert_eq!(iterations, 3 * 5);
+            let note = jobs_note(&suite, SetupCounts::default());
+            assert!(
+                note.contains("of the jobs' 15 iterations: selections"),
+                "{note}"
+            );
+            if cfg!(target_os = "linux") {
+                assert_eq!((select.1, eval.1), (15, 15));
+                let sum: f64 = suite
+                    .traces
+                    .iter()
+                    .flatten()
+                    .flatten()
+                    .flatten()
+                    .flat_map(|t| t.as_ref().unwrap().select_cpu_s.iter().flatten().copied())
+                    .sum();
+                assert!((select.0 - sum).abs() < 1e-12, "{} vs {sum}", select.0);
+                assert!(!note.contains("iterations timed)"), "{note}");
             }
             if cfg!(target_os = "linux") {
                 assert_eq!(n, 3 * 5);
@@ -706,7 +775,7 @@ mod tests {
             let f = store.files("GP 2-D", m, 0).run;
             let mut v: serde_json::Value =
                 serde_json::from_str(&std::fs::read_to_string(&f).unwrap()).unwrap();
-            for k in ["select_cpu_s", "update_cpu_s"] {
+            for k in ["select_cpu_s", "update_cpu_s", "eval_cpu_s"] {
                 v["trace"].as_object_mut().unwrap().remove(k).expect(k);
             }
             v["fingerprint"]
@@ -723,11 +792,19 @@ mod tests {
             let t = t.as_ref().expect("ran");
             assert_eq!(t.select_cpu_s.len(), 5);
             assert_eq!(t.update_cpu_s.len(), 5);
+            assert_eq!(t.eval_cpu_s.len(), 5);
             assert!(t.select_cpu_s[..2].iter().all(Option::is_none));
             assert!(t.update_cpu_s[..2].iter().all(Option::is_none));
+            assert!(t.eval_cpu_s[..2].iter().all(Option::is_none));
             if cfg!(target_os = "linux") {
                 assert!(t.select_cpu_s[2..].iter().all(Option::is_some));
+                assert!(t.eval_cpu_s[2..].iter().all(Option::is_some));
             }
+        }
+        // The report says how many iterations its CPU totals cover.
+        let note = jobs_note(&resumed, SetupCounts::default());
+        if cfg!(target_os = "linux") {
+            assert!(note.contains("(of the 9 iterations timed)"), "{note}");
         }
         let s = resumed.stats(0, 0).expect("UCB ran");
         assert_eq!(
