@@ -722,20 +722,19 @@ mod tests {
                 note.contains("of the jobs' 15 iterations: selections"),
                 "{note}"
             );
+            let mut want: Vec<f64> = suite
+                .traces
+                .iter()
+                .flatten()
+                .flatten()
+                .flatten()
+                .flat_map(|t| t.as_ref().unwrap().select_cpu_s.iter().flatten().copied())
+                .collect();
             if cfg!(target_os = "linux") {
                 assert_eq!((select.1, eval.1), (15, 15));
-                let sum: f64 = suite
-                    .traces
-                    .iter()
-                    .flatten()
-                    .flatten()
-                    .flatten()
-                    .flat_map(|t| t.as_ref().unwrap().select_cpu_s.iter().flatten().copied())
-                    .sum();
+                let sum: f64 = want.iter().sum();
                 assert!((select.0 - sum).abs() < 1e-12, "{} vs {sum}", select.0);
                 assert!(!note.contains("iterations timed)"), "{note}");
-            }
-            if cfg!(target_os = "linux") {
                 assert_eq!(n, 3 * 5);
                 let logged: Vec<f64> = std::fs::read_to_string(dir.join("runs.jsonl"))
                     .expect("log")
@@ -744,14 +743,6 @@ mod tests {
                         let v: serde_json::Value = serde_json::from_str(l).expect("line");
                         v["select_cpu_s"].as_f64().expect("CPU time logged")
                     })
-                    .collect();
-                let mut want: Vec<f64> = suite
-                    .traces
-                    .iter()
-                    .flatten()
-                    .flatten()
-                    .flatten()
-                    .flat_map(|t| t.as_ref().unwrap().select_cpu_s.iter().flatten().copied())
                     .collect();
                 let mut got = logged;
                 want.sort_by(f64::total_cmp);
