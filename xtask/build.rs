@@ -1,6 +1,8 @@
 //! Records the commit this binary was built from (`XTASK_BUILD_ID`: short SHA, `+dirty` when
-//! tracked files differed from it), so a report names the code that produced it even when the
-//! binary runs after the working tree has moved on.
+//! tracked source files differed from it), so a report names the code that produced it even
+//! when the binary runs after the working tree has moved on. Only the compiled sources count
+//! (the paths below): the run data under `runs/` and the docs change while runs are going and
+//! say nothing about the code.
 
 use std::process::Command;
 
@@ -16,8 +18,19 @@ fn git(args: &[&str]) -> Option<String> {
 fn main() {
     let id = match git(&["rev-parse", "--short", "HEAD"]) {
         Some(sha) if !sha.is_empty() => {
-            let dirty = git(&["status", "--porcelain", "--untracked-files=no"])
-                .is_some_and(|s| !s.is_empty());
+            let dirty = git(&[
+                "status",
+                "--porcelain",
+                "--untracked-files=no",
+                "--",
+                ":/crates",
+                ":/sims",
+                ":/benches",
+                ":/xtask",
+                ":/Cargo.toml",
+                ":/Cargo.lock",
+            ])
+            .is_some_and(|s| !s.is_empty());
             if dirty {
                 format!("{sha}+dirty")
             } else {
