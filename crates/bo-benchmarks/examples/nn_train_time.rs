@@ -3,7 +3,9 @@
 //! training, the hidden units, epochs, stop reason and process CPU seconds (run it with
 //! `RAYON_NUM_THREADS=1`), then the totals:
 //! `cargo run --release -p bo-benchmarks --example nn_train_time -- [n] [max_epochs]`
-//! (defaults 10 points, the full profile's 1000-epoch cap).
+//! (defaults 10 points, the full profile's 1000-epoch cap). The validation and training MSEs are
+//! printed to all 17 digits, so two builds' outputs diffed show whether a change to the trainer
+//! kept every number.
 
 use bo_benchmarks::nn_tuning::{LmConfig, NnTuning, NN_BOUNDS};
 use rand::{Rng, SeedableRng};
@@ -48,11 +50,14 @@ fn main() {
             total_wall += w;
             total_epochs += r.epochs;
             println!(
-                "{name} H={:3} epochs={:4} stop={:?} cpu={c:.2}s wall={w:.2}s score={:.4}",
+                "{name} H={:3} epochs={:4} stop={:?} cpu={c:.2}s wall={w:.2}s score={:.4} \
+                 val_mse={:.17e} train_mse={:.17e}",
                 NnTuning::hyper_of(x).hidden,
                 r.epochs,
                 r.stop,
-                task.score_of(&r)
+                task.score_of(&r),
+                r.best_val_mse,
+                r.final_train_mse
             );
         }
         println!(

@@ -317,8 +317,8 @@ impl Mlp {
         }
     }
 
-    /// Outputs (`n × K`, row-major) and hidden activations (`n × H`) of the rows of `xt`, as
-    /// plain vectors.
+    /// Hidden activations (`n × H`) and outputs (`n × K`), both row-major, of the rows of
+    /// `xt`, as plain vectors.
     fn forward_vecs(&self, xt: &Tensor) -> Result<(Vec<f64>, Vec<f64>)> {
         let (hid, out) = self.forward_t(xt)?;
         Ok((
@@ -723,6 +723,25 @@ fn residuals(net: &Mlp, data: &PreparedData, x: &Tensor, t: &[f64]) -> Result<Ve
     Ok(out.iter().zip(t).map(|(o, t)| a * o + b - t).collect())
 }
 
+/// One forward pass over the training rows: the hidden activations and outputs the Jacobian
+/// needs, and the residuals `out − t` the loss needs.
+struct TrainForward {
+    hid: Vec<f64>,
+    out: Vec<f64>,
+    e: Vec<f64>,
+}
+
+fn train_forward(net: &Mlp, data: &PreparedData, xt: &Tensor) -> Result<TrainForward> {
+    let (hid, out) = net.forward_vecs(xt)?;
+    let (a, b) = data.target_map;
+    let e = out
+        .iter()
+        .zip(&data.t_train)
+        .map(|(o, t)| a * o + b - t)
+        .collect();
+    Ok(TrainForward { hid, out, e })
+}
+
 fn mse(e: &[f64]) -> f64 {
     e.iter().map(|v| v * v).sum::<f64>() / e.len() as f64
 }
@@ -911,8 +930,10 @@ pub fn train_lm(
     let xv = Tensor::from_vec(data.x_val.clone(), (data.n_val(), data.n_in), &dev)?;
     let a = data.target_map.0;
     let mut net = net;
-    let mut e = residuals(&net, data, &xt, &data.t_train)?;
-    let mut perf = mse(&e);
+    // The current network's forward pass, kept from the accepted trial of the last epoch so
+    // that an epoch's Jacobian reuses it instead of running it again.
+    let mut fwd = train_forward(&net, data, &xt)?;
+    let mut perf = mse(&fwd.e);
     let initial_val_mse = mse(&residuals(&net, data, &xv, &data.t_val)?);
     let mut best = (net.clone(), initial_val_mse);
     let mut fails = 0;
@@ -928,9 +949,10 @@ pub fn train_lm(
         if epochs >= cfg.max_epochs {
             break StopReason::MaxEpochs;
         }
-        let (hid, out) = net.forward_vecs(&xt)?;
-        net.jacobian_into(&data.x_train, &hid, &out, a, &mut g_scratch, j.as_mut()); // loss units
-        let ecol = Mat::from_fn(rows, 1, |r, _| e[r]);
+        // In loss units, like the residuals.
+        let (hid, out) = (&fwd.hid, &fwd.out);
+        net.jacobian_into(&data.x_train, hid, out, a, &mut g_scratch, j.as_mut());
+        let ecol = Mat::from_fn(rows, 1, |r, _| fwd.e[r]);
         let g = j.transpose() * &ecol; // Jᵀe
         let gnorm = (0..np).map(|i| g[(i, 0)] * g[(i, 0)]).sum::<f64>().sqrt();
         if gnorm < cfg.min_grad {
@@ -956,11 +978,11 @@ pub fn train_lm(
                     *p -= step[(s, 0)];
                 }
                 if trial.params.iter().all(|p| p.is_finite()) {
-                    let e2 = residuals(&trial, data, &xt, &data.t_train)?;
-                    let perf2 = mse(&e2);
+                    let fwd2 = train_forward(&trial, data, &xt)?;
+                    let perf2 = mse(&fwd2.e);
                     if perf2 < perf {
                         net = trial;
-                        e = e2;
+                        fwd = fwd2;
                         perf = perf2;
                         mu *= hyper.mu_dec;
                         accepted = true;

@@ -264,8 +264,9 @@ pub fn assemble(
 ) -> String {
     let mut md = format!(
         "# {chapter_title} reproduction report (generated)\n\n\
-         Assembled by `cargo xtask reproduce-doc` from the per-experiment reports \
-         `{results_dir}/<chapter>/<exp>/report.md`; rows and sections of experiments without a \
+         Assembled by `cargo xtask reproduce-doc` from per-experiment reports \
+         `<results>/<chapter>/<exp>/report.md`, each section naming the report it came from \
+         (the last assembly read `{results_dir}`); rows and sections of experiments without a \
          report there are kept from the previous version of this file. Every sub-seed derives \
          from the master seed named in each section.\n\n\
          | experiment | profile | build | wall time | claims passed |\n\
@@ -291,6 +292,16 @@ pub fn assemble(
         }
     }
     md
+}
+
+/// `section` with a line naming the report it was read from right after its title, so a
+/// section kept through later assemblies from other folders still says where it came from.
+fn with_source_line(section: &str, report: &Path) -> String {
+    let source = format!("*Section read from `{}`.*\n", report.display());
+    match section.split_once('\n') {
+        Some((title, body)) => format!("{title}\n\n{source}{body}"),
+        None => format!("{section}\n\n{source}"),
+    }
 }
 
 /// Runs `reproduce-doc`.
@@ -320,7 +331,11 @@ pub fn run(args: &ReproduceDocArgs) -> anyhow::Result<()> {
             .join(&exp)
             .join("report.md");
         let report = match std::fs::read_to_string(&path) {
-            Ok(t) => Some(parse_report(&key, &t).with_context(|| path.display().to_string())?),
+            Ok(t) => {
+                let mut r = parse_report(&key, &t).with_context(|| path.display().to_string())?;
+                r.section = with_source_line(&r.section, &path);
+                Some(r)
+            }
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
             Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
         };
@@ -441,6 +456,13 @@ mod tests {
             ]
         );
         assert!(md.contains("E4 body kept"));
+        // Each fresh section names its report; the kept one has no such line of its own.
+        let e1_source = format!(
+            "*Section read from `{}`.*",
+            dir.join("res/ch8/e1/report.md").display()
+        );
+        assert!(md.contains(&e1_source), "{md}");
+        assert_eq!(md.matches("*Section read from").count(), 2);
         // The reports' own sub-headings and tables come through unchanged.
         assert_eq!(md.matches("### Table").count(), 2);
         assert_eq!(md.matches("| c1 | r | o | rule | FAIL |").count(), 1);
@@ -513,14 +535,13 @@ mod tests {
             md[e6ebo_at..].find("### Table of e6ebo").unwrap()
                 < md[e6ebo_at..].find("## Chapter 8 — E7").unwrap()
         );
-        // No reports now: every row and section is kept as it was.
+        // No reports now: every row and section is kept as it was, each section still naming
+        // the report it came from; only the header names the folder read last.
         std::fs::create_dir_all(dir.join("empty")).unwrap();
+        let last_read = |d: &str| format!("last assembly read `{}`", dir.join(d).display());
         assert_eq!(
             assemble_from(&dir.join("empty")),
-            md.replace(
-                &dir.join("res").display().to_string(),
-                &dir.join("empty").display().to_string()
-            )
+            md.replacen(&last_read("res"), &last_read("empty"), 1)
         );
         // A new e6ebo report alone replaces the E6EBO row and section only.
         let d = dir.join("new/ch8/e6ebo");
