@@ -12,7 +12,7 @@ find . -type f \( -name '*.json' -o -name '*.md' \) ! -name '*.optimizer.json' -
 find . -type f -name '*.optimizer.json' | while read -r state; do
     run="${state%.optimizer.json}.run.json"
     if ! grep -q '"complete":true' "$run" 2>/dev/null; then
-        git add "$state"
+        git add -f "$state"
     elif git ls-files --error-unmatch "$state" >/dev/null 2>&1; then
         git rm -q --cached "$state"
     fi

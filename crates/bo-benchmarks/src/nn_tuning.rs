@@ -719,8 +719,13 @@ pub struct TrainReport {
 /// Residuals `out − t` (flattened) in the loss units.
 fn residuals(net: &Mlp, data: &PreparedData, x: &Tensor, t: &[f64]) -> Result<Vec<f64>> {
     let out = net.forward_t(x)?.1.flatten_all()?.to_vec1::<f64>()?;
+    Ok(loss_residuals(data, &out, t))
+}
+
+/// `a·out + b − t` elementwise, with `(a, b)` the data's target map.
+fn loss_residuals(data: &PreparedData, out: &[f64], t: &[f64]) -> Vec<f64> {
     let (a, b) = data.target_map;
-    Ok(out.iter().zip(t).map(|(o, t)| a * o + b - t).collect())
+    out.iter().zip(t).map(|(o, t)| a * o + b - t).collect()
 }
 
 /// One forward pass over the training rows: the hidden activations and outputs the Jacobian
@@ -733,12 +738,7 @@ struct TrainForward {
 
 fn train_forward(net: &Mlp, data: &PreparedData, xt: &Tensor) -> Result<TrainForward> {
     let (hid, out) = net.forward_vecs(xt)?;
-    let (a, b) = data.target_map;
-    let e = out
-        .iter()
-        .zip(&data.t_train)
-        .map(|(o, t)| a * o + b - t)
-        .collect();
+    let e = loss_residuals(data, &out, &data.t_train);
     Ok(TrainForward { hid, out, e })
 }
 
@@ -949,9 +949,15 @@ pub fn train_lm(
         if epochs >= cfg.max_epochs {
             break StopReason::MaxEpochs;
         }
-        // In loss units, like the residuals.
-        let (hid, out) = (&fwd.hid, &fwd.out);
-        net.jacobian_into(&data.x_train, hid, out, a, &mut g_scratch, j.as_mut());
+        // Scaled by `a` into loss units, like the residuals.
+        net.jacobian_into(
+            &data.x_train,
+            &fwd.hid,
+            &fwd.out,
+            a,
+            &mut g_scratch,
+            j.as_mut(),
+        );
         let ecol = Mat::from_fn(rows, 1, |r, _| fwd.e[r]);
         let g = j.transpose() * &ecol; // Jᵀe
         let gnorm = (0..np).map(|i| g[(i, 0)] * g[(i, 0)]).sum::<f64>().sqrt();
